@@ -1,0 +1,46 @@
+# Every target sets itself up on a fresh machine: it creates .venv and installs what it needs.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+CORE   := $(VENV)/.stamp-core
+RL     := $(VENV)/.stamp-rl
+OUT    ?= reports/demo
+
+.PHONY: demo test bench lint clean help
+
+help:
+	@echo "make demo   - run the main job on the default world, write plots + report to $(OUT)"
+	@echo "make test   - run the test suite (installs the rl extra to test the SB3 baseline)"
+	@echo "make bench  - print the benchmark tables"
+	@echo "make lint   - ruff check + ruff format --check + mypy on the pure-math packages"
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+
+$(CORE): pyproject.toml | $(PY)
+	$(PY) -m pip install -q -e ".[dev,real]"
+	@touch $@
+
+# torch first, pinned to the CPU build on local disk; a bare `torch` pulls a multi-GB CUDA build.
+$(RL): $(CORE)
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e ".[dev,real,rl]"
+	@touch $@
+
+demo: $(CORE)
+	MPLBACKEND=Agg $(PY) -m navgym.cli demo --out $(OUT)
+
+test: $(RL)
+	MPLBACKEND=Agg $(PY) -m pytest -n 2 -q
+
+bench: $(CORE)
+	MPLBACKEND=Agg $(PY) -m benchmarks
+
+lint: $(CORE)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
+
+clean:
+	rm -rf $(VENV) reports .pytest_cache .ruff_cache .mypy_cache

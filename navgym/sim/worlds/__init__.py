@@ -1,0 +1,15 @@
+"""World definitions as pure data (no pybullet)."""
+
+from navgym.sim.worlds.catalog import (
+    WORLD_NAMES,
+    free_space_mask,
+    make_world,
+    random_world,
+    sample_start_goal,
+    stage_world,
+    turtlebot3_world,
+)
+from navgym.sim.worlds.world import World
+
+__all__ = ["WORLD_NAMES", "World", "free_space_mask", "make_world", "random_world", "sample_start_goal",
+           "stage_world", "turtlebot3_world"]

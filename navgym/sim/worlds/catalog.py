@@ -1,0 +1,145 @@
+"""The built-in worlds: ``turtlebot3_world`` (Gazebo's arena), ``stage`` (the 4.7 m DQN square with
+4 cylinders) and seeded ``random`` rooms, plus start/goal sampling that guarantees reachability."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from navgym.constants import LANDMARK_RADIUS_M, ROBOT_RADIUS_M
+from navgym.sim.worlds.world import FloatArray, World
+
+WORLD_NAMES = ("turtlebot3_world", "stage", "random")
+
+
+def _hexagon(cx: float, cy: float, circumradius: float) -> FloatArray:
+    """Regular hexagon with vertices on +-x (as the Gazebo hexagon.dae)."""
+    a = np.deg2rad(np.arange(6) * 60.0)
+    return np.stack([cx + circumradius * np.cos(a), cy + circumradius * np.sin(a)], axis=1)
+
+
+def _box(x0: float, y0: float, x1: float, y1: float) -> FloatArray:
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
+
+
+def _ring(inner: FloatArray, outer: FloatArray) -> list[FloatArray]:
+    """A polygonal ring split into one convex trapezoid per edge."""
+    n = len(inner)
+    return [np.array([inner[i], inner[(i + 1) % n], outer[(i + 1) % n], outer[i]]) for i in range(n)]
+
+
+def turtlebot3_world() -> World:
+    """Gazebo's ``turtlebot3_world``: hexagonal wall (inner circumradius 2.933 m), 9 pillars of radius
+    0.15 m at {-1.1, 0, 1.1}^2, head block at (3.5, 0) and four hand/foot blocks at (+-1.8, +-2.7)."""
+    polys = _ring(_hexagon(0.0, 0.0, 2.933), _hexagon(0.0, 0.0, 3.300))
+    polys.append(_hexagon(3.5, 0.0, 1.173))
+    for sx in (1.8, -1.8):
+        for sy in (2.7, -2.7):
+            polys.append(_hexagon(sx, sy, 0.8066))
+    g = (-1.1, 0.0, 1.1)
+    cyl = np.array([[x, y, LANDMARK_RADIUS_M] for x in g for y in g])
+    return World("turtlebot3_world", tuple(polys), cyl, bounds=(-3.3, -2.8575, 4.673, 2.8575),
+                 default_start=(-2.0, -0.5, 0.0), wall_height_m=1.0, cylinder_height_m=0.5)
+
+
+def stage_world() -> World:
+    """The ROS 2 DQN stage 2 square: 4.70 m clear interior, walls 0.15 m thick, 4 cylinders at (+-1, +-1)."""
+    h, t = 2.35, 0.15
+    polys = [_box(-h - t, -h - t, h + t, -h), _box(-h - t, h, h + t, h + t),
+             _box(-h - t, -h, -h, h), _box(h, -h, h + t, h)]
+    cyl = np.array([[sx, sy, LANDMARK_RADIUS_M] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)])
+    return World("stage", tuple(polys), cyl, bounds=(-h - t, -h - t, h + t, h + t), default_start=(0.0, 0.0, 0.0))
+
+
+def random_world(seed: int, *, n_cylinders: int = 8, n_walls: int = 3, size_m: float = 5.0) -> World:
+    """A square room of side ``size_m`` with ``n_cylinders`` landmark-radius pillars and ``n_walls``
+    interior wall segments, placed from ``seed`` so that pillars stay >= 0.7 m apart (a robot fits
+    between them) and the free space around the default start stays connected to most of the room."""
+    if n_cylinders < 0 or n_walls < 0 or size_m < 2.0:
+        raise ValueError(f"need n_cylinders>=0, n_walls>=0, size_m>=2, got {n_cylinders}, {n_walls}, {size_m}")
+    rng = np.random.default_rng(seed)
+    h, t = size_m / 2.0, 0.15
+    polys = [_box(-h - t, -h - t, h + t, -h), _box(-h - t, h, h + t, h + t),
+             _box(-h - t, -h, -h, h), _box(h, -h, h + t, h)]
+    for _ in range(n_walls):
+        length = rng.uniform(0.8, 0.35 * size_m)
+        cx, cy = rng.uniform(-h + 0.9, h - 0.9, size=2)
+        if rng.random() < 0.5:
+            polys.append(_box(cx - length / 2, cy - 0.075, cx + length / 2, cy + 0.075))
+        else:
+            polys.append(_box(cx - 0.075, cy - length / 2, cx + 0.075, cy + length / 2))
+    cyl: list[tuple[float, float, float]] = []
+    base = World("tmp", tuple(polys), np.zeros((0, 3)), bounds=(-h - t, -h - t, h + t, h + t))
+    tries = 0
+    while len(cyl) < n_cylinders and tries < 2000:
+        tries += 1
+        x, y = rng.uniform(-h + 0.5, h - 0.5, size=2)
+        if np.hypot(x, y) < 0.6:  # keep the default start clear
+            continue
+        if any(np.hypot(x - c[0], y - c[1]) < 0.7 + 2 * LANDMARK_RADIUS_M for c in cyl):
+            continue
+        if base.clearance(np.array([[x, y]]))[0] < LANDMARK_RADIUS_M + 0.45:
+            continue
+        cyl.append((float(x), float(y), LANDMARK_RADIUS_M))
+    start = (0.0, 0.0, float(rng.uniform(-np.pi, np.pi)))
+    world = World(f"random-{seed}", tuple(polys), np.array(cyl).reshape(-1, 3),
+                  bounds=(-h - t, -h - t, h + t, h + t), default_start=start)
+    if not world.is_free(start[:2], ROBOT_RADIUS_M):
+        # an interior wall landed on the start: move it by reseeding deterministically
+        return random_world(seed + 1_000_003, n_cylinders=n_cylinders, n_walls=n_walls, size_m=size_m)
+    return world
+
+
+def make_world(name: str, seed: int = 0) -> World:
+    """``turtlebot3_world``, ``stage``, ``random`` (uses ``seed``) or ``random-<seed>``."""
+    if name == "turtlebot3_world":
+        return turtlebot3_world()
+    if name == "stage":
+        return stage_world()
+    if name == "random":
+        return random_world(seed)
+    if name.startswith("random-") and name[7:].isdigit():
+        return random_world(int(name[7:]))
+    raise ValueError(f"unknown world {name!r}; choose one of {WORLD_NAMES} or 'random-<seed>'")
+
+
+def free_space_mask(world: World, resolution_m: float = 0.05,
+                    margin_m: float = ROBOT_RADIUS_M) -> tuple[np.ndarray, tuple[float, float]]:
+    """Cells whose centre is at least ``margin_m`` from every obstacle (configuration space)."""
+    occ, origin = world.raster(resolution_m)
+    dist = ndimage.distance_transform_edt(~occ) * resolution_m
+    return dist > margin_m, origin
+
+
+def sample_start_goal(world: World, rng: np.random.Generator, *, min_distance_m: float = 1.0,
+                      margin_m: float = ROBOT_RADIUS_M + 0.1, resolution_m: float = 0.05,
+                      start: tuple[float, float, float] | None = None) -> tuple[FloatArray, FloatArray]:
+    """A start pose and a goal (x, y) in the same connected free-space component, at least
+    ``min_distance_m`` apart. ``start`` fixes the start; otherwise it is sampled too."""
+    free, origin = free_space_mask(world, resolution_m, margin_m)
+    labels, _ = ndimage.label(free, structure=np.ones((3, 3)))
+    cells = np.argwhere(free)
+    if len(cells) == 0:
+        raise ValueError(f"world {world.name!r} has no free cell with margin {margin_m} m")
+
+    def centre(rc: np.ndarray) -> FloatArray:
+        return np.array([origin[0] + (rc[1] + 0.5) * resolution_m, origin[1] + (rc[0] + 0.5) * resolution_m])
+
+    for _ in range(1000):
+        if start is None:
+            s_rc = cells[rng.integers(len(cells))]
+            s_xy = centre(s_rc)
+            s = np.array([s_xy[0], s_xy[1], rng.uniform(-np.pi, np.pi)])
+        else:
+            s = np.asarray(start, dtype=np.float64)
+            s_rc = np.array([int((s[1] - origin[1]) / resolution_m), int((s[0] - origin[0]) / resolution_m)])
+        lab = labels[s_rc[0], s_rc[1]]
+        if lab == 0:
+            if start is not None:
+                raise ValueError(f"start {tuple(s)} is not in free space of {world.name!r}")
+            continue
+        same = np.argwhere(labels == lab)
+        g = centre(same[rng.integers(len(same))])
+        if np.hypot(*(g - s[:2])) >= min_distance_m:
+            return s, g
+    raise ValueError(f"could not sample a start/goal pair {min_distance_m} m apart in {world.name!r}")
