@@ -53,8 +53,14 @@ class OccupancyGrid:
     cells any beam has touched, so never-seen cells export as unknown (-1).
     """
 
-    def __init__(self, width_m: float, height_m: float, resolution_m: float = 0.05,
-                 origin_xy: tuple[float, float] = (0.0, 0.0), config: GridConfig | None = None) -> None:
+    def __init__(
+        self,
+        width_m: float,
+        height_m: float,
+        resolution_m: float = 0.05,
+        origin_xy: tuple[float, float] = (0.0, 0.0),
+        config: GridConfig | None = None,
+    ) -> None:
         if not (np.isfinite(resolution_m) and resolution_m > 0):
             raise ValueError(f"resolution_m must be finite and > 0, got {resolution_m}")
         if not (np.isfinite(width_m) and np.isfinite(height_m) and width_m > 0 and height_m > 0):
@@ -71,9 +77,13 @@ class OccupancyGrid:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_array(cls, values: NDArray[np.integer] | list, resolution_m: float,
-                   origin_xy: tuple[float, float] = (0.0, 0.0), config: GridConfig | None = None
-                   ) -> OccupancyGrid:
+    def from_array(
+        cls,
+        values: NDArray[np.integer] | list,
+        resolution_m: float,
+        origin_xy: tuple[float, float] = (0.0, 0.0),
+        config: GridConfig | None = None,
+    ) -> OccupancyGrid:
         """Build from ROS occupancy values (H x W, row 0 = bottom): -1 unknown, 0..100 percent."""
         v = np.asarray(values)
         if v.ndim != 2 or v.size == 0:

@@ -11,5 +11,13 @@ from navgym.sim.worlds.catalog import (
 )
 from navgym.sim.worlds.world import World
 
-__all__ = ["WORLD_NAMES", "World", "free_space_mask", "make_world", "random_world", "sample_start_goal",
-           "stage_world", "turtlebot3_world"]
+__all__ = [
+    "WORLD_NAMES",
+    "World",
+    "free_space_mask",
+    "make_world",
+    "random_world",
+    "sample_start_goal",
+    "stage_world",
+    "turtlebot3_world",
+]

@@ -38,17 +38,30 @@ def turtlebot3_world() -> World:
             polys.append(_hexagon(sx, sy, 0.8066))
     g = (-1.1, 0.0, 1.1)
     cyl = np.array([[x, y, LANDMARK_RADIUS_M] for x in g for y in g])
-    return World("turtlebot3_world", tuple(polys), cyl, bounds=(-3.3, -2.8575, 4.673, 2.8575),
-                 default_start=(-2.0, -0.5, 0.0), wall_height_m=1.0, cylinder_height_m=0.5)
+    return World(
+        "turtlebot3_world",
+        tuple(polys),
+        cyl,
+        bounds=(-3.3, -2.8575, 4.673, 2.8575),
+        default_start=(-2.0, -0.5, 0.0),
+        wall_height_m=1.0,
+        cylinder_height_m=0.5,
+    )
 
 
 def stage_world() -> World:
     """The ROS 2 DQN stage 2 square: 4.70 m clear interior, walls 0.15 m thick, 4 cylinders at (+-1, +-1)."""
     h, t = 2.35, 0.15
-    polys = [_box(-h - t, -h - t, h + t, -h), _box(-h - t, h, h + t, h + t),
-             _box(-h - t, -h, -h, h), _box(h, -h, h + t, h)]
+    polys = [
+        _box(-h - t, -h - t, h + t, -h),
+        _box(-h - t, h, h + t, h + t),
+        _box(-h - t, -h, -h, h),
+        _box(h, -h, h + t, h),
+    ]
     cyl = np.array([[sx, sy, LANDMARK_RADIUS_M] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)])
-    return World("stage", tuple(polys), cyl, bounds=(-h - t, -h - t, h + t, h + t), default_start=(0.0, 0.0, 0.0))
+    return World(
+        "stage", tuple(polys), cyl, bounds=(-h - t, -h - t, h + t, h + t), default_start=(0.0, 0.0, 0.0)
+    )
 
 
 def random_world(seed: int, *, n_cylinders: int = 8, n_walls: int = 3, size_m: float = 5.0) -> World:
@@ -56,11 +69,17 @@ def random_world(seed: int, *, n_cylinders: int = 8, n_walls: int = 3, size_m: f
     interior wall segments, placed from ``seed`` so that pillars stay >= 0.7 m apart (a robot fits
     between them) and the free space around the default start stays connected to most of the room."""
     if n_cylinders < 0 or n_walls < 0 or size_m < 2.0:
-        raise ValueError(f"need n_cylinders>=0, n_walls>=0, size_m>=2, got {n_cylinders}, {n_walls}, {size_m}")
+        raise ValueError(
+            f"need n_cylinders>=0, n_walls>=0, size_m>=2, got {n_cylinders}, {n_walls}, {size_m}"
+        )
     rng = np.random.default_rng(seed)
     h, t = size_m / 2.0, 0.15
-    polys = [_box(-h - t, -h - t, h + t, -h), _box(-h - t, h, h + t, h + t),
-             _box(-h - t, -h, -h, h), _box(h, -h, h + t, h)]
+    polys = [
+        _box(-h - t, -h - t, h + t, -h),
+        _box(-h - t, h, h + t, h + t),
+        _box(-h - t, -h, -h, h),
+        _box(h, -h, h + t, h),
+    ]
     for _ in range(n_walls):
         length = rng.uniform(0.8, 0.35 * size_m)
         cx, cy = rng.uniform(-h + 0.9, h - 0.9, size=2)
@@ -82,8 +101,13 @@ def random_world(seed: int, *, n_cylinders: int = 8, n_walls: int = 3, size_m: f
             continue
         cyl.append((float(x), float(y), LANDMARK_RADIUS_M))
     start = (0.0, 0.0, float(rng.uniform(-np.pi, np.pi)))
-    world = World(f"random-{seed}", tuple(polys), np.array(cyl).reshape(-1, 3),
-                  bounds=(-h - t, -h - t, h + t, h + t), default_start=start)
+    world = World(
+        f"random-{seed}",
+        tuple(polys),
+        np.array(cyl).reshape(-1, 3),
+        bounds=(-h - t, -h - t, h + t, h + t),
+        default_start=start,
+    )
     if not world.is_free(start[:2], ROBOT_RADIUS_M):
         # an interior wall landed on the start: move it by reseeding deterministically
         return random_world(seed + 1_000_003, n_cylinders=n_cylinders, n_walls=n_walls, size_m=size_m)
@@ -103,17 +127,24 @@ def make_world(name: str, seed: int = 0) -> World:
     raise ValueError(f"unknown world {name!r}; choose one of {WORLD_NAMES} or 'random-<seed>'")
 
 
-def free_space_mask(world: World, resolution_m: float = 0.05,
-                    margin_m: float = ROBOT_RADIUS_M) -> tuple[np.ndarray, tuple[float, float]]:
+def free_space_mask(
+    world: World, resolution_m: float = 0.05, margin_m: float = ROBOT_RADIUS_M
+) -> tuple[np.ndarray, tuple[float, float]]:
     """Cells whose centre is at least ``margin_m`` from every obstacle (configuration space)."""
     occ, origin = world.raster(resolution_m)
     dist = ndimage.distance_transform_edt(~occ) * resolution_m
     return dist > margin_m, origin
 
 
-def sample_start_goal(world: World, rng: np.random.Generator, *, min_distance_m: float = 1.0,
-                      margin_m: float = ROBOT_RADIUS_M + 0.1, resolution_m: float = 0.05,
-                      start: tuple[float, float, float] | None = None) -> tuple[FloatArray, FloatArray]:
+def sample_start_goal(
+    world: World,
+    rng: np.random.Generator,
+    *,
+    min_distance_m: float = 1.0,
+    margin_m: float = ROBOT_RADIUS_M + 0.1,
+    resolution_m: float = 0.05,
+    start: tuple[float, float, float] | None = None,
+) -> tuple[FloatArray, FloatArray]:
     """A start pose and a goal (x, y) in the same connected free-space component, at least
     ``min_distance_m`` apart. ``start`` fixes the start; otherwise it is sampled too."""
     free, origin = free_space_mask(world, resolution_m, margin_m)

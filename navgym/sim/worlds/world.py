@@ -114,12 +114,19 @@ class World:
             q = a[None] + t[..., None] * e[None]
             dist = np.minimum(dist, np.linalg.norm(p[:, None, :] - q, axis=2).min(axis=1))
         if len(self.cylinders):
-            dc = np.linalg.norm(p[:, None, :] - self.cylinders[None, :, :2], axis=2) - self.cylinders[None, :, 2]
+            dc = (
+                np.linalg.norm(p[:, None, :] - self.cylinders[None, :, :2], axis=2)
+                - self.cylinders[None, :, 2]
+            )
             dist = np.minimum(dist, np.abs(dc).min(axis=1))
         return np.where(self.contains(p), -dist, dist)
 
-    def raster(self, resolution_m: float, origin_xy: Sequence[float] | None = None,
-               shape: tuple[int, int] | None = None) -> tuple[NDArray[np.bool_], tuple[float, float]]:
+    def raster(
+        self,
+        resolution_m: float,
+        origin_xy: Sequence[float] | None = None,
+        shape: tuple[int, int] | None = None,
+    ) -> tuple[NDArray[np.bool_], tuple[float, float]]:
         """Ground-truth occupancy (rows = y, cols = x, row 0 at the bottom) of cell centres.
 
         Returns (occupied[H, W], origin_xy). Defaults cover ``bounds`` plus one cell.
@@ -130,8 +137,10 @@ class World:
         if origin_xy is None:
             origin_xy = (xmin - resolution_m, ymin - resolution_m)
         if shape is None:
-            shape = (int(np.ceil((ymax - origin_xy[1]) / resolution_m)) + 1,
-                     int(np.ceil((xmax - origin_xy[0]) / resolution_m)) + 1)
+            shape = (
+                int(np.ceil((ymax - origin_xy[1]) / resolution_m)) + 1,
+                int(np.ceil((xmax - origin_xy[0]) / resolution_m)) + 1,
+            )
         h, w = shape
         xs = origin_xy[0] + (np.arange(w) + 0.5) * resolution_m
         ys = origin_xy[1] + (np.arange(h) + 0.5) * resolution_m
