@@ -25,7 +25,7 @@ $(CORE): pyproject.toml | $(PY)
 # torch first, pinned to the CPU build on local disk; a bare `torch` pulls a multi-GB CUDA build.
 $(RL): $(CORE)
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e ".[dev,real,rl]"
+	$(PY) -m pip install -q -e ".[dev,real,rl,ray]"
 	@touch $@
 
 demo: $(CORE)

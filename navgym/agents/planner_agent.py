@@ -1,0 +1,353 @@
+"""The planner-following agent: plan on the live SLAM map, follow with regulated pure pursuit, replan.
+
+It acts on ``EKFNav-v0`` through the env API only: the estimated pose from ``obs["pose"]``, the scan
+from ``obs["scan"]``/``obs["valid"]``, and the live occupancy grid and goal from the wrapper
+(``env.get_wrapper_attr("occupancy_grid")``, ``"goal_xy"``). It never reads ``info["pose_true"]``.
+
+Per step (:meth:`PlannerAgent.act`):
+
+1. Build the costmap of the current SLAM map (obstacles = occupancy >= 50, inflated, with a clearance
+   gradient). Unknown cells inside a disc around the robot count as free: the lidar never sees the
+   cells under the robot, and at the start the whole map is unknown.
+2. Replan when there is no path, every ``replan_period_steps``, when the rest of the path crosses a
+   blocked cell of the updated map, or when the cross-track error exceeds ``max_cross_track_m``.
+   A plan first tries the known map; when that fails it plans through unknown space (optimistic
+   exploration toward the goal) instead of giving up.
+3. Follow the path with :class:`~navgym.control.PurePursuit`, slowing by the clearance the scan shows.
+4. Recover when stuck (no progress toward the goal for ``stuck_window_steps``, or an obstacle too close
+   ahead): back off if the rear is clear, rotate, replan.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navgym.constants import ROBOT_RADIUS_M, SCAN_OFFSET_X_M
+from navgym.control import PurePursuit, PurePursuitConfig, project_onto_path
+from navgym.planners import Planner, PlanningError, make_planner, path_collides
+from navgym.planners.costmap import Costmap, CostmapConfig, build_costmap
+
+logger = logging.getLogger(__name__)
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class PlannerAgentConfig:
+    """Tuning of :class:`PlannerAgent` (distances in metres, periods in env steps of 0.2 s)."""
+
+    inflation_radius_m: float = ROBOT_RADIUS_M + 0.045  # robot radius plus a margin for SLAM pose error
+    gradient_radius_m: float = 0.25  # Nav2-style cost gradient beyond the inflation: keeps clearance
+    cost_scaling_per_m: float = 8.0
+    gradient_weight: float = 2.0
+    footprint_clear_radius_m: float = 0.3  # unknown cells this close to the robot are treated as free
+    replan_period_steps: int = 10
+    max_cross_track_m: float = 0.2
+    path_check_skip_m: float = 0.15  # the blocked-path check ignores the path's first stretch
+    goal_tolerance_m: float = 0.08  # stop here (the env's success radius is larger)
+    start_search_radius_m: float = 0.4  # an inflated start is moved to the nearest free cell within this
+    stuck_window_steps: int = 30
+    stuck_progress_m: float = 0.05
+    too_close_ahead_m: float = 0.05  # free gap [m] in front of the robot's disc that triggers recovery
+    backoff_steps: int = 4
+    backoff_speed_mps: float = 0.08
+    rotate_steps: int = 6
+    rotate_speed_radps: float = 1.0
+    follower: PurePursuitConfig = field(default_factory=PurePursuitConfig)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "inflation_radius_m",
+            "gradient_radius_m",
+            "cost_scaling_per_m",
+            "gradient_weight",
+            "footprint_clear_radius_m",
+            "path_check_skip_m",
+            "start_search_radius_m",
+            "too_close_ahead_m",
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v}")
+        for name in ("max_cross_track_m", "goal_tolerance_m", "stuck_progress_m", "backoff_speed_mps", "rotate_speed_radps"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v}")
+        for name in ("replan_period_steps", "stuck_window_steps"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("backoff_steps", "rotate_steps"):
+            if int(getattr(self, name)) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.backoff_speed_mps > self.follower.max_linear_mps:
+            raise ValueError(f"backoff_speed_mps must be <= {self.follower.max_linear_mps}, got {self.backoff_speed_mps}")
+        if self.rotate_speed_radps > self.follower.max_angular_radps:
+            raise ValueError(
+                f"rotate_speed_radps must be <= {self.follower.max_angular_radps}, got {self.rotate_speed_radps}"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class PlanRecord:
+    """One planning call: when, why, on which map, the result (None when it failed) and its time."""
+
+    step: int
+    reason: str
+    through_unknown: bool
+    path: FloatArray | None
+    time_s: float
+
+
+def scan_points(scan: FloatArray, valid: NDArray[np.bool_]) -> FloatArray:
+    """Valid returns as (K, 2) points in the robot (base_footprint) frame; beam i at i * 360 / B degrees."""
+    r = np.asarray(scan, dtype=np.float64).reshape(-1)
+    ok = np.asarray(valid).reshape(-1).astype(bool) & np.isfinite(r) & (r > 0)
+    a = np.arange(len(r)) * (2.0 * np.pi / len(r))
+    return np.stack([r[ok] * np.cos(a[ok]) + SCAN_OFFSET_X_M, r[ok] * np.sin(a[ok])], axis=1)
+
+
+def nearest_free_cell(cm: Costmap, xy: FloatArray, radius_m: float) -> FloatArray | None:
+    """World centre of the free costmap cell nearest to ``xy`` within ``radius_m`` (None if none)."""
+    rc = cm.world_to_cell(np.asarray(xy, dtype=np.float64)[:2])
+    k = int(math.ceil(radius_m / cm.resolution_m))
+    h, w = cm.shape
+    r0, r1 = max(int(rc[0]) - k, 0), min(int(rc[0]) + k + 1, h)
+    c0, c1 = max(int(rc[1]) - k, 0), min(int(rc[1]) + k + 1, w)
+    if r0 >= r1 or c0 >= c1:
+        return None
+    rows, cols = np.nonzero(cm.free[r0:r1, c0:c1])
+    if len(rows) == 0:
+        return None
+    centres = cm.cell_to_world(np.stack([rows + r0, cols + c0], axis=1))
+    d = np.linalg.norm(centres - np.asarray(xy, dtype=np.float64)[:2], axis=1)
+    i = int(np.argmin(d))
+    return centres[i] if d[i] <= radius_m else None
+
+
+def path_blocked(cm: Costmap, path: FloatArray, skip_m: float = 0.0) -> bool:
+    """True when the path after its first ``skip_m`` metres crosses a cell that is not free on ``cm``."""
+    p = np.asarray(path, dtype=np.float64)
+    if len(p) < 2:
+        return False
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    if s[-1] <= skip_m:
+        return False
+    k = int(np.searchsorted(s, skip_m, side="right"))  # first vertex beyond skip_m
+    cut = np.array([np.interp(skip_m, s, p[:, 0]), np.interp(skip_m, s, p[:, 1])])
+    rest = np.vstack([cut, p[k:]])
+    return path_collides(cm, rest) if len(rest) >= 2 else False
+
+
+class PlannerAgent:
+    """Plans with ``planner`` ("astar", "dijkstra", "rrt" or any :class:`~navgym.planners.Planner`) on the
+    live SLAM map and follows with regulated pure pursuit; see the module docstring for the loop.
+
+    After :meth:`reset`, call :meth:`act` with each observation. ``plan_times_s`` holds the wall time of
+    every planning call, ``plans`` every :class:`PlanRecord`, ``replan_reasons`` counts the triggers.
+    """
+
+    def __init__(
+        self, planner: str | Planner = "astar", config: PlannerAgentConfig | None = None, **planner_kw: Any
+    ) -> None:
+        self.config = config or PlannerAgentConfig()
+        self.planner: Planner = make_planner(planner, **planner_kw) if isinstance(planner, str) else planner
+        self.planner_name = planner if isinstance(planner, str) else type(planner).__name__
+        self.follower = PurePursuit(self.config.follower)
+        self._env: Any = None
+        self.plan_times_s: list[float] = []
+        self.plans: list[PlanRecord] = []
+        self.replan_reasons: Counter[str] = Counter()
+        self.recoveries = 0
+        self._reset_state()
+
+    # ------------------------------------------------------------------------------ episode API
+    def _reset_state(self) -> None:
+        self.path: FloatArray | None = None
+        self.step_count = 0
+        self._last_plan_step = -(10**9)
+        self._progress: list[float] = []
+        self._recovery: list[tuple[float, float]] = []
+        self._rotate_sign = 1.0
+        self.last_mode = "idle"
+        self.through_unknown = False
+
+    def reset(self, env: Any, obs: dict[str, Any], info: dict[str, Any] | None = None) -> None:
+        """Start an episode on ``env`` (anything with ``get_wrapper_attr``); ``info`` is not used."""
+        del info  # the agent acts on observations and wrapper attributes only (never ground truth)
+        self._env = env
+        self.follower.reset()
+        self.plan_times_s, self.plans, self.replan_reasons, self.recoveries = [], [], Counter(), 0
+        self._reset_state()
+
+    def _goal(self, obs: dict[str, Any]) -> FloatArray:
+        try:
+            g = self._env.get_wrapper_attr("goal_xy")
+        except AttributeError:
+            g = obs["goal"]
+        return np.asarray(g, dtype=np.float64).reshape(-1)[:2]
+
+    # ------------------------------------------------------------------------------ costmaps + planning
+    def _costmap(self, pose: FloatArray, unknown_traversable: bool) -> Costmap:
+        cfg = self.config
+        grid = self._env.get_wrapper_attr("occupancy_grid")
+        values = grid.to_ros().astype(np.int16)
+        # unknown cells under and around the robot (never seen by the lidar) count as free
+        h, w = values.shape
+        ys = grid.origin_xy[1] + (np.arange(h) + 0.5) * grid.resolution_m
+        xs = grid.origin_xy[0] + (np.arange(w) + 0.5) * grid.resolution_m
+        near = (ys[:, None] - pose[1]) ** 2 + (xs[None, :] - pose[0]) ** 2 <= cfg.footprint_clear_radius_m**2
+        values[near & (values < 0)] = 0
+        cm_cfg = CostmapConfig(
+            unknown_traversable=unknown_traversable,
+            inflation_radius_m=cfg.inflation_radius_m,
+            gradient_radius_m=cfg.gradient_radius_m,
+            cost_scaling_per_m=cfg.cost_scaling_per_m,
+            gradient_weight=cfg.gradient_weight,
+        )
+        return build_costmap(values, grid.resolution_m, grid.origin_xy, cm_cfg)
+
+    def _plan_on(self, cm: Costmap, pose: FloatArray, goal: FloatArray) -> FloatArray:
+        """Plan on ``cm``; an inflated start/goal is moved to the nearest free cell (raises PlanningError)."""
+        start = pose[:2]
+        prefix: list[FloatArray] = []
+        s_rc = cm.world_to_cell(start)
+        if cm.in_bounds(s_rc) and not cm.free[s_rc[0], s_rc[1]]:
+            alt = nearest_free_cell(cm, start, self.config.start_search_radius_m)
+            if alt is not None:
+                prefix, start = [start.copy()], alt
+        g_rc = cm.world_to_cell(goal)
+        if cm.in_bounds(g_rc) and not cm.free[g_rc[0], g_rc[1]]:
+            alt = nearest_free_cell(cm, goal, 0.25)
+            if alt is not None:
+                goal = alt
+        res = self.planner.plan(cm, start, goal)
+        path = np.asarray(res.path, dtype=np.float64)
+        if prefix:
+            path = np.vstack([np.asarray(prefix), path])
+        return path
+
+    def _plan(self, pose: FloatArray, goal: FloatArray, reason: str) -> None:
+        t0 = time.perf_counter()
+        path: FloatArray | None = None
+        through_unknown = False
+        for unknown in (False, True):
+            try:
+                path = self._plan_on(self._costmap(pose, unknown), pose, goal)
+                through_unknown = unknown
+                break
+            except PlanningError as e:
+                logger.debug("plan (unknown_traversable=%s) failed: %s", unknown, e)
+        dt = time.perf_counter() - t0
+        self.plan_times_s.append(dt)
+        self.replan_reasons[reason] += 1
+        self.plans.append(PlanRecord(self.step_count, reason, through_unknown, path, dt))
+        self._last_plan_step = self.step_count
+        if path is not None:
+            self.path = path
+            self.follower.set_path(path)
+            self.through_unknown = through_unknown
+        elif self.path is None:
+            logger.info("no plan to %s from %s (step %d)", goal, pose[:2], self.step_count)
+
+    def _replan_reason(self, pose: FloatArray, goal: FloatArray) -> str | None:
+        cfg = self.config
+        if self.path is None:
+            return "no_path"
+        if np.hypot(*(self.path[-1] - goal)) > 0.3:
+            return "goal_changed"
+        if self.step_count - self._last_plan_step >= cfg.replan_period_steps:
+            return "period"
+        seg = self.follower._seg  # progress index along the current path
+        rest = np.vstack([pose[:2], self.path[seg + 1 :]])
+        if path_blocked(self._costmap(pose, True), rest, cfg.path_check_skip_m):
+            return "blocked"
+        if project_onto_path(self.path, pose[:2], seg)[2] > cfg.max_cross_track_m:
+            return "deviation"
+        return None
+
+    # ------------------------------------------------------------------------------ acting
+    def act(self, obs: dict[str, Any]) -> NDArray[np.float32]:
+        """One command (v [m/s], omega [rad/s]) as float32 (2,) for ``env.step``."""
+        if self._env is None:
+            raise RuntimeError("call reset(env, obs, info) before act()")
+        cfg = self.config
+        pose = np.asarray(obs["pose"], dtype=np.float64).reshape(-1)[:3]
+        goal = self._goal(obs)
+        self.step_count += 1
+        pts = scan_points(obs["scan"], obs["valid"])
+        goal_dist = float(np.hypot(*(goal - pose[:2])))
+        if goal_dist <= cfg.goal_tolerance_m:
+            self.last_mode = "arrived"
+            return np.zeros(2, dtype=np.float32)
+
+        if self._recovery:  # finish a recovery manoeuvre first
+            v, w = self._recovery.pop(0)
+            if not self._recovery:
+                self._plan(pose, goal, "recovery")
+            self.last_mode = "recovery"
+            return np.array([v, w], dtype=np.float32)
+
+        reason = self._replan_reason(pose, goal)
+        if reason is not None:
+            self._plan(pose, goal, reason)
+        if self.path is None:  # nothing to follow yet: turn in place to see more, replan next step
+            self.last_mode = "search"
+            return np.array([0.0, cfg.rotate_speed_radps], dtype=np.float32)
+
+        clearance = math.inf
+        if len(pts):
+            clearance = float(np.min(np.linalg.norm(pts, axis=1))) - ROBOT_RADIUS_M
+        cmd = self.follower.compute(pose, self.path, clearance_m=clearance)
+        v, w = cmd.v_mps, cmd.omega_radps
+        self.last_mode = cmd.mode
+
+        # progress monitor: best goal distance over the last window
+        self._progress.append(goal_dist)
+        if len(self._progress) > cfg.stuck_window_steps:
+            self._progress.pop(0)
+        stuck = (
+            len(self._progress) == cfg.stuck_window_steps
+            and self._progress[0] - min(self._progress) < cfg.stuck_progress_m
+            and cmd.mode != "arrived"
+        )
+        blocked_ahead = v > 0 and self._gap_ahead(pts) < cfg.too_close_ahead_m
+        if stuck or blocked_ahead:
+            self._start_recovery(pts, "stuck" if stuck else "too_close")
+            v, w = self._recovery.pop(0) if self._recovery else (0.0, 0.0)
+            self.last_mode = "recovery"
+        return np.array([v, w], dtype=np.float32)
+
+    def _gap_ahead(self, pts: FloatArray) -> float:
+        """Free distance in front of the robot's disc within its width (inf when nothing is there)."""
+        if len(pts) == 0:
+            return math.inf
+        ahead = pts[(pts[:, 0] > 0) & (np.abs(pts[:, 1]) < ROBOT_RADIUS_M)]
+        if len(ahead) == 0:
+            return math.inf
+        return float(np.min(ahead[:, 0] - np.sqrt(np.maximum(ROBOT_RADIUS_M**2 - ahead[:, 1] ** 2, 0.0))))
+
+    def _start_recovery(self, pts: FloatArray, why: str) -> None:
+        """Back off (when the rear is clear), then rotate away from the nearest obstacle; replan at the end."""
+        cfg = self.config
+        self.recoveries += 1
+        self.replan_reasons[f"recovery_{why}"] += 1
+        logger.debug("recovery (%s) at step %d", why, self.step_count)
+        rear = pts[(pts[:, 0] < 0) & (np.abs(pts[:, 1]) < ROBOT_RADIUS_M + 0.03)] if len(pts) else pts
+        rear_gap = float(np.min(-rear[:, 0])) - ROBOT_RADIUS_M if len(rear) else math.inf
+        steps: list[tuple[float, float]] = []
+        if rear_gap > cfg.backoff_speed_mps * 0.2 * cfg.backoff_steps + 0.05:
+            steps += [(-cfg.backoff_speed_mps, 0.0)] * cfg.backoff_steps
+        if len(pts):
+            nearest = pts[int(np.argmin(np.linalg.norm(pts, axis=1)))]
+            self._rotate_sign = -1.0 if math.atan2(nearest[1], nearest[0]) > 0 else 1.0
+        steps += [(0.0, self._rotate_sign * cfg.rotate_speed_radps)] * cfg.rotate_steps
+        self._recovery = steps or [(0.0, 0.0)]
+        self._progress.clear()
+        self.path = None if why == "stuck" else self.path

@@ -1,0 +1,322 @@
+"""``navgym compare``: every agent on the same fixed, seeded episode suite, under the same estimate.
+
+An episode is (world, seed): the env's reset(seed) draws the start and goal, so every agent faces the
+same task. Episodes run in a process pool (or as Ray tasks with ``--ray ADDRESS``); each worker builds
+its own env and agent from plain specs and seeds from the episode, so results do not depend on where
+an episode ran. Output: ``episodes.csv``, ``compare.md`` (means with 95 % confidence intervals) and
+``compare.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import logging
+import math
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, fields
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+TRAIN_WORLD = "turtlebot3_world"
+HELD_OUT_SEED0 = 9000  # random worlds from this seed on are never used in training
+
+
+@dataclass(frozen=True, slots=True)
+class EpisodeSpec:
+    episode_id: int
+    world: str
+    seed: int
+
+
+@dataclass(frozen=True, slots=True)
+class EpisodeResult:
+    agent: str
+    episode_id: int
+    world: str
+    seed: int
+    success: bool
+    collision: bool
+    timeout: bool
+    path_length_m: float
+    shortest_m: float
+    time_s: float
+    spl: float
+    sct: float
+    min_clearance_m: float
+    ate_m: float
+    steps: int
+
+
+def make_suite(n_episodes: int = 100, seed: int = 0, held_out_fraction: float = 0.5) -> list[EpisodeSpec]:
+    """``n_episodes`` specs: the first part in turtlebot3_world, the rest in held-out random worlds."""
+    if n_episodes < 1 or not 0.0 <= held_out_fraction <= 1.0:
+        raise ValueError(f"need n_episodes >= 1 and 0 <= held_out_fraction <= 1, got {n_episodes}, {held_out_fraction}")
+    n_held = round(n_episodes * held_out_fraction)
+    specs = [EpisodeSpec(i, TRAIN_WORLD, seed * 100_003 + i) for i in range(n_episodes - n_held)]
+    for j in range(n_held):
+        i = n_episodes - n_held + j
+        specs.append(EpisodeSpec(i, f"random-{HELD_OUT_SEED0 + seed * 1000 + j // 5}", seed * 100_003 + i))
+    return specs
+
+
+def build_agent(agent_spec: str) -> tuple[Any, dict[str, Any]]:
+    """'astar' | 'dijkstra' | 'rrt' | 'gt-astar' (pose_source=gt upper bound) | 'sb3:PATH' -> (agent, env kwargs)."""
+    if agent_spec.startswith("sb3:"):
+        from navgym.agents.sb3 import SB3Agent
+
+        return SB3Agent.load(agent_spec[4:], name="sb3"), {}
+    from navgym.agents.planner_agent import PlannerAgent
+
+    env_kwargs: dict[str, Any] = {}
+    name = agent_spec
+    if agent_spec.startswith("gt-"):
+        env_kwargs["pose_source"] = "gt"
+        name = agent_spec[3:]
+    if name not in ("astar", "dijkstra", "rrt"):
+        raise ValueError(f"unknown agent {agent_spec!r}; use astar, dijkstra, rrt, gt-<planner> or sb3:PATH")
+    agent = PlannerAgent(planner=name)
+    agent.name = agent_spec
+    return agent, env_kwargs
+
+
+def shortest_length_m(world: Any, start_xy: Sequence[float], goal_xy: Sequence[float]) -> float:
+    """Shortest collision-free length: Dijkstra on the world's ground-truth raster inflated by the robot radius."""
+    from navgym.planners import DijkstraPlanner, PlanningError
+    from navgym.slam.grid import OccupancyGrid
+
+    occ, origin = world.raster(0.05)
+    grid = OccupancyGrid.from_array(np.where(occ, 100, 0), 0.05, origin)
+    try:
+        return float(DijkstraPlanner().plan(grid, start_xy, goal_xy).cost_m)
+    except PlanningError:
+        return float("nan")
+
+
+def run_episode(spec: EpisodeSpec, agent_spec: str, backend: str = "kinematic", max_steps: int = 600) -> EpisodeResult:
+    """Run one agent on one episode; everything is rebuilt from the specs (safe in any process)."""
+    import gymnasium as gym
+
+    import navgym  # noqa: F401
+
+    agent, env_kwargs = build_agent(agent_spec)
+    env_id = "EKFNavFast-v0" if backend == "kinematic" else "EKFNav-v0"
+    env = gym.make(env_id, world=spec.world, max_episode_steps=max_steps, **env_kwargs)
+    try:
+        obs, info = env.reset(seed=spec.seed)
+        agent.reset(env, obs, info)
+        world = env.unwrapped.world
+        goal = np.asarray(env.unwrapped.goal, dtype=np.float64)
+        true_xy = [np.asarray(info["pose_true"])[:2]]
+        sq_err = []
+        term = trunc = False
+        steps = 0
+        while not (term or trunc):
+            obs, _r, term, trunc, info = env.step(agent.act(obs))
+            steps += 1
+            true_xy.append(np.asarray(info["pose_true"])[:2])
+            sq_err.append(float(np.sum((np.asarray(info["pose_est"])[:2] - true_xy[-1]) ** 2)))
+        path = np.asarray(true_xy)
+        length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+        success = bool(info.get("is_success", False))
+        collision = bool(info.get("collision", False))
+        shortest = shortest_length_m(world, path[0], goal)
+        dt = float(env.unwrapped.config.control_period_s)
+        time_s = steps * dt
+        from navgym.constants import FIRMWARE_MAX_LINEAR_MPS, ROBOT_RADIUS_M
+
+        t_opt = shortest / FIRMWARE_MAX_LINEAR_MPS if math.isfinite(shortest) else float("nan")
+        spl = float(success) * shortest / max(length, shortest) if math.isfinite(shortest) else 0.0
+        sct = float(success) * t_opt / max(time_s, t_opt) if math.isfinite(t_opt) else 0.0
+        clearance = float(np.min(world.clearance(path)) - ROBOT_RADIUS_M)
+        return EpisodeResult(
+            agent.name,
+            spec.episode_id,
+            spec.world,
+            spec.seed,
+            success,
+            collision,
+            bool(trunc and not term),
+            length,
+            shortest,
+            time_s,
+            spl,
+            sct,
+            clearance,
+            float(np.sqrt(np.mean(sq_err))) if sq_err else 0.0,
+            steps,
+        )
+    finally:
+        env.close()
+
+
+def _run_star(job: tuple[EpisodeSpec, str, str]) -> EpisodeResult:
+    return run_episode(*job)
+
+
+def run_suite(
+    specs: Sequence[EpisodeSpec],
+    agents: Sequence[str],
+    *,
+    backend: str = "kinematic",
+    workers: int = 2,
+    ray_address: str | None = None,
+    progress: bool = True,
+) -> list[EpisodeResult]:
+    """Every agent on every spec; results sorted by (agent order, episode id) whatever ran where."""
+    jobs = [(s, a, backend) for a in agents for s in specs]
+    results: list[EpisodeResult]
+    if ray_address is not None:
+        results = _run_ray(jobs, ray_address, progress)
+    elif workers <= 1:
+        results = [_run_star(j) for j in _progress(jobs, progress, len(jobs))]
+    else:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            results = list(_progress(pool.map(_run_star, jobs, chunksize=1), progress, len(jobs)))
+    order = {a: i for i, a in enumerate(agents)}
+    return sorted(results, key=lambda r: (order.get(r.agent, len(order)), r.episode_id))
+
+
+def _progress(it: Iterable[Any], enabled: bool, total: int) -> Iterable[Any]:
+    if not enabled:
+        return it
+    from tqdm.auto import tqdm
+
+    return tqdm(it, total=total, desc="episodes", unit="ep")
+
+
+def _run_ray(jobs: list[tuple[EpisodeSpec, str, str]], address: str, progress: bool) -> list[EpisodeResult]:
+    try:
+        import ray
+    except ImportError as exc:  # pragma: no cover - depends on the optional extra
+        raise RuntimeError("--ray needs the 'ray' extra: pip install 'navgym[ray]'") from exc
+    started = not ray.is_initialized()
+    if started:
+        ray.init(
+            address=None if address == "local" else address,
+            include_dashboard=False,
+            log_to_driver=False,
+            ignore_reinit_error=True,
+        )
+    try:
+        task: Callable[..., Any] = ray.remote(_run_star)
+        refs = [task.remote(j) for j in jobs]
+        out: list[EpisodeResult] = []
+        pending = list(refs)
+        bar = _progress(range(len(refs)), progress, len(refs))
+        it = iter(bar)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            out.extend(ray.get(done))
+            next(it, None)
+        return out
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _mean_ci(x: np.ndarray) -> tuple[float, float]:
+    """Mean and the half-width of its 95 % confidence interval (Student t)."""
+    from scipy import stats
+
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return float("nan"), float("nan")
+    if len(x) == 1:
+        return float(x[0]), float("nan")
+    return float(x.mean()), float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x)))
+
+
+def summarize(results: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
+    rows = []
+    for agent in dict.fromkeys(r.agent for r in results):
+        rs = [r for r in results if r.agent == agent]
+        row: dict[str, Any] = {"agent": agent, "episodes": len(rs)}
+        for key in (
+            "success",
+            "collision",
+            "timeout",
+            "spl",
+            "sct",
+            "path_length_m",
+            "time_s",
+            "min_clearance_m",
+            "ate_m",
+        ):
+            vals = np.array([float(getattr(r, key)) for r in rs])
+            if key in ("path_length_m", "time_s"):  # over successful episodes only
+                vals = np.array([float(getattr(r, key)) for r in rs if r.success])
+            row[key] = _mean_ci(vals)
+        rows.append(row)
+    return rows
+
+
+def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
+    cols = ["success", "collision", "timeout", "spl", "sct", "path_length_m", "time_s", "min_clearance_m", "ate_m"]
+    head = "| agent | n | " + " | ".join(cols) + " |\n|---|---|" + "---|" * len(cols) + "\n"
+    body = ""
+    for r in rows:
+        cells = []
+        for c in cols:
+            m, h = r[c]
+            cells.append("n/a" if not math.isfinite(m) else (f"{m:.3f} ± {h:.3f}" if math.isfinite(h) else f"{m:.3f}"))
+        body += f"| {r['agent']} | {r['episodes']} | " + " | ".join(cells) + " |\n"
+    return head + body
+
+
+def write_outputs(results: Sequence[EpisodeResult], out: Path) -> dict[str, Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / "episodes.csv"
+    with open(csv_path, "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=[fl.name for fl in fields(EpisodeResult)])
+        w.writeheader()
+        for r in results:
+            w.writerow(asdict(r))
+    rows = summarize(results)
+    md = out / "compare.md"
+    md.write_text(
+        "Means with 95 % confidence intervals (path length and time over successful episodes).\n\n"
+        + markdown_table(rows),
+        encoding="utf-8",
+    )
+    png = out / "compare.png"
+    _plot(rows, png)
+    return {"csv": csv_path, "md": md, "png": png}
+
+
+def _plot(rows: Sequence[dict[str, Any]], png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    metrics = [("success", "success rate"), ("spl", "SPL"), ("sct", "SCT"), ("collision", "collision rate")]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4 * len(metrics), 3.6))
+    names = [r["agent"] for r in rows]
+    for ax, (key, label) in zip(axes, metrics, strict=True):
+        m = [r[key][0] for r in rows]
+        h = [r[key][1] if math.isfinite(r[key][1]) else 0.0 for r in rows]
+        ax.bar(names, m, yerr=h, capsize=4, color=plt.cm.tab10(np.arange(len(names)) % 10))
+        ax.set_ylim(0, 1.05)
+        ax.set_title(label)
+        ax.tick_params(axis="x", rotation=30)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle("Agents on the same seeded episodes (95 % CI)")
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    specs = make_suite(args.episodes, args.seed)
+    agents = [a.strip() for a in args.agents.split(",") if a.strip()]
+    results = run_suite(specs, agents, backend=args.backend, workers=args.workers, ray_address=args.ray)
+    paths = write_outputs(results, Path(args.out))
+    print(paths["md"].read_text(encoding="utf-8"))
+    return 0
