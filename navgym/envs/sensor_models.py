@@ -96,9 +96,7 @@ class LidarConfig:
         if self.beams < 1:
             raise ValueError(f"beams must be >= 1, got {self.beams}")
         if not 0 < self.min_range_m < self.max_range_m:
-            raise ValueError(
-                f"need 0 < min_range_m < max_range_m, got {self.min_range_m}, {self.max_range_m}"
-            )
+            raise ValueError(f"need 0 < min_range_m < max_range_m, got {self.min_range_m}, {self.max_range_m}")
         if self.noise not in ("lds01", "gaussian", "none"):
             raise ValueError(f"noise must be 'lds01', 'gaussian' or 'none', got {self.noise!r}")
         if self.gaussian_std_m < 0 or self.resolution_m < 0 or not 0 <= self.dropout_prob < 1:

@@ -59,9 +59,7 @@ def stage_world() -> World:
         _box(h, -h, h + t, h),
     ]
     cyl = np.array([[sx, sy, LANDMARK_RADIUS_M] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)])
-    return World(
-        "stage", tuple(polys), cyl, bounds=(-h - t, -h - t, h + t, h + t), default_start=(0.0, 0.0, 0.0)
-    )
+    return World("stage", tuple(polys), cyl, bounds=(-h - t, -h - t, h + t, h + t), default_start=(0.0, 0.0, 0.0))
 
 
 def random_world(seed: int, *, n_cylinders: int = 8, n_walls: int = 3, size_m: float = 5.0) -> World:
@@ -69,9 +67,7 @@ def random_world(seed: int, *, n_cylinders: int = 8, n_walls: int = 3, size_m: f
     interior wall segments, placed from ``seed`` so that pillars stay >= 0.7 m apart (a robot fits
     between them) and the free space around the default start stays connected to most of the room."""
     if n_cylinders < 0 or n_walls < 0 or size_m < 2.0:
-        raise ValueError(
-            f"need n_cylinders>=0, n_walls>=0, size_m>=2, got {n_cylinders}, {n_walls}, {size_m}"
-        )
+        raise ValueError(f"need n_cylinders>=0, n_walls>=0, size_m>=2, got {n_cylinders}, {n_walls}, {size_m}")
     rng = np.random.default_rng(seed)
     h, t = size_m / 2.0, 0.15
     polys = [
@@ -130,10 +126,27 @@ def make_world(name: str, seed: int = 0) -> World:
 def free_space_mask(
     world: World, resolution_m: float = 0.05, margin_m: float = ROBOT_RADIUS_M
 ) -> tuple[np.ndarray, tuple[float, float]]:
-    """Cells whose centre is at least ``margin_m`` from every obstacle (configuration space)."""
-    occ, origin = world.raster(resolution_m)
-    dist = ndimage.distance_transform_edt(~occ) * resolution_m
-    return dist > margin_m, origin
+    """Cells whose centre is at least ``margin_m`` from every obstacle (configuration space).
+
+    Cached on the (immutable) world per (resolution, margin); treat the returned mask as read-only."""
+    free, origin, _labels = _free_space(world, resolution_m, margin_m)
+    return free, origin
+
+
+def _free_space(
+    world: World, resolution_m: float, margin_m: float
+) -> tuple[np.ndarray, tuple[float, float], np.ndarray]:
+    cache = world.__dict__.setdefault("_free_space_cache", {})
+    key = (float(resolution_m), float(margin_m))
+    if key not in cache:
+        occ, origin = world.raster(resolution_m)
+        dist = ndimage.distance_transform_edt(~occ) * resolution_m
+        free = dist > margin_m
+        labels, _ = ndimage.label(free, structure=np.ones((3, 3)))
+        free.setflags(write=False)
+        labels.setflags(write=False)
+        cache[key] = (free, origin, labels)
+    return cache[key]
 
 
 def sample_start_goal(
@@ -147,8 +160,7 @@ def sample_start_goal(
 ) -> tuple[FloatArray, FloatArray]:
     """A start pose and a goal (x, y) in the same connected free-space component, at least
     ``min_distance_m`` apart. ``start`` fixes the start; otherwise it is sampled too."""
-    free, origin = free_space_mask(world, resolution_m, margin_m)
-    labels, _ = ndimage.label(free, structure=np.ones((3, 3)))
+    free, origin, labels = _free_space(world, resolution_m, margin_m)
     cells = np.argwhere(free)
     if len(cells) == 0:
         raise ValueError(f"world {world.name!r} has no free cell with margin {margin_m} m")

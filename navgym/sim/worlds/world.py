@@ -92,9 +92,7 @@ class World:
         for poly in self.polygons:
             a = poly
             e = np.roll(poly, -1, axis=0) - poly
-            cross = e[None, :, 0] * (p[:, None, 1] - a[None, :, 1]) - e[None, :, 1] * (
-                p[:, None, 0] - a[None, :, 0]
-            )
+            cross = e[None, :, 0] * (p[:, None, 1] - a[None, :, 1]) - e[None, :, 1] * (p[:, None, 0] - a[None, :, 0])
             inside |= np.all(cross >= 0, axis=1)
         if len(self.cylinders):
             dc = np.linalg.norm(p[:, None, :] - self.cylinders[None, :, :2], axis=2)
@@ -114,10 +112,7 @@ class World:
             q = a[None] + t[..., None] * e[None]
             dist = np.minimum(dist, np.linalg.norm(p[:, None, :] - q, axis=2).min(axis=1))
         if len(self.cylinders):
-            dc = (
-                np.linalg.norm(p[:, None, :] - self.cylinders[None, :, :2], axis=2)
-                - self.cylinders[None, :, 2]
-            )
+            dc = np.linalg.norm(p[:, None, :] - self.cylinders[None, :, :2], axis=2) - self.cylinders[None, :, 2]
             dist = np.minimum(dist, np.abs(dc).min(axis=1))
         return np.where(self.contains(p), -dist, dist)
 

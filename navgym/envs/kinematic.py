@@ -1,0 +1,435 @@
+"""A fast kinematic TurtleBot3: exact diff-drive integration, analytic lidar, no physics.
+
+Same worlds, limits, collision rule and sensor error models as the PyBullet backend
+(:mod:`navgym.sim.backend`), so RL and tests can run ~10x faster without changing what the agent sees.
+
+Motion: the command is clamped as the OpenCR firmware does (|v| <= FIRMWARE_MAX_LINEAR_MPS,
+|omega| <= FIRMWARE_MAX_ANGULAR_RADPS), turned into wheel rates by the inverse kinematics (eq. 3.17-3.18),
+clamped per wheel to MAX_WHEEL_RADPS and reached with a bounded wheel acceleration
+(MAX_WHEEL_ACCEL_RADPS2). Each substep integrates the wheel angles exactly (piecewise-linear rates)
+and moves the body along the exact arc of the mean body twist (eq. 3.19, 3.21). The robot is a disc of
+ROBOT_RADIUS_M: a substep that would bring its centre closer than that to an obstacle is cut at the
+contact (bisection), the wheels stop and the frame reports ``collision=True``.
+
+Lidar: :class:`FastRayCaster` gives the same distances as :meth:`World.ray_cast` (same formulas, float64)
+from precomputed segment/cylinder arrays in a numba kernel, after culling every segment and cylinder that
+is out of range or (for a convex polygon seen from outside) back-facing; ``lidar_measure`` then applies
+the LDS-01 model.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from navgym.constants import (
+    FIRMWARE_MAX_ANGULAR_RADPS,
+    FIRMWARE_MAX_LINEAR_MPS,
+    HALF_TRACK_M,
+    MAX_WHEEL_ACCEL_RADPS2,
+    MAX_WHEEL_RADPS,
+    ROBOT_RADIUS_M,
+    SCAN_OFFSET_X_M,
+    WHEEL_RADIUS_M,
+)
+from navgym.envs.backend import SensorFrame, Twist
+from navgym.envs.sensor_models import EncoderModel, LidarConfig, OdometryNoiseConfig, lidar_measure
+from navgym.geometry import wrap_angle
+from navgym.sim.worlds import World
+
+log = logging.getLogger(__name__)
+FloatArray = NDArray[np.float64]
+
+_RAMP_PIECES = 8  # integration pieces per substep while a wheel accelerates
+_CONTACT_BISECTIONS = 12  # substep fraction resolved to 2^-12: < 0.01 mm at full speed
+
+
+# ----------------------------------------------------------------------------- numba kernels
+@numba.njit(cache=True)
+def _cast_kernel(
+    ox: float,
+    oy: float,
+    dx: FloatArray,
+    dy: FloatArray,
+    max_range: float,
+    seg: FloatArray,
+    seg_poly: NDArray[np.int64],
+    n_poly: int,
+    cyl: FloatArray,
+) -> FloatArray:
+    nb = dx.shape[0]
+    ns = seg.shape[0]
+    # which polygons contain the origin (then every one of their edges must stay: the ray exits)
+    inside = np.ones(n_poly, dtype=np.bool_)
+    side = np.empty(ns)
+    for j in range(ns):
+        ex = seg[j, 2] - seg[j, 0]
+        ey = seg[j, 3] - seg[j, 1]
+        side[j] = ex * (oy - seg[j, 1]) - ey * (ox - seg[j, 0])  # > 0: origin on the inner side (CCW)
+        if side[j] < 0.0:
+            inside[seg_poly[j]] = False
+    # cull: back-facing edges of polygons seen from outside, and edges farther than max_range
+    active = np.empty(ns, dtype=np.int64)
+    na = 0
+    for j in range(ns):
+        if side[j] > 0.0 and not inside[seg_poly[j]]:
+            continue
+        ax = seg[j, 0]
+        ay = seg[j, 1]
+        ex = seg[j, 2] - ax
+        ey = seg[j, 3] - ay
+        ee = max(ex * ex + ey * ey, 1e-18)
+        u = min(max(((ox - ax) * ex + (oy - ay) * ey) / ee, 0.0), 1.0)
+        qx = ax + u * ex - ox
+        qy = ay + u * ey - oy
+        if qx * qx + qy * qy > max_range * max_range:
+            continue
+        active[na] = j
+        na += 1
+    nc = cyl.shape[0]
+    cact = np.empty(nc, dtype=np.int64)
+    nca = 0
+    for k in range(nc):
+        cx = cyl[k, 0] - ox
+        cy = cyl[k, 1] - oy
+        if math.sqrt(cx * cx + cy * cy) - cyl[k, 2] <= max_range:
+            cact[nca] = k
+            nca += 1
+    out = np.empty(nb)
+    for i in range(nb):
+        bx = dx[i]
+        by = dy[i]
+        best = np.inf
+        for m in range(na):  # same formulas as World.ray_cast
+            j = active[m]
+            ax = seg[j, 0]
+            ay = seg[j, 1]
+            ex = seg[j, 2] - ax
+            ey = seg[j, 3] - ay
+            denom = bx * ey - by * ex
+            if abs(denom) <= 1e-12:
+                continue
+            aox = ax - ox
+            aoy = ay - oy
+            t = (aox * ey - aoy * ex) / denom
+            s = (aox * by - aoy * bx) / denom
+            if t >= 0.0 and s >= 0.0 and s <= 1.0 and t < best:
+                best = t
+        for m in range(nca):
+            k = cact[m]
+            cx = cyl[k, 0] - ox
+            cy = cyl[k, 1] - oy
+            r = cyl[k, 2]
+            b = bx * cx + by * cy
+            cc = (cx * cx + cy * cy) - r * r
+            disc = b * b - cc
+            if disc < 0.0:
+                continue
+            sq = math.sqrt(disc)
+            t1 = b - sq
+            t2 = b + sq
+            t = t1 if t1 >= 0.0 else (t2 if t2 >= 0.0 else np.inf)
+            if t < best:
+                best = t
+        out[i] = best if best <= max_range else np.inf
+    return out
+
+
+@numba.njit(cache=True)
+def _clearance_kernel(
+    px: float, py: float, seg: FloatArray, seg_poly: NDArray[np.int64], n_poly: int, cyl: FloatArray
+) -> float:
+    """Signed distance to the nearest obstacle surface, as World.clearance (negative inside)."""
+    best = np.inf
+    inside = np.ones(n_poly, dtype=np.bool_)
+    for j in range(seg.shape[0]):
+        ax = seg[j, 0]
+        ay = seg[j, 1]
+        ex = seg[j, 2] - ax
+        ey = seg[j, 3] - ay
+        if ex * (py - ay) - ey * (px - ax) < 0.0:
+            inside[seg_poly[j]] = False
+        ee = max(ex * ex + ey * ey, 1e-18)
+        u = min(max(((px - ax) * ex + (py - ay) * ey) / ee, 0.0), 1.0)
+        qx = px - (ax + u * ex)
+        qy = py - (ay + u * ey)
+        d = math.sqrt(qx * qx + qy * qy)
+        if d < best:
+            best = d
+    contained = n_poly > 0 and bool(inside.any())
+    for k in range(cyl.shape[0]):
+        cx = px - cyl[k, 0]
+        cy = py - cyl[k, 1]
+        dc = math.sqrt(cx * cx + cy * cy) - cyl[k, 2]
+        if dc <= 0.0:
+            contained = True
+        if abs(dc) < best:
+            best = abs(dc)
+    return -best if contained else best
+
+
+class FastRayCaster:
+    """World.ray_cast and World.clearance of one world, ~10x faster (numba, culled)."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        segs = [np.hstack([p, np.roll(p, -1, axis=0)]) for p in world.polygons]
+        self._seg = np.ascontiguousarray(np.vstack(segs) if segs else np.zeros((0, 4)), dtype=np.float64)
+        self._seg_poly = np.concatenate(
+            [np.full(len(p), i, dtype=np.int64) for i, p in enumerate(world.polygons)] or [np.zeros(0, np.int64)]
+        )
+        self._n_poly = len(world.polygons)
+        self._cyl = np.ascontiguousarray(world.cylinders, dtype=np.float64).reshape(-1, 3)
+
+    def ray_cast(self, origin_xy: Any, angles_rad: FloatArray, max_range_m: float) -> FloatArray:
+        """Distance along each ray to the first obstacle surface; inf beyond ``max_range_m``."""
+        ang = np.asarray(angles_rad, dtype=np.float64).reshape(-1)
+        return self.ray_cast_dirs(origin_xy, np.cos(ang), np.sin(ang), max_range_m)
+
+    def ray_cast_dirs(self, origin_xy: Any, cos_a: FloatArray, sin_a: FloatArray, max_range_m: float) -> FloatArray:
+        ox, oy = float(origin_xy[0]), float(origin_xy[1])
+        return _cast_kernel(
+            ox, oy, cos_a, sin_a, float(max_range_m), self._seg, self._seg_poly, self._n_poly, self._cyl
+        )
+
+    def clearance(self, xy: Any) -> float:
+        """Signed distance [m] from one point to the nearest obstacle surface (negative inside)."""
+        return float(_clearance_kernel(float(xy[0]), float(xy[1]), self._seg, self._seg_poly, self._n_poly, self._cyl))
+
+
+# ----------------------------------------------------------------------------- motion helpers
+def clamp_command(v_mps: float, omega_radps: float) -> tuple[float, float]:
+    """Firmware clamps on cmd_vel, then the inverse kinematics (eq. 3.17-3.18) clamped per wheel.
+
+    Returns the target wheel rates (left, right) [rad/s]."""
+    v = min(max(v_mps, -FIRMWARE_MAX_LINEAR_MPS), FIRMWARE_MAX_LINEAR_MPS)
+    w = min(max(omega_radps, -FIRMWARE_MAX_ANGULAR_RADPS), FIRMWARE_MAX_ANGULAR_RADPS)
+    wl = (v - HALF_TRACK_M * w) / WHEEL_RADIUS_M  # eq. 3.17
+    wr = (v + HALF_TRACK_M * w) / WHEEL_RADIUS_M  # eq. 3.18
+    wl = min(max(wl, -MAX_WHEEL_RADPS), MAX_WHEEL_RADPS)
+    wr = min(max(wr, -MAX_WHEEL_RADPS), MAX_WHEEL_RADPS)
+    return wl, wr
+
+
+@numba.njit(cache=True)
+def ramp_wheel(rate_radps: float, target_radps: float, accel_radps2: float, dt_s: float) -> tuple[float, float]:
+    """Move a wheel rate toward its target with bounded acceleration over ``dt_s``.
+
+    Returns (new rate, exact angle increment over dt): the rate is piecewise linear in time."""
+    diff = target_radps - rate_radps
+    dv = accel_radps2 * dt_s
+    if abs(diff) <= dv:
+        tau = abs(diff) / accel_radps2 if accel_radps2 > 0 else 0.0
+        return target_radps, 0.5 * (rate_radps + target_radps) * tau + target_radps * (dt_s - tau)
+    new = rate_radps + math.copysign(dv, diff)
+    return new, 0.5 * (rate_radps + new) * dt_s
+
+
+@numba.njit(cache=True)
+def arc_pose(x: float, y: float, th: float, dphi_l: float, dphi_r: float) -> tuple[float, float, float]:
+    """Exact constant-twist motion from wheel angle increments (eq. 3.19, 3.20/3.21).
+
+    Written as chord = ds * sin(dth/2)/(dth/2) along th + dth/2, which equals eq. 3.21 and tends to
+    eq. 3.20 as dth -> 0 without a switch."""
+    ds = 0.5 * WHEEL_RADIUS_M * (dphi_l + dphi_r)  # v_bx dt, eq. 3.19
+    dth = 0.5 * WHEEL_RADIUS_M / HALF_TRACK_M * (dphi_r - dphi_l)  # omega_b dt, eq. 3.19
+    h = 0.5 * dth
+    chord = ds * (math.sin(h) / h if abs(h) > 1e-9 else 1.0 - h * h / 6.0)
+    a = th + h
+    return x + chord * math.cos(a), y + chord * math.sin(a), th + dth
+
+
+@numba.njit(cache=True)
+def _integrate_kernel(
+    x: float,
+    y: float,
+    th: float,
+    rl: float,
+    rr: float,
+    al: float,
+    ar: float,
+    tl: float,
+    tr: float,
+    dt: float,
+    n: int,
+    seg: FloatArray,
+    seg_poly: NDArray[np.int64],
+    n_poly: int,
+    cyl: FloatArray,
+) -> tuple[float, float, float, float, float, float, float, bool]:
+    """``n`` substeps of ``dt`` toward the wheel targets (tl, tr): pose, rates, angles, collided."""
+    for _ in range(n):
+        if rl == tl and rr == tr:  # wheels at speed: one exact arc
+            nrl, nrr, dl, dr = rl, rr, rl * dt, rr * dt
+            nx, ny, nth = arc_pose(x, y, th, dl, dr)
+        else:  # accelerating: the twist varies, integrate in pieces (error ~ piece^2)
+            nrl, nrr, dl, dr, nx, ny, nth = rl, rr, 0.0, 0.0, x, y, th
+            for _ in range(_RAMP_PIECES):
+                nrl, pl = ramp_wheel(nrl, tl, MAX_WHEEL_ACCEL_RADPS2, dt / _RAMP_PIECES)
+                nrr, pr = ramp_wheel(nrr, tr, MAX_WHEEL_ACCEL_RADPS2, dt / _RAMP_PIECES)
+                nx, ny, nth = arc_pose(nx, ny, nth, pl, pr)
+                dl, dr = dl + pl, dr + pr
+        if _clearance_kernel(nx, ny, seg, seg_poly, n_poly, cyl) >= ROBOT_RADIUS_M:
+            x, y, th, rl, rr, al, ar = nx, ny, nth, nrl, nrr, al + dl, ar + dr
+            continue
+        # contact inside this substep: keep the largest collision-free fraction of it
+        lo, hi = 0.0, 1.0
+        for _ in range(_CONTACT_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            mx, my, _mth = arc_pose(x, y, th, mid * dl, mid * dr)
+            if _clearance_kernel(mx, my, seg, seg_poly, n_poly, cyl) >= ROBOT_RADIUS_M:
+                lo = mid
+            else:
+                hi = mid
+        x, y, th = arc_pose(x, y, th, lo * dl, lo * dr)
+        return x, y, th, 0.0, 0.0, al + lo * dl, ar + lo * dr, True  # the robot stops at contact
+    return x, y, th, rl, rr, al, ar, False
+
+
+# ----------------------------------------------------------------------------- backend
+class KinematicBackend:
+    """RobotBackend with exact diff-drive kinematics and an analytic lidar (no physics engine).
+
+    ``substep_s`` is the integration step (acceleration limits and collisions are resolved at it);
+    ``control_period_s`` is the default step duration. Frames carry ``pose_true`` unless
+    :meth:`set_ground_truth_enabled` turned it off.
+    """
+
+    has_ground_truth: bool = True
+
+    def __init__(
+        self,
+        world: World,
+        *,
+        lidar: LidarConfig | None = None,
+        odometry: OdometryNoiseConfig | None = None,
+        control_period_s: float = 0.2,
+        substep_s: float = 0.02,
+    ) -> None:
+        if not isinstance(world, World):
+            raise ValueError(f"world must be a navgym.sim.worlds.World, got {type(world).__name__}")
+        if not (math.isfinite(control_period_s) and control_period_s > 0):
+            raise ValueError(f"control_period_s must be a finite positive number, got {control_period_s}")
+        if not (math.isfinite(substep_s) and 0 < substep_s <= control_period_s):
+            raise ValueError(f"substep_s must be in (0, control_period_s={control_period_s}], got {substep_s}")
+        self.lidar = lidar or LidarConfig()
+        self.odometry = odometry or OdometryNoiseConfig()
+        self.control_period_s = float(control_period_s)
+        self.substep_s = float(substep_s)
+        self._set_world(world)
+        self._encoders = EncoderModel(self.odometry)
+        self._rng = np.random.default_rng()
+        self._gt_enabled = True
+        self._pose = np.zeros(3)
+        self._rates = np.zeros(2)  # true wheel rates (left, right) [rad/s]
+        self._angles = np.zeros(2)  # true wheel angles [rad]
+        self._ticks = np.zeros(2, dtype=np.int64)
+        self._stamp_s = 0.0
+        self._ready = False
+        ang = self.lidar.angles_rad
+        self._beam_cos, self._beam_sin = np.cos(ang), np.sin(ang)
+
+    def _set_world(self, world: World) -> None:
+        self.world = world
+        self.caster = FastRayCaster(world)
+
+    # -------------------------------------------------------------- protocol
+    def set_ground_truth_enabled(self, flag: bool) -> None:
+        """With False, frames carry ``pose_true=None`` (to prove nothing downstream needs it)."""
+        self._gt_enabled = bool(flag)
+
+    @property
+    def pose(self) -> FloatArray:
+        """True (x, y, theta) of base_footprint in the world (theta wrapped to (-pi, pi])."""
+        return self._pose.copy()
+
+    @property
+    def wheel_angles_rad(self) -> FloatArray:
+        """True wheel angles (left, right) [rad] since reset (what the encoders measure, before errors)."""
+        return self._angles.copy()
+
+    def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None) -> SensorFrame:
+        options = dict(options or {})
+        unknown = set(options) - {"start", "world"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: 'start', 'world'")
+        if "world" in options and options["world"] is not None:
+            if not isinstance(options["world"], World):
+                raise ValueError(f"options['world'] must be a World, got {type(options['world']).__name__}")
+            self._set_world(options["world"])
+        if seed is not None or not self._ready:
+            self._rng = np.random.default_rng(seed)
+        start = options.get("start")
+        pose = np.asarray(self.world.default_start if start is None else start, dtype=np.float64).reshape(-1)
+        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"start must be a finite (x, y, theta), got {start!r}")
+        clear = self.caster.clearance(pose[:2])
+        if clear < ROBOT_RADIUS_M:
+            raise ValueError(
+                f"start {tuple(pose)} is {clear:.3f} m from an obstacle in {self.world.name!r}; "
+                f"need >= ROBOT_RADIUS_M = {ROBOT_RADIUS_M}"
+            )
+        self._pose = np.array([pose[0], pose[1], wrap_angle(pose[2])])
+        self._rates = np.zeros(2)
+        self._angles = np.zeros(2)
+        self._stamp_s = 0.0
+        self._ticks = self._encoders.reset(self._angles, self._rng)
+        self._ready = True
+        return self._frame(collision=False)
+
+    def step(self, cmd: Twist, duration_s: float | None = None) -> SensorFrame:
+        if not self._ready:
+            raise RuntimeError("KinematicBackend.step() called before reset()")
+        duration = self.control_period_s if duration_s is None else float(duration_s)
+        if not (math.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration_s must be a finite positive number, got {duration_s}")
+        v, w = float(cmd.v_mps), float(cmd.omega_radps)
+        if not (math.isfinite(v) and math.isfinite(w)):
+            raise ValueError(f"command must be finite, got {cmd}")
+        tl, tr = clamp_command(v, w)
+        n = max(1, round(duration / self.substep_s))
+        dt = duration / n
+        c = self.caster
+        x, y, th, rl, rr, al, ar, collided = _integrate_kernel(  # type: ignore[call-arg]
+            *self._pose, *self._rates, *self._angles, tl, tr, dt, n, c._seg, c._seg_poly, c._n_poly, c._cyl
+        )
+        self._pose = np.array([x, y, wrap_angle(th)])
+        self._rates = np.array([rl, rr])
+        self._angles = np.array([al, ar])
+        self._stamp_s += duration
+        self._ticks = self._encoders.update(self._angles, self._rng)
+        return self._frame(collision=collided)
+
+    def close(self) -> None:
+        self._ready = False
+
+    # -------------------------------------------------------------- sensors
+    def scan_origin(self) -> FloatArray:
+        """base_scan position in the world: pose (+) (SCAN_OFFSET_X_M, 0)."""
+        c, s = math.cos(self._pose[2]), math.sin(self._pose[2])
+        return np.array([self._pose[0] + c * SCAN_OFFSET_X_M, self._pose[1] + s * SCAN_OFFSET_X_M])
+
+    def true_ranges(self) -> FloatArray:
+        """Exact distances of every beam from base_scan (inf beyond max range)."""
+        c, s = math.cos(self._pose[2]), math.sin(self._pose[2])
+        # beam direction = R(theta) (cos a_i, sin a_i)
+        dx = c * self._beam_cos - s * self._beam_sin
+        dy = s * self._beam_cos + c * self._beam_sin
+        return self.caster.ray_cast_dirs(self.scan_origin(), dx, dy, self.lidar.max_range_m)
+
+    def _frame(self, *, collision: bool) -> SensorFrame:
+        scan, valid = lidar_measure(self.true_ranges(), self._rng, self.lidar)
+        return SensorFrame(
+            ticks=self._ticks.copy(),
+            scan=scan,
+            valid=valid,
+            stamp_s=self._stamp_s,
+            collision=collision,
+            pose_true=self._pose.copy() if self._gt_enabled else None,
+        )

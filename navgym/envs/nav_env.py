@@ -1,0 +1,418 @@
+"""``TurtleBot3Nav-v0``: goal-directed navigation of a TurtleBot3 Burger over any RobotBackend."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from navgym.constants import LIDAR_SCAN_PERIOD_S, MAX_ANGULAR_RADPS, MAX_LINEAR_MPS, ROBOT_RADIUS_M, SCAN_OFFSET_X_M
+from navgym.envs.backend import RobotBackend, SensorFrame, Twist
+from navgym.envs.backends import make_backend
+from navgym.envs.render import TopDownRenderer
+from navgym.envs.reward import RewardWeights, dead_reckon, goal_distance, reward_terms
+from navgym.envs.sensor_models import LidarConfig, OdometryNoiseConfig
+from navgym.geometry import as_pose
+from navgym.sim.worlds import World, make_world, sample_start_goal
+
+log = logging.getLogger(__name__)
+FloatArray = NDArray[np.float64]
+
+ACTION_LOW = np.array([-MAX_LINEAR_MPS, -MAX_ANGULAR_RADPS])
+ACTION_HIGH = np.array([MAX_LINEAR_MPS, MAX_ANGULAR_RADPS])
+GOAL_BOUND_M = 100.0  # |goal x|, |goal y| bound of the observation space (any indoor world fits)
+
+
+@dataclass(frozen=True)
+class NavConfig:
+    """Everything NavEnv does that is not the backend or the world (see the env docstring)."""
+
+    goal_tolerance_m: float = 0.2
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    start: tuple[float, float, float] | None = None  # fixed start pose; None: sampled per reset
+    goal: tuple[float, float] | None = None  # fixed goal; None: sampled per reset
+    min_start_goal_distance_m: float = 1.0
+    start_margin_m: float = ROBOT_RADIUS_M + 0.1  # sampled starts/goals keep this clearance
+    control_period_s: float = LIDAR_SCAN_PERIOD_S
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    odometry: OdometryNoiseConfig = field(default_factory=OdometryNoiseConfig)
+    world_seed: int = 0  # for world="random"
+    render_resolution_m: float = 0.02
+    backend_kwargs: Mapping[str, Any] = field(default_factory=dict)  # e.g. {"physics_hz": 240}
+
+    def __post_init__(self) -> None:
+        for name in ("goal_tolerance_m", "control_period_s", "render_resolution_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        for name in ("min_start_goal_distance_m", "start_margin_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        if self.start is not None:
+            object.__setattr__(self, "start", tuple(float(v) for v in as_pose(self.start)))
+        if self.goal is not None:
+            g = np.asarray(self.goal, dtype=np.float64).reshape(-1)
+            if g.shape != (2,) or not np.all(np.isfinite(g)):
+                raise ValueError(f"goal must be a finite (x, y), got {self.goal!r}")
+            object.__setattr__(self, "goal", (float(g[0]), float(g[1])))
+        if not isinstance(self.reward, RewardWeights):
+            raise ValueError(f"reward must be a RewardWeights, got {type(self.reward).__name__}")
+
+
+def _as_goal(g: Any) -> FloatArray:
+    a = np.asarray(g, dtype=np.float64).reshape(-1)
+    if a.shape != (2,) or not np.all(np.isfinite(a)) or np.any(np.abs(a) > GOAL_BOUND_M):
+        raise ValueError(f"goal must be a finite (x, y) with |x|, |y| <= {GOAL_BOUND_M} m, got {g!r}")
+    return a
+
+
+class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
+    """
+    ## Description
+    A TurtleBot3 Burger drives to a goal in a flat indoor world (PyBullet physics, a fast kinematic
+    model, or the real robot: any :class:`~navgym.envs.backend.RobotBackend`). The agent sees what the
+    robot sees: the LDS-01 scan, the cumulative wheel encoder ticks, and the goal in world coordinates;
+    it must localise itself (dead reckoning, SLAM) to use the goal. Ground truth (pose, world) is only
+    in ``info`` and the ``world`` attribute in simulation. One step is one control period (0.2 s, one
+    LDS-01 revolution).
+
+    ## Action Space
+    ``Box(low=[-0.22, -2.84], high=[0.22, 2.84], dtype=float32)``: (v [m/s], omega [rad/s], + = CCW), the
+    TurtleBot3's advertised limits. Out-of-bound values are clipped and ``info["action_clipped"]`` is True;
+    NaN/inf or a wrong shape raise ``ValueError``. The backend applies the firmware clamps
+    (0.2108 m/s, 2.635 rad/s), the wheel speed limit and a bounded wheel acceleration.
+
+    ## Observation Space
+    ``Dict`` with
+
+    ``scan`` (360,) float32, beam i at i degrees CCW from the robot's +x, from base_scan:
+
+    | Num | Observation | Min | Max | Unit |
+    |-----|-------------|-----|-----|------|
+    | i   | range of beam i (0.0 = no return) | 0.0 | 3.5 | m |
+
+    ``valid`` (360,) MultiBinary (int8):
+
+    | Num | Observation | Min | Max | Unit |
+    |-----|-------------|-----|-----|------|
+    | i   | beam i returned (scan[i] in [0.12, 3.5]) | 0 | 1 | - |
+
+    ``wheel_ticks`` (2,) int64, cumulative since reset, both increasing when driving forward:
+
+    | Num | Observation | Min | Max | Unit |
+    |-----|-------------|-----|-----|------|
+    | 0   | left wheel encoder  | -2^31 | 2^31-1 | tick (4096/rev) |
+    | 1   | right wheel encoder | -2^31 | 2^31-1 | tick (4096/rev) |
+
+    ``goal`` (2,) float32, world frame:
+
+    | Num | Observation | Min | Max | Unit |
+    |-----|-------------|-----|-----|------|
+    | 0   | goal x | -100 | 100 | m |
+    | 1   | goal y | -100 | 100 | m |
+
+    ## Rewards
+    Per step, with d the distance from the robot centre to the goal (ground truth in sim, the env's dead
+    reckoning otherwise), each term in ``info["reward_terms"]`` and the reward their sum:
+
+    | term | formula | config key |
+    |------|---------|------------|
+    | progress  | w_p (d_prev - d)            | ``reward.progress_weight_per_m`` (10) |
+    | success   | +b when the goal is reached | ``reward.success_bonus`` (10) |
+    | collision | -c on contact               | ``reward.collision_penalty`` (10) |
+    | time      | -k every step               | ``reward.time_penalty_per_step`` (0.01) |
+
+    ## Starting State
+    Start pose and goal are drawn with ``self.np_random`` among free cells of the world (clearance
+    ``start_margin_m``), in one connected free component and at least ``min_start_goal_distance_m``
+    apart; ``config.start`` / ``config.goal`` or the reset options ``start`` (x, y, theta), ``goal`` (x, y)
+    fix them, ``world`` (name or World) switches the world (it stays switched). The backend is reset with a
+    seed drawn from ``self.np_random``: the same ``reset(seed=...)`` gives the same rollout exactly.
+    ``info["start_pose"]`` is the known start (the odometry origin).
+
+    ## Episode End
+    1. Termination: collision (the backend's contact judgement, ``info["collision"]``).
+    2. Termination: the goal is within ``goal_tolerance_m`` (0.2 m) of the robot centre; then
+       ``info["is_success"]`` is True. Judged on ground truth (``info["judge"] == "ground_truth"``) when the
+       backend provides it, else on the env's own odometry of the ticks (``"odometry"``).
+    3. Truncation: the time limit only (``max_episode_steps=600`` in the registration, 120 s); NavEnv itself
+       never truncates.
+
+    ## Arguments
+    ```python
+    import gymnasium as gym, navgym
+    env = gym.make("TurtleBot3Nav-v0", backend="kinematic", world="turtlebot3_world", render_mode="rgb_array",
+                   goal_tolerance_m=0.2)
+    ```
+    ``backend``: "pybullet" (default in the registration), "kinematic" or a RobotBackend instance;
+    ``world``: "turtlebot3_world", "stage", "random", "random-<seed>" or a World; ``render_mode``:
+    "rgb_array" (top-down uint8 frame, headless) or "human" (PyBullet GUI); ``config`` a :class:`NavConfig`,
+    any of whose fields can also be given as a keyword:
+
+    | key | default | meaning |
+    |-----|---------|---------|
+    | goal_tolerance_m | 0.2 | success radius |
+    | reward | RewardWeights() | reward term weights |
+    | start, goal | None | fixed start (x, y, theta) / goal (x, y) |
+    | min_start_goal_distance_m | 1.0 | sampled pairs at least this far apart |
+    | start_margin_m | 0.205 | sampled start/goal clearance |
+    | control_period_s | 0.2 | one env step |
+    | lidar, odometry | LidarConfig(), OdometryNoiseConfig() | sensor error models |
+    | world_seed | 0 | seed of world="random" |
+    | render_resolution_m | 0.02 | metres per pixel of rgb_array frames |
+    | backend_kwargs | {} | extra keywords to the backend (e.g. physics_hz) |
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    # gym.Env declares metadata an instance attribute (we narrow it per backend in __init__)
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": round(1.0 / LIDAR_SCAN_PERIOD_S),
+    }
+
+    def __init__(
+        self,
+        backend: str | RobotBackend = "pybullet",
+        world: str | World | None = "turtlebot3_world",
+        render_mode: str | None = None,
+        config: NavConfig | None = None,
+        **config_overrides: Any,
+    ) -> None:
+        base = config or NavConfig()
+        if not isinstance(base, NavConfig):
+            raise ValueError(f"config must be a NavConfig, got {type(base).__name__}")
+        allowed = {f.name for f in dataclasses.fields(NavConfig)}
+        bad = set(config_overrides) - allowed
+        if bad:
+            raise ValueError(f"unknown NavEnv option(s) {sorted(bad)}; allowed: {sorted(allowed)}")
+        self.config = dataclasses.replace(base, **config_overrides) if config_overrides else base
+        if backend != "pybullet":  # "human" is the PyBullet GUI; other backends draw rgb_array frames only
+            self.metadata = {**type(self).metadata, "render_modes": ["rgb_array"]}
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None for backend {backend!r}, "
+                f"got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        if isinstance(backend, str):
+            self._backend_name: str | None = backend
+            self._backend: RobotBackend | None = None
+            self.world: World | None = self._resolve_world(world)
+        else:
+            if not isinstance(backend, RobotBackend):
+                raise ValueError(f"backend must be 'pybullet', 'kinematic' or a RobotBackend, got {backend!r}")
+            self._backend_name = None
+            self._backend = backend
+            # a simulated backend keeps its own world unless a World is passed; the real robot has none
+            backend_world: World | None = getattr(backend, "world", None)
+            self.world = world if isinstance(world, World) and backend_world is not None else backend_world
+        lid = self.config.lidar
+        self.observation_space = spaces.Dict(  # type: ignore[assignment]
+            {
+                "scan": spaces.Box(0.0, lid.max_range_m, shape=(lid.beams,), dtype=np.float32),
+                "valid": spaces.MultiBinary(lid.beams),
+                "wheel_ticks": spaces.Box(-(2**31), 2**31 - 1, shape=(2,), dtype=np.int64),
+                "goal": spaces.Box(-GOAL_BOUND_M, GOAL_BOUND_M, shape=(2,), dtype=np.float32),
+            }
+        )
+        self.action_space = spaces.Box(ACTION_LOW.astype(np.float32), ACTION_HIGH.astype(np.float32), dtype=np.float32)
+        self.goal = np.zeros(2)
+        self.start_pose = np.zeros(3)
+        self.last_frame: SensorFrame | None = None
+        self._odom_pose = np.zeros(3)
+        self._distance = 0.0
+        self._path: list[FloatArray] = []
+        self._renderer: TopDownRenderer | None = None
+        self._needs_reset = True
+
+    # ------------------------------------------------------------------ construction helpers
+    def _resolve_world(self, world: str | World | None) -> World:
+        if isinstance(world, World):
+            return world
+        if isinstance(world, str):
+            return make_world(world, seed=self.config.world_seed)
+        raise ValueError(f"world must be a world name or a World, got {world!r}")
+
+    @property
+    def backend(self) -> RobotBackend:
+        """The RobotBackend (built on first use so that the env pickles and vectorises cheaply)."""
+        if self._backend is None:
+            if self._backend_name is None or self.world is None:
+                raise RuntimeError("NavEnv.backend: the backend was closed and cannot be rebuilt")
+            c = self.config
+            self._backend = make_backend(
+                self._backend_name,
+                self.world,
+                lidar=c.lidar,
+                odometry=c.odometry,
+                control_period_s=c.control_period_s,
+                render=self.render_mode == "human",
+                **dict(c.backend_kwargs),
+            )
+        return self._backend
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        if self._backend_name is not None:  # our own backend: rebuilt on demand after unpickling
+            state["_backend"] = None
+            state["_needs_reset"] = True
+        state["_renderer"] = None
+        return state
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        options = dict(options or {})
+        bad = set(options) - {"start", "goal", "world"}
+        if bad:
+            raise ValueError(f"unknown reset option(s) {sorted(bad)}; allowed: 'start', 'goal', 'world'")
+        backend = self.backend
+        backend_opts: dict[str, Any] = {}
+        if options.get("world") is not None:
+            if self.world is None:
+                raise ValueError("this backend has no simulated world; options['world'] is not allowed")
+            new_world = self._resolve_world(options["world"])
+            if new_world is not self.world:
+                self._renderer = None
+            self.world = new_world
+        if self.world is None:
+            self._renderer = None  # no world: the canvas is centred on each episode's start and goal
+        if self.world is not None and self.world is not getattr(backend, "world", None):
+            backend_opts["world"] = self.world
+        start = options.get("start", self.config.start)
+        goal = options.get("goal", self.config.goal)
+        start_pose, goal_xy = self._pick_start_goal(start, goal)
+        if self.world is not None:  # a real robot starts where it stands: start_pose is only our origin
+            backend_opts["start"] = tuple(start_pose)
+        frame = backend.reset(seed=int(self.np_random.integers(2**63 - 1)), options=backend_opts)
+        self.start_pose, self.goal = start_pose, goal_xy
+        self._odom_pose = start_pose.copy()
+        self.last_frame = frame
+        pose = self._judge_pose(frame)
+        self._distance = goal_distance(pose, self.goal)
+        self._path = [pose[:2].copy()]
+        self._needs_reset = False
+        info = self._info(frame, judge="ground_truth" if frame.pose_true is not None else "odometry")
+        info["is_success"] = False
+        if frame.pose_true is not None and self.world is not None:
+            info["world_name"] = self.world.name
+        return self._obs(frame), info
+
+    def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            raise RuntimeError("NavEnv.step() called before reset()")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,) = (v [m/s], omega [rad/s]), got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        clipped = np.clip(a, ACTION_LOW, ACTION_HIGH)
+        was_clipped = bool(np.any(clipped != a))
+        prev = self.last_frame
+        if prev is None:
+            raise RuntimeError("NavEnv.step() called before reset()")
+        frame = self.backend.step(Twist(float(clipped[0]), float(clipped[1])), self.config.control_period_s)
+        self._odom_pose = dead_reckon(self._odom_pose, frame.ticks - prev.ticks)
+        self.last_frame = frame
+        pose = self._judge_pose(frame)
+        dist = goal_distance(pose, self.goal)
+        reached = dist <= self.config.goal_tolerance_m
+        collision = bool(frame.collision)
+        terms = reward_terms(self._distance, dist, reached, collision, self.config.reward)
+        self._distance = dist
+        self._path.append(pose[:2].copy())
+        info = self._info(frame, judge="ground_truth" if frame.pose_true is not None else "odometry")
+        info["reward_terms"] = terms
+        info["is_success"] = bool(reached and not collision)
+        info["action_clipped"] = was_clipped
+        return self._obs(frame), float(sum(terms.values())), bool(reached or collision), False, info
+
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode != "rgb_array":
+            return None  # "human": the PyBullet GUI draws itself
+        if self._renderer is None:
+            centre = 0.5 * (self.start_pose[:2] + self.goal)
+            half = 0.5 * float(np.hypot(*(self.goal - self.start_pose[:2]))) + 4.0
+            self._renderer = TopDownRenderer(
+                self.world, self.config.render_resolution_m, centre_xy=centre, half_extent_m=half
+            )
+        frame = self.last_frame
+        pose = self._judge_pose(frame) if frame is not None else None
+        pts = None
+        if frame is not None and pose is not None:
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            o = pose[:2] + SCAN_OFFSET_X_M * np.array([c, s])
+            ang = pose[2] + self.config.lidar.angles_rad[frame.valid]
+            r = frame.scan[frame.valid].astype(np.float64)
+            pts = o + r[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        return self._renderer.render(
+            pose,
+            path_xy=np.array(self._path) if self._path else None,
+            scan_points_xy=pts,
+            goal_xy=self.goal if not self._needs_reset else None,
+            goal_tolerance_m=self.config.goal_tolerance_m,
+        )
+
+    def close(self) -> None:
+        if self._backend is not None:
+            self._backend.close()
+            if self._backend_name is not None:
+                self._backend = None
+        self._needs_reset = True
+
+    # ------------------------------------------------------------------ internals
+    def _pick_start_goal(self, start: Any, goal: Any) -> tuple[FloatArray, FloatArray]:
+        c = self.config
+        s = None if start is None else as_pose(start)
+        g = None if goal is None else _as_goal(goal)
+        if s is not None and g is not None:
+            return s, g
+        if self.world is None:
+            if g is None:
+                raise ValueError("a backend without a world (real robot) needs a goal: config.goal or options['goal']")
+            return (np.zeros(3) if s is None else s), g
+        kw = {"min_distance_m": c.min_start_goal_distance_m, "margin_m": c.start_margin_m}
+        if s is not None:  # fixed start: sample a goal reachable from it
+            _, g = sample_start_goal(self.world, self.np_random, start=tuple(s), **kw)  # type: ignore[arg-type]
+            return s, g
+        if g is not None:  # fixed goal: a start reachable from the goal, with a random heading
+            _, s_xy = sample_start_goal(self.world, self.np_random, start=(g[0], g[1], 0.0), **kw)
+            return np.array([s_xy[0], s_xy[1], self.np_random.uniform(-np.pi, np.pi)]), g
+        return sample_start_goal(self.world, self.np_random, **kw)  # type: ignore[arg-type]
+
+    def _judge_pose(self, frame: SensorFrame) -> FloatArray:
+        return np.asarray(frame.pose_true, dtype=np.float64) if frame.pose_true is not None else self._odom_pose
+
+    def _obs(self, frame: SensorFrame) -> dict[str, np.ndarray]:
+        return {
+            "scan": np.asarray(frame.scan, dtype=np.float32).copy(),
+            "valid": np.asarray(frame.valid, dtype=np.int8),
+            "wheel_ticks": np.asarray(frame.ticks, dtype=np.int64).copy(),
+            "goal": self.goal.astype(np.float32),
+        }
+
+    def _info(self, frame: SensorFrame, *, judge: str) -> dict[str, Any]:
+        info: dict[str, Any] = {
+            "start_pose": self.start_pose.copy(),
+            "collision": bool(frame.collision),
+            "stamp_s": float(frame.stamp_s),
+            "judge": judge,
+            "goal_distance_m": self._distance,
+            "action_clipped": False,
+        }
+        if frame.pose_true is not None:
+            info["pose_true"] = np.asarray(frame.pose_true, dtype=np.float64).copy()
+        return info
