@@ -1,0 +1,254 @@
+"""PyBulletBackend: the TurtleBot3 Burger simulated in PyBullet behind the RobotBackend protocol.
+
+One control period = ``duration_s * physics_hz`` physics steps. While the wheel setpoints ramp toward
+the commanded speeds (bounded acceleration) the backend steps one physics step at a time and updates
+the setpoints every step; once they reach the target it lets Bullet run ``substep_block`` steps per
+call (same 1/physics_hz integration). Collisions are read from contact points between the robot and
+the obstacles after every call; the lidar is cast once, at the end of the period.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navgym.constants import MAX_WHEEL_ACCEL_RADPS2, ROBOT_RADIUS_M
+from navgym.envs.backend import SensorFrame, Twist
+from navgym.envs.sensor_models import EncoderModel, LidarConfig, OdometryNoiseConfig
+from navgym.sim.client import PhysicsConfig, Stepper, connect, steps_per_period
+from navgym.sim.lidar import SCAN_ORIGIN_M, PyBulletLidar
+from navgym.sim.robot import TurtleBot3, ramp_toward, twist_to_wheel_speeds
+from navgym.sim.scene import Scene, SceneConfig, build_scene, remove_scene
+from navgym.sim.worlds import World
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+SETTLE_STEPS = 12  # physics steps with the wheels held after a reset (the robot is spawned at rest)
+CONTACT_DISTANCE_M = 1e-4  # a contact point this close (or penetrating) counts as a collision
+
+
+class PyBulletBackend:
+    """RobotBackend on PyBullet (one DIRECT or GUI physics server per instance).
+
+    ``physics_hz`` physics rate; ``control_period_s`` the default step duration (both durations must
+    be integer multiples of 1/physics_hz, else ValueError). ``physics`` / ``scene`` tune the engine
+    and the scene representation (defaults measured in ``benchmarks/bench_sim.py``).
+    """
+
+    has_ground_truth: bool = True
+
+    def __init__(
+        self,
+        world: World,
+        *,
+        lidar: LidarConfig | None = None,
+        odometry: OdometryNoiseConfig | None = None,
+        physics_hz: float = 240.0,
+        control_period_s: float = 0.2,
+        gui: bool = False,
+        physics: PhysicsConfig | None = None,
+        scene: SceneConfig | None = None,
+        merge_fixed_links: bool = True,
+    ) -> None:
+        if not isinstance(world, World):
+            raise ValueError(f"world must be a navgym.sim.worlds.World, got {type(world).__name__}")
+        base = physics or PhysicsConfig()
+        self.physics = PhysicsConfig(
+            physics_hz=float(physics_hz),
+            solver_iterations=base.solver_iterations,
+            cone_friction=base.cone_friction,
+            substep_block=base.substep_block,
+            gravity_mps2=base.gravity_mps2,
+        )
+        steps_per_period(control_period_s, self.physics.physics_hz, name="control_period_s")
+        self.control_period_s = float(control_period_s)
+        self.lidar_config = lidar or LidarConfig()
+        self.odometry = odometry or OdometryNoiseConfig()
+        self.scene_config = scene or SceneConfig()
+        self.gui = bool(gui)
+        self._merge = merge_fixed_links
+        self._client = connect(gui)
+        self._stepper = Stepper(self._client, self.physics)
+        self._lidar = PyBulletLidar(self._client, self.lidar_config)
+        self._encoders = EncoderModel(self.odometry)
+        self._scene: Scene | None = None
+        self._robot: TurtleBot3 | None = None
+        self._saved_state = -1
+        self._build(world)
+        self._rng = np.random.default_rng()
+        self._gt_enabled = True
+        self._target = np.zeros(2)
+        self._ticks = np.zeros(2, dtype=np.int64)
+        self._stamp_s = 0.0
+        self._ready = False
+        self._closed = False
+
+    def _build(self, world: World) -> None:
+        """(Re)build the scene for ``world`` and park a settled robot outside it; the engine state is
+        saved so every reset starts from the same state (same seed, same rollout, exactly)."""
+        if self._robot is not None:
+            self._client.removeBody(self._robot.body_id)
+            self._robot = None
+        if self._scene is not None:
+            remove_scene(self._client, self._scene)
+        if self._saved_state >= 0:
+            self._client.removeState(self._saved_state)
+        self.world = world
+        self._scene = build_scene(self._client, world, self.scene_config, visual=self.gui)
+        xmax, ymax = world.bounds[2], world.bounds[3]
+        self._robot = TurtleBot3(self._client, (xmax + 1.0, ymax + 1.0, 0.0), merge_fixed_links=self._merge)
+        for _ in range(SETTLE_STEPS):
+            self._stepper.step_block(1)
+        self._saved_state = self._client.saveState()
+        self._ready = False
+
+    # -------------------------------------------------------------- protocol
+    def set_ground_truth_enabled(self, flag: bool) -> None:
+        """With False, frames carry ``pose_true=None`` (to prove nothing downstream needs it)."""
+        self._gt_enabled = bool(flag)
+
+    @property
+    def pose(self) -> FloatArray:
+        """True (x, y, yaw) of base_footprint in the world."""
+        return self._require_robot().pose2d()
+
+    @property
+    def robot(self) -> TurtleBot3:
+        return self._require_robot()
+
+    @property
+    def client_id(self) -> int:
+        return int(self._client._client)
+
+    def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None) -> SensorFrame:
+        """Place the robot at ``options["start"]`` (default: the world's) at rest and zero the encoders.
+
+        ``options["world"]`` (a World) rebuilds the scene. Every reset restores the engine state saved
+        after the build before teleporting, so the same seed replays the same rollout exactly."""
+        self._require_open()
+        options = dict(options or {})
+        unknown = set(options) - {"start", "world"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: 'start', 'world'")
+        new_world = options.get("world")
+        if new_world is not None:
+            if not isinstance(new_world, World):
+                raise ValueError(f"options['world'] must be a World, got {type(new_world).__name__}")
+            if new_world is not self.world:
+                self._build(new_world)
+        if seed is not None or not self._ready:
+            self._rng = np.random.default_rng(seed)
+        start = options.get("start")
+        pose = np.asarray(self.world.default_start if start is None else start, dtype=np.float64).reshape(-1)
+        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"start must be a finite (x, y, theta), got {start!r}")
+        clear = float(self.world.clearance(pose[None, :2])[0])
+        if clear < ROBOT_RADIUS_M:
+            raise ValueError(
+                f"start {tuple(pose)} is {clear:.3f} m from an obstacle in {self.world.name!r}; "
+                f"need >= ROBOT_RADIUS_M = {ROBOT_RADIUS_M}"
+            )
+        robot = self._require_robot()
+        self._client.restoreState(self._saved_state)
+        robot.teleport(pose[0], pose[1], pose[2])
+        robot.set_wheel_speeds(np.zeros(2))
+        self._target = np.zeros(2)
+        for _ in range(SETTLE_STEPS):
+            self._stepper.step_block(1)
+        self._stamp_s = 0.0
+        self._ticks = self._encoders.reset(self._robot.wheel_angles(), self._rng)
+        self._ready = True
+        return self._frame(collision=self._in_contact())
+
+    def step(self, cmd: Twist, duration_s: float | None = None) -> SensorFrame:
+        """Hold ``cmd`` for ``duration_s`` (default ``control_period_s``) and return the sensor frame."""
+        self._require_open()
+        if not self._ready:
+            raise RuntimeError("PyBulletBackend.step() called before reset()")
+        duration = self.control_period_s if duration_s is None else float(duration_s)
+        n = steps_per_period(duration, self.physics.physics_hz)
+        robot = self._require_robot()
+        self._target = twist_to_wheel_speeds(float(cmd.v_mps), float(cmd.omega_radps))
+        max_dv = MAX_WHEEL_ACCEL_RADPS2 * self.physics.dt_s  # per physics step
+        block = self.physics.substep_block
+        collided = False
+        done = 0
+        while done < n:
+            cur = robot.wheel_command
+            if np.any(cur != self._target):
+                robot.set_wheel_speeds(ramp_toward(cur, self._target, max_dv))
+                k = 1
+            else:
+                k = min(block, n - done)
+            self._stepper.step_block(k)
+            done += k
+            collided = collided or self._in_contact()
+        self._stamp_s += duration
+        self._ticks = self._encoders.update(robot.wheel_angles(), self._rng)
+        return self._frame(collision=collided)
+
+    def close(self) -> None:
+        """Disconnect the physics server (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._ready = False
+        try:
+            self._client.disconnect()
+        except Exception:  # the server may already be gone (GUI window closed)
+            logger.debug("pybullet client already disconnected", exc_info=True)
+
+    def __del__(self) -> None:
+        if not getattr(self, "_closed", True):
+            self.close()
+
+    # -------------------------------------------------------------- sensors
+    def true_ranges(self) -> FloatArray:
+        """Exact distance of every beam from base_scan (inf = no obstacle within max range)."""
+        p, r = self._require_robot().base_frame()
+        return self._lidar.true_ranges(p, r)
+
+    def scan_origin(self) -> FloatArray:
+        """base_scan position (x, y, z) in the world."""
+        p, r = self._require_robot().base_frame()
+        return p + r @ SCAN_ORIGIN_M
+
+    def _in_contact(self) -> bool:
+        robot = self._require_robot()
+        if self._scene is None:
+            return False
+        for body in self._scene.obstacle_ids:
+            pts = self._client.getContactPoints(bodyA=robot.body_id, bodyB=body)
+            if any(pt[8] <= CONTACT_DISTANCE_M for pt in pts):
+                return True
+        return False
+
+    def _frame(self, *, collision: bool) -> SensorFrame:
+        robot = self._require_robot()
+        p, r = robot.base_frame()
+        scan, valid = self._lidar.scan(p, r, self._rng)
+        pose = np.array([p[0], p[1], math.atan2(r[1, 0], r[0, 0])]) if self._gt_enabled else None
+        return SensorFrame(
+            ticks=self._ticks.copy(),
+            scan=scan,
+            valid=valid,
+            stamp_s=self._stamp_s,
+            collision=collision,
+            pose_true=pose,
+        )
+
+    def _require_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("PyBulletBackend is closed")
+
+    def _require_robot(self) -> TurtleBot3:
+        if self._robot is None:
+            raise RuntimeError("PyBulletBackend: call reset() first")
+        return self._robot

@@ -1,0 +1,94 @@
+"""One PyBullet physics server per backend, and the engine settings the simulation runs with.
+
+Every PyBullet call in navgym goes through a :class:`BulletClient`, which passes its own
+``physicsClientId``; two backends in one process therefore never share bodies or settings.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import pybullet as pb
+from pybullet_utils.bullet_client import BulletClient
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class PhysicsConfig:
+    """Engine settings (measured in ``benchmarks/bench_sim.py``).
+
+    ``physics_hz``: physics rate (240 Hz by default). ``solver_iterations``: Bullet's PGS iterations
+    (default 50 in Bullet; 20 keeps the XL430 velocity motors within 0.1 % of their target on flat
+    ground, see ``tests/sim/test_pybullet_backend.py``). ``cone_friction``: Bullet's implicit friction
+    cone (off = pyramid approximation, cheaper; the wheels never approach their friction limit at
+    2.5 m/s^2). ``substep_block``: physics steps Bullet runs per ``stepSimulation`` call when the wheel
+    commands are constant (``numSubSteps``; the same 1/physics_hz integration, fewer Python calls).
+    """
+
+    physics_hz: float = 240.0
+    solver_iterations: int = 20
+    cone_friction: bool = False
+    substep_block: int = 8
+    gravity_mps2: float = 9.81
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.physics_hz) and self.physics_hz > 0):
+            raise ValueError(f"physics_hz must be finite and > 0, got {self.physics_hz}")
+        if self.solver_iterations < 1:
+            raise ValueError(f"solver_iterations must be >= 1, got {self.solver_iterations}")
+        if self.substep_block < 1:
+            raise ValueError(f"substep_block must be >= 1, got {self.substep_block}")
+        if not (math.isfinite(self.gravity_mps2) and self.gravity_mps2 >= 0):
+            raise ValueError(f"gravity_mps2 must be finite and >= 0, got {self.gravity_mps2}")
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.physics_hz
+
+
+def steps_per_period(period_s: float, physics_hz: float, *, name: str = "duration_s") -> int:
+    """Number of physics steps in ``period_s``; ValueError unless it is a positive integer multiple."""
+    n = period_s * physics_hz
+    k = round(n) if math.isfinite(n) else 0
+    if k < 1 or abs(n - k) > 1e-6 * max(1.0, n):
+        raise ValueError(f"{name}={period_s} s is not a positive integer multiple of the physics step 1/{physics_hz} s")
+    return int(k)
+
+
+def connect(gui: bool = False) -> BulletClient:
+    """A new physics server: DIRECT (headless) or GUI."""
+    client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
+    if gui:
+        client.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0)
+    logger.debug("connected pybullet client %d (gui=%s)", client._client, gui)
+    return client
+
+
+class Stepper:
+    """Runs physics steps in blocks: ``advance(n)`` integrates n steps of 1/physics_hz, ``block`` at a
+    time through Bullet's ``numSubSteps``, reconfiguring the engine only when the block size changes."""
+
+    def __init__(self, client: BulletClient, config: PhysicsConfig) -> None:
+        self.client = client
+        self.config = config
+        self._block = 0
+        client.setGravity(0.0, 0.0, -config.gravity_mps2)
+        client.setPhysicsEngineParameter(
+            numSolverIterations=config.solver_iterations,
+            enableConeFriction=int(config.cone_friction),
+            deterministicOverlappingPairs=1,
+        )
+        self._set_block(1)
+
+    def _set_block(self, k: int) -> None:
+        if k != self._block:
+            self.client.setPhysicsEngineParameter(fixedTimeStep=k * self.config.dt_s, numSubSteps=k)
+            self._block = k
+
+    def step_block(self, k: int) -> None:
+        """Advance k physics steps with one ``stepSimulation`` call."""
+        self._set_block(k)
+        self.client.stepSimulation()
