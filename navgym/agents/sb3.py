@@ -59,7 +59,8 @@ def _wrapper_kwargs(hp: Mapping[str, Any]) -> dict[str, Any]:
 
 def wrap_for_rl(env: gym.Env, n_sectors: int = 36) -> gym.Env:
     """EKFNav env -> RLObservation + actions in [-1, 1]."""
-    return RescaleAction(RLObservation(env, n_sectors=n_sectors), -1.0, 1.0)
+    ones = np.ones(2, dtype=np.float32)  # float32 bounds: a float64 Box would warn about precision
+    return RescaleAction(RLObservation(env, n_sectors=n_sectors), -ones, ones)
 
 
 def make_rl_vec_env(

@@ -8,9 +8,14 @@ convention). Values export in the ROS convention: int8, -1 unknown, 0..100 occup
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
+
+from navgym.constants import SCAN_OFFSET_X_M
+from navgym.slam.landmarks import validate_scan
+from navgym.slam.raycast import mark_scan_cells, traverse_segments
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -18,7 +23,11 @@ IntArray = NDArray[np.int64]
 
 @dataclass(frozen=True, slots=True)
 class GridConfig:
-    """Inverse sensor model in log-odds (eq. 4.6); ``l_occ_logodds > |l_free_logodds|`` (section 4.3)."""
+    """Inverse sensor model in log-odds (eq. 4.6); ``l_occ_logodds > |l_free_logodds|`` (section 4.3).
+
+    ``traversal``: "numba" walks each beam with a compiled DDA (fast), "numpy" computes all grid
+    crossings of the scan at once (pure numpy, the reference); both give identical maps.
+    """
 
     l_occ_logodds: float = 0.85
     l_free_logodds: float = -0.4
@@ -26,23 +35,24 @@ class GridConfig:
     l_max_logodds: float = 4.0
     no_return_clear_m: float = 3.5  # a no-return beam clears free space up to this distance
     max_range_m: float = 3.5
+    traversal: Literal["numba", "numpy"] = "numba"
 
     def __post_init__(self) -> None:
+        if self.traversal not in ("numba", "numpy"):
+            raise ValueError(f"traversal must be 'numba' or 'numpy', got {self.traversal!r}")
         if not self.l_occ_logodds > 0:
             raise ValueError(f"l_occ_logodds must be > 0, got {self.l_occ_logodds}")
         if not self.l_free_logodds < 0:
             raise ValueError(f"l_free_logodds must be < 0, got {self.l_free_logodds}")
         if not self.l_occ_logodds > abs(self.l_free_logodds):
             raise ValueError(
-                f"need l_occ_logodds > |l_free_logodds| (section 4.3), got {self.l_occ_logodds}, "
-                f"{self.l_free_logodds}"
+                f"need l_occ_logodds > |l_free_logodds| (section 4.3), got {self.l_occ_logodds}, {self.l_free_logodds}"
             )
         if not self.l_min_logodds < 0 < self.l_max_logodds:
             raise ValueError(f"need l_min < 0 < l_max, got {self.l_min_logodds}, {self.l_max_logodds}")
         if self.no_return_clear_m < 0 or self.max_range_m <= 0:
             raise ValueError(
-                f"no_return_clear_m must be >= 0 and max_range_m > 0, got "
-                f"{self.no_return_clear_m}, {self.max_range_m}"
+                f"no_return_clear_m must be >= 0 and max_range_m > 0, got {self.no_return_clear_m}, {self.max_range_m}"
             )
 
 
@@ -128,8 +138,14 @@ class OccupancyGrid:
         return 1.0 - 1.0 / (1.0 + np.exp(self.log_odds))
 
     def to_ros(self) -> NDArray[np.int8]:
-        """int8 ROS values: -1 never observed, else round(100 P) in 0..100."""
+        """int8 ROS values: -1 never observed, else round(100 P) in 0..100.
+
+        A cell saturated at the clamp (l <= l_min or l >= l_max) exports as 0 or 100 (as certain
+        as the model gets), so ``from_array(v).to_ros()`` returns {-1, 0, 100} maps unchanged.
+        """
         out = np.rint(100.0 * self.probability()).astype(np.int8)
+        out[self.log_odds <= self.config.l_min_logodds] = 0
+        out[self.log_odds >= self.config.l_max_logodds] = 100
         out[~self.observed] = -1
         return out
 
@@ -152,3 +168,82 @@ class OccupancyGrid:
         c = np.asarray(rc)
         h, w = self.shape
         return (c[..., 0] >= 0) & (c[..., 0] < h) & (c[..., 1] >= 0) & (c[..., 1] < w)
+
+    # ------------------------------------------------------------------ mapping
+    def update(
+        self,
+        pose: FloatArray | tuple[float, float, float],
+        ranges: NDArray[np.floating] | list[float],
+        valid: NDArray[np.bool_] | NDArray[np.integer] | list[bool],
+        angles_rad: NDArray[np.floating] | list[float] | None = None,
+        sensor_offset_xy: tuple[float, float] = (SCAN_OFFSET_X_M, 0.0),
+    ) -> None:
+        """Integrate one scan taken at robot ``pose`` (x, y, theta) by the inverse sensor model.
+
+        Each beam is traced from the sensor position pose (+) sensor_offset_xy (eq. 4.7) by an exact
+        grid traversal. Per beam, with ``returned = valid & finite & range > 0``:
+
+        - returned and range <= max_range_m: cells crossed are free, the end cell occupied;
+        - returned beyond max_range_m: free up to max_range_m, nothing occupied;
+        - not returned (valid False, 0.0, +inf): free up to no_return_clear_m, nothing occupied;
+        - NaN or negative range: ignored (a corrupt reading carries no information).
+
+        Each cell gets at most one l_free and one l_occ per scan however many beams touch it, and an
+        end cell is never also freed by the same scan; then l = clamp(l + l_inv - l_0) with l_0 = 0
+        (eq. 4.6). Parts of beams outside the grid are dropped. Raises ValueError for a non-finite
+        pose or offset and for the scan shapes :func:`~navgym.slam.landmarks.validate_scan` rejects.
+        """
+        p = np.asarray(pose, dtype=np.float64)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"pose must be a finite (x, y, theta), got {pose!r}")
+        off = np.asarray(sensor_offset_xy, dtype=np.float64)
+        if off.shape != (2,) or not np.all(np.isfinite(off)):
+            raise ValueError(f"sensor_offset_xy must be a finite (x, y), got {sensor_offset_xy!r}")
+        r, returned, angles = validate_scan(ranges, valid, angles_rad)
+        cfg = self.config
+        with np.errstate(invalid="ignore"):
+            corrupt = np.isnan(r) | (r < 0)
+        hit = returned & (r <= cfg.max_range_m)
+        length = np.where(returned, np.minimum(r, cfg.max_range_m), cfg.no_return_clear_m)
+        trace = ~corrupt & (length > 0)
+        if not np.any(trace):
+            return
+        c, s = np.cos(p[2]), np.sin(p[2])
+        sensor = p[:2] + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])  # eq. 4.7
+        # a sensor farther from the grid than the longest beam touches nothing (and keeps indices small)
+        x0, x1, y0, y1 = self.extent_m
+        reach = float(length[trace].max())
+        if not (x0 - reach <= sensor[0] <= x1 + reach and y0 - reach <= sensor[1] <= y1 + reach):
+            return
+        ang = p[2] + angles[trace]
+        end = sensor + length[trace, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        start = np.broadcast_to(sensor, end.shape)
+        if cfg.traversal == "numba":
+            free_flat, occ_flat = mark_scan_cells(start, end, hit[trace], self.origin_xy, self.resolution_m, self.shape)
+        else:
+            free_flat, occ_flat = self._scan_cells_numpy(start, end, hit[trace])
+        if not (self.log_odds.flags.c_contiguous and self.observed.flags.c_contiguous):
+            self.log_odds = np.ascontiguousarray(self.log_odds, dtype=np.float64)
+            self.observed = np.ascontiguousarray(self.observed, dtype=bool)
+        lo = self.log_odds.reshape(-1)  # views (C-contiguous): writes go to the grid
+        obs = self.observed.reshape(-1)
+        # fancy-index assignment with repeated indices writes the same value: one update per cell
+        lo[free_flat] = np.clip(lo[free_flat] + cfg.l_free_logodds, cfg.l_min_logodds, cfg.l_max_logodds)
+        lo[occ_flat] = np.clip(lo[occ_flat] + cfg.l_occ_logodds, cfg.l_min_logodds, cfg.l_max_logodds)
+        obs[free_flat] = True
+        obs[occ_flat] = True
+
+    def _scan_cells_numpy(
+        self, start: FloatArray, end: FloatArray, hit: NDArray[np.bool_]
+    ) -> tuple[IntArray, IntArray]:
+        """(free, occupied) flat indices of one scan's beams, all crossings at once (numpy)."""
+        _, rows, cols = traverse_segments(start, end, self.origin_xy, self.resolution_m)
+        h, w = self.shape
+        inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)  # out-of-grid parts dropped
+        free_flat = rows[inside] * w + cols[inside]
+        end_rc = self.world_to_cell(end[hit])
+        end_in = self.in_bounds(end_rc)
+        occ_flat = end_rc[end_in, 0] * w + end_rc[end_in, 1]
+        is_occ = np.zeros(h * w, dtype=bool)
+        is_occ[occ_flat] = True
+        return free_flat[~is_occ[free_flat]], occ_flat  # an end cell is not also freed by this scan

@@ -1,0 +1,100 @@
+"""Mapping speed: landmark extraction per scan and occupancy-grid update per 360-beam scan.
+
+Baseline measured in the same run: a per-beam Python loop over the scalar Amanatides-Woo walk
+(``traverse_segment_reference``) with the same update rule, so the ratio shows what vectorising buys.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from navgym.constants import SCAN_OFFSET_X_M
+from navgym.envs.sensor_models import LidarConfig, lidar_measure
+from navgym.geometry import se2_compose
+from navgym.sim.worlds import make_world
+from navgym.slam.grid import GridConfig, OccupancyGrid
+from navgym.slam.landmarks import extract_landmarks
+from navgym.slam.raycast import traverse_segment_reference
+
+
+def _time_per_call(fn: Callable[[], object], min_time_s: float = 0.5, repeats: int = 5) -> float:
+    """Best-of-``repeats`` mean time per call [s] (the best run is least disturbed by other load)."""
+    fn()
+    n = 1
+    while True:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        if time.perf_counter() - t0 > min_time_s / repeats:
+            break
+        n *= 2
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n)
+    return best
+
+
+def _loop_update(grid: OccupancyGrid, pose: np.ndarray, scan: np.ndarray, valid: np.ndarray) -> None:
+    """Baseline: one scalar DDA per beam, same update rule (returned beams only, for brevity)."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    sensor = pose[:2] + np.array([c * SCAN_OFFSET_X_M, s * SCAN_OFFSET_X_M])
+    free: set[tuple[int, int]] = set()
+    occ: set[tuple[int, int]] = set()
+    for i in np.flatnonzero(valid):
+        a = pose[2] + np.deg2rad(i)
+        end = sensor + scan[i] * np.array([np.cos(a), np.sin(a)])
+        cells = traverse_segment_reference(tuple(sensor), tuple(end), grid.origin_xy, grid.resolution_m)
+        free.update(cells[:-1])
+        occ.add(cells[-1])
+    h, w = grid.shape
+    f = [rc for rc in free - occ if 0 <= rc[0] < h and 0 <= rc[1] < w]
+    o = [rc for rc in occ if 0 <= rc[0] < h and 0 <= rc[1] < w]
+    cfg = grid.config
+    if f:
+        r, cc = np.array(f).T
+        grid.log_odds[r, cc] = np.clip(grid.log_odds[r, cc] + cfg.l_free_logodds, cfg.l_min_logodds, cfg.l_max_logodds)
+        grid.observed[r, cc] = True
+    if o:
+        r, cc = np.array(o).T
+        grid.log_odds[r, cc] = np.clip(grid.log_odds[r, cc] + cfg.l_occ_logodds, cfg.l_min_logodds, cfg.l_max_logodds)
+        grid.observed[r, cc] = True
+
+
+def main() -> None:
+    world = make_world("turtlebot3_world")
+    lc = LidarConfig()
+    rng = np.random.default_rng(0)
+    pose = np.array([-2.0, -0.5, 0.0])
+    sp = se2_compose(pose, np.array([SCAN_OFFSET_X_M, 0.0, 0.0]))
+    scan, valid = lidar_measure(world.ray_cast(sp[:2], sp[2] + lc.angles_rad, lc.max_range_m), rng, lc)
+    all_valid = np.full(360, 3.5), np.ones(360, bool)  # worst case: every beam traced to max range
+
+    t_lm = _time_per_call(lambda: extract_landmarks(scan, valid))
+    n_det = len(extract_landmarks(scan, valid))
+    size = 384 * 0.05  # the TurtleBot3 map: 384 x 384 cells at 0.05 m
+    grids = {t: OccupancyGrid(size, size, 0.05, (-9.6, -9.6), GridConfig(traversal=t)) for t in ("numba", "numpy")}
+    t_grid = {t: _time_per_call(lambda g=g: g.update(pose, scan, valid)) for t, g in grids.items()}
+    t_grid_max = {t: _time_per_call(lambda g=g: g.update(pose, *all_valid)) for t, g in grids.items()}
+    grid = grids["numpy"]
+    t_loop = _time_per_call(lambda: _loop_update(grid, pose, scan, valid), min_time_s=0.5, repeats=3)
+
+    print("| operation | time per scan [ms] | target [ms] | ratio to loop baseline |")
+    print("|---|---:|---:|---:|")
+    print(f"| landmark extraction (turtlebot3_world scan, {n_det} pillars) | {1e3 * t_lm:.3f} | - | - |")
+    for t in grids:
+        print(
+            f"| grid update ({t}), 360 beams, 384x384 @ 0.05 m, turtlebot3_world scan | {1e3 * t_grid[t]:.3f} | 1.0 "
+            f"| {t_grid[t] / t_loop:.3f} |"
+        )
+        print(f"| grid update ({t}), 360 beams all at 3.5 m (worst case) | {1e3 * t_grid_max[t]:.3f} | 1.0 | - |")
+    print(f"| baseline: per-beam Python loop, scalar DDA | {1e3 * t_loop:.3f} | - | 1.000 |")
+
+
+if __name__ == "__main__":
+    main()
