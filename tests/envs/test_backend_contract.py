@@ -43,6 +43,14 @@ def _named(name: str) -> Callable[[World, LidarConfig, OdometryNoiseConfig], Rob
 SPECS = [
     BackendSpec("kinematic", _named("kinematic")),
     BackendSpec("pybullet", _named("pybullet"), skip_reason=_pybullet_skip_reason()),
+    # the real TurtleBot3Backend (dynamixel-sdk + pyserial) on wire-level emulators of the OpenCR and LDS-01
+    BackendSpec(
+        "real-emulated",
+        lambda world, lidar, odom: importlib.import_module("navgym.real.emulators.rig").make_emulated_backend(
+            world, lidar=lidar
+        ),
+        simulated=False,
+    ),
 ]
 
 START = (-2.0, -0.5, 0.0)  # turtlebot3_world's default start; 1 m of free floor ahead

@@ -1,0 +1,289 @@
+"""``TurtleBot3Backend``: the physical robot behind the :class:`~navgym.envs.backend.RobotBackend` API.
+
+``step(cmd, duration_s)`` clamps the command to the Burger's firmware limits, writes it to the OpenCR,
+waits ``duration_s`` on the backend's clock, reads the board's state block and takes the newest lidar
+revolution, and returns the same :class:`SensorFrame` as the simulators: cumulative wheel ticks since
+``reset`` (wrap-safe), the scan in the sim's convention (beam i at i degrees CCW, metres, 0.0 = no
+return) with its validity mask, and a timestamp since reset. There is no ground truth
+(``pose_true=None``); ``collision`` is judged from the scan: at least ``collision_min_beams`` returns
+inside ROBOT_RADIUS_M + ``collision_margin_m`` of base_footprint, which also stops the robot.
+
+Safety: any exception inside ``step``/``reset`` (a stale scan, a communication failure, a pulled
+cable, KeyboardInterrupt) closes the backend before it propagates; ``close()`` is idempotent and also
+registered with ``atexit``: zero velocity first, then torque off, then the heartbeat stops (if this
+process dies without closing, the firmware's 500 ms watchdog stops the wheels). ``reset()`` never
+teleports: it stops, optionally drives back to the session origin by odometry, and re-zeroes the ticks
+at the current pose.
+"""
+
+from __future__ import annotations
+
+import atexit
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navgym.constants import (
+    FIRMWARE_MAX_ANGULAR_RADPS,
+    FIRMWARE_MAX_LINEAR_MPS,
+    HALF_TRACK_M,
+    ROBOT_RADIUS_M,
+    SCAN_OFFSET_X_M,
+    TICK_TO_RAD,
+    WHEEL_RADIUS_M,
+)
+from navgym.envs.backend import SensorFrame, Twist
+from navgym.geometry import wrap_angle
+from navgym.real.clock import Clock, MonotonicClock
+from navgym.real.errors import RealRobotError, StaleScanError
+from navgym.real.lds01 import LDS01, LDS01Config, LidarScan
+from navgym.real.opencr import OpenCR, OpenCRConfig, OpenCRState, wrap_tick_delta
+
+log = logging.getLogger(__name__)
+_BEAM_ANGLES = np.deg2rad(np.arange(360.0))
+
+
+@dataclass(frozen=True, slots=True)
+class TurtleBot3BackendConfig:
+    opencr: OpenCRConfig = field(default_factory=OpenCRConfig)
+    lidar: LDS01Config = field(default_factory=LDS01Config)
+    max_linear_mps: float = FIRMWARE_MAX_LINEAR_MPS  # commands are clamped to these (Burger limits)
+    max_angular_radps: float = FIRMWARE_MAX_ANGULAR_RADPS
+    stale_scan_s: float = 0.6  # the newest revolution may be this old at the end of a step
+    first_scan_timeout_s: float = 3.0  # reset waits this long for the lidar (spin-up)
+    collision_margin_m: float = 0.02
+    collision_min_beams: int = 2
+    stop_on_collision: bool = True
+    drive_home_on_reset: bool = False
+    home_tolerance_m: float = 0.05
+    home_timeout_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.max_linear_mps <= FIRMWARE_MAX_LINEAR_MPS + 1e-9:
+            raise ValueError(f"max_linear_mps must be in (0, {FIRMWARE_MAX_LINEAR_MPS:.4f}], got {self.max_linear_mps}")
+        if not 0 < self.max_angular_radps <= FIRMWARE_MAX_ANGULAR_RADPS + 1e-9:
+            raise ValueError(
+                f"max_angular_radps must be in (0, {FIRMWARE_MAX_ANGULAR_RADPS:.4f}], got {self.max_angular_radps}"
+            )
+        for name in ("stale_scan_s", "first_scan_timeout_s", "home_tolerance_m", "home_timeout_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v}")
+        if not 0 <= self.collision_margin_m < 0.5:
+            raise ValueError(f"collision_margin_m must be in [0, 0.5), got {self.collision_margin_m}")
+        if not 1 <= self.collision_min_beams <= 360:
+            raise ValueError(f"collision_min_beams must be in [1, 360], got {self.collision_min_beams}")
+
+
+def scan_collision(scan: LidarScan | SensorFrame, radius_m: float, min_beams: int) -> bool:
+    """True if >= ``min_beams`` returns lie within ``radius_m`` of base_footprint (scan offset applied)."""
+    r = np.asarray(scan.ranges_m if isinstance(scan, LidarScan) else scan.scan, dtype=np.float64)
+    valid = np.asarray(scan.valid, dtype=bool)
+    x = r * np.cos(_BEAM_ANGLES) + SCAN_OFFSET_X_M  # base_scan -> base_footprint
+    y = r * np.sin(_BEAM_ANGLES)
+    return int(np.count_nonzero(valid & (np.hypot(x, y) < radius_m))) >= min_beams
+
+
+def _arc(pose: NDArray[np.float64], dticks: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Dead reckoning over one tick increment (eq. 3.19 then the exact arc, eq. 3.21)."""
+    dl, dr = np.asarray(dticks, dtype=np.float64) * TICK_TO_RAD
+    ds = 0.5 * WHEEL_RADIUS_M * (dl + dr)
+    dth = 0.5 * WHEEL_RADIUS_M / HALF_TRACK_M * (dr - dl)
+    h = 0.5 * dth
+    chord = ds * (math.sin(h) / h if abs(h) > 1e-9 else 1.0)
+    x, y, th = pose
+    return np.array([x + chord * math.cos(th + h), y + chord * math.sin(th + h), wrap_angle(th + dth)])
+
+
+class TurtleBot3Backend:
+    """RobotBackend over an OpenCR (dynamixel-sdk) and an LDS-01 (pyserial). Connects on first reset."""
+
+    has_ground_truth: bool = False
+    world: None = None
+
+    def __init__(self, config: TurtleBot3BackendConfig | None = None, *, clock: Clock | None = None) -> None:
+        self.config = config or TurtleBot3BackendConfig()
+        self.clock = clock or MonotonicClock()
+        self.opencr = OpenCR(self.config.opencr, clock=self.clock)
+        self.lidar = LDS01(self.config.lidar, clock=self.clock)
+        self._connected = False
+        self._closed = False
+        self._t_reset = 0.0
+        self._raw_prev = np.zeros(2, dtype=np.int64)
+        self._ticks = np.zeros(2, dtype=np.int64)  # cumulative since reset
+        self._session_pose = np.zeros(3)  # odometry since connect (for drive home)
+        self.last_command = Twist(0.0, 0.0)
+        self.last_state: OpenCRState | None = None
+        self.last_scan: LidarScan | None = None
+
+    # ------------------------------------------------------------------ protocol
+    def set_ground_truth_enabled(self, flag: bool) -> None:
+        """No-op: the real robot never has ground truth."""
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None) -> SensorFrame:
+        opts = dict(options or {})
+        unknown = set(opts) - {"start", "world", "drive_home"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: 'start', 'world', 'drive_home'")
+        if opts.get("world") is not None:
+            raise ValueError("the real robot has no simulated world: options['world'] must be None")
+        self._require_open()
+        try:
+            if not self._connected:
+                self._connect()
+            self._send(0.0, 0.0)
+            if opts.get("drive_home", self.config.drive_home_on_reset):
+                self.drive_home()
+            newest = self.lidar.latest()
+            scan = self.lidar.wait_scan(-1 if newest is None else newest.seq, self.config.first_scan_timeout_s)
+            state = self._read()
+            self._t_reset = state.stamp_s
+            self._ticks = np.zeros(2, dtype=np.int64)  # odometry re-zeroed at the current pose
+            return self._frame(state, scan, collision=False)
+        except BaseException:
+            self.close()
+            raise
+
+    def step(self, cmd: Twist, duration_s: float) -> SensorFrame:
+        self._require_open()
+        if not self._connected:
+            raise RuntimeError("TurtleBot3Backend.step() called before reset()")
+        if not (math.isfinite(duration_s) and duration_s > 0):
+            raise ValueError(f"duration_s must be a finite number > 0, got {duration_s}")
+        if not (math.isfinite(cmd.v_mps) and math.isfinite(cmd.omega_radps)):
+            raise ValueError(f"command must be finite, got {cmd}")
+        try:
+            return self._step(cmd, duration_s)
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Zero velocity, torque off, heartbeat off, lidar stopped. Idempotent, never raises."""
+        if self._closed:
+            return
+        self._closed = True
+        self.last_command = Twist(0.0, 0.0)
+        for dev in (self.opencr, self.lidar):
+            try:
+                dev.close()
+            except Exception as e:  # the devices log their own failures; close must not raise
+                log.warning("closing %s failed: %s", type(dev).__name__, e)
+        atexit.unregister(self.close)
+
+    # ------------------------------------------------------------------ internals
+    def _require_open(self) -> None:
+        if self._closed:
+            raise RealRobotError("TurtleBot3Backend is closed (after close() or a fault); build a new one")
+
+    def _connect(self) -> None:
+        atexit.register(self.close)
+        fw = self.opencr.connect()
+        if fw.model_information != 1:
+            log.warning("OpenCR reports model information %d (1 = Burger)", fw.model_information)
+        self.opencr.set_torque(True)
+        self.lidar.start()
+        state = self.opencr.read_state()
+        if state.device_status == -1:
+            log.warning("OpenCR device_status = -1: the wheel motors are not connected")
+        self._raw_prev = state.ticks.copy()
+        self._connected = True
+
+    def _send(self, v: float, w: float) -> None:
+        c = self.config
+        v = float(np.clip(v, -c.max_linear_mps, c.max_linear_mps))
+        w = float(np.clip(w, -c.max_angular_radps, c.max_angular_radps))
+        self.opencr.set_velocity(v, w)
+        self.last_command = Twist(v, w)
+
+    def _read(self) -> OpenCRState:
+        state = self.opencr.read_state()
+        d = wrap_tick_delta(state.ticks, self._raw_prev)
+        self._raw_prev = state.ticks.copy()
+        self._ticks = self._ticks + d
+        self._session_pose = _arc(self._session_pose, d)
+        self.last_state = state
+        return state
+
+    def _fresh_scan(self) -> LidarScan:
+        scan = self.lidar.latest()
+        age = math.inf if scan is None else self.clock.now() - scan.stamp_s
+        if scan is None or age > self.config.stale_scan_s:
+            raise StaleScanError(
+                f"LDS-01 on {self.config.lidar.port}: newest revolution is {age:.2f} s old "
+                f"(limit {self.config.stale_scan_s} s); robot stopped. Lidar stats: {self.lidar.stats}"
+            )
+        return scan
+
+    def _step(self, cmd: Twist, duration_s: float) -> SensorFrame:
+        t0 = self.clock.now()
+        self._send(cmd.v_mps, cmd.omega_radps)
+        self.clock.sleep(t0 + duration_s - self.clock.now())
+        state = self._read()
+        scan = self._fresh_scan()
+        c = self.config
+        collision = scan_collision(scan, ROBOT_RADIUS_M + c.collision_margin_m, c.collision_min_beams)
+        if collision and c.stop_on_collision:
+            self._send(0.0, 0.0)
+            log.warning("obstacle inside %.3f m in the scan: robot stopped", ROBOT_RADIUS_M + c.collision_margin_m)
+        return self._frame(state, scan, collision=collision)
+
+    def _frame(self, state: OpenCRState, scan: LidarScan, *, collision: bool) -> SensorFrame:
+        self.last_scan = scan
+        return SensorFrame(
+            ticks=self._ticks.copy(),
+            scan=scan.ranges_m.copy(),
+            valid=scan.valid.copy(),
+            stamp_s=float(state.stamp_s - self._t_reset),
+            collision=collision,
+            pose_true=None,
+            extras={
+                "collision_source": "scan",
+                "scan_stamp_s": float(scan.stamp_s - self._t_reset),
+                "scan_seq": scan.seq,
+                "lidar_rpm": scan.rpm,
+                "battery_v": state.battery_v,
+                "gyro_radps": state.gyro_radps.copy(),
+                "imu_orientation_wxyz": state.orientation_wxyz.copy(),
+                "wheel_speed_mps": state.wheel_speed_mps,
+                "command_sent": self.last_command,
+                "lidar_dropped_packets": self.lidar.stats.packets_dropped,
+                "opencr_retries": self.opencr.stats.retries,
+            },
+        )
+
+    def drive_home(self) -> None:
+        """Drive back to the session origin (odometry since connect), then face theta = 0."""
+        c = self.config
+        period = 0.1
+        t_end = self.clock.now() + c.home_timeout_s
+        while self.clock.now() < t_end:
+            self._read()
+            x, y, th = self._session_pose
+            dist = math.hypot(x, y)
+            if dist > c.home_tolerance_m:
+                bearing = float(wrap_angle(math.atan2(-y, -x) - th))
+                v = min(c.max_linear_mps, 0.8 * dist) * max(0.0, math.cos(bearing)) ** 2
+                w = float(np.clip(2.0 * bearing, -1.5, 1.5))
+            elif abs(float(wrap_angle(th))) > 0.03:
+                v, w = 0.0, float(np.clip(-2.0 * float(wrap_angle(th)), -1.5, 1.5))
+            else:
+                break
+            if scan_collision(self._fresh_scan(), ROBOT_RADIUS_M + c.collision_margin_m, c.collision_min_beams):
+                self._send(0.0, 0.0)
+                raise RealRobotError("drive home: obstacle in the way; robot stopped")
+            self._send(v, w)
+            self.clock.sleep(period)
+        self._send(0.0, 0.0)
+        left = float(np.hypot(self._session_pose[0], self._session_pose[1]))
+        if left > c.home_tolerance_m:
+            log.warning("drive home timed out %.2f m from the origin", left)

@@ -1,0 +1,142 @@
+"""An LDS-01 on a pseudo-terminal: streams correctly framed 42-byte packets, 60 per revolution at
+300 rpm of the emulator's clock, from scans of a world (fact sheet 4.2).
+
+Each revolution takes one scan from ``scan_source`` (beam i at i degrees CCW, metres, 0 = no return)
+and sends device sample n = 6p + k = beam 359 - n, range in mm, the speed field in 0.1 rpm and the
+XV-11-style checksum. It waits for 'b' before spinning (unless ``spin_on_power``) and stops on 'e'.
+``corrupt`` (tests) may rewrite a revolution's bytes before they are sent.
+"""
+
+from __future__ import annotations
+
+import struct
+import threading
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navgym.real.clock import Clock, MonotonicClock
+from navgym.real.emulators.pty_link import PtyLink
+from navgym.real.lds01 import INDEX_FIRST, PACKETS_PER_REV, READINGS_PER_PACKET, SYNC, packet_checksum
+
+ScanSource = Callable[[], tuple[NDArray[np.float32], NDArray[np.bool_]]]
+
+
+def encode_revolution(ranges_m: NDArray[np.floating], valid: NDArray[np.bool_], rpm: float = 300.0) -> bytes:
+    """60 packets (2520 bytes) for one revolution of beams in the sim's convention."""
+    mm = np.where(valid, np.round(np.asarray(ranges_m, dtype=np.float64) * 1000.0), 0.0)
+    mm = np.clip(mm, 0, 0xFFFF).astype(np.int64)
+    out = bytearray()
+    speed = round(rpm * 10.0) & 0xFFFF
+    for p in range(PACKETS_PER_REV):
+        pkt = bytearray([SYNC, INDEX_FIRST + p]) + struct.pack("<H", speed)
+        for k in range(READINGS_PER_PACKET):
+            beam = 359 - (READINGS_PER_PACKET * p + k)  # device order is clockwise
+            r = int(mm[beam])
+            intensity = 0 if r == 0 else max(100, 3000 - r)  # weaker returns from farther away
+            pkt += struct.pack("<HHH", intensity, r, 0)
+        pkt += struct.pack("<H", packet_checksum(pkt))
+        out += pkt
+    return bytes(out)
+
+
+class LDS01Emulator:
+    def __init__(
+        self,
+        scan_source: ScanSource,
+        *,
+        clock: Clock | None = None,
+        rpm: float = 300.0,
+        spin_on_power: bool = False,
+        corrupt: Callable[[int, bytes], bytes] | None = None,
+    ) -> None:
+        if not 60.0 <= rpm <= 600.0:
+            raise ValueError(f"rpm must be in [60, 600], got {rpm}")
+        self.scan_source = scan_source
+        self.clock = clock or MonotonicClock()
+        self.rpm = float(rpm)
+        self.corrupt = corrupt
+        self._link = PtyLink()
+        self.port = self._link.port
+        self._spinning = threading.Event()
+        if spin_on_power:
+            self._spinning.set()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.commands: list[bytes] = []
+        self.sent: list[tuple[int, NDArray[np.float32], NDArray[np.bool_], bool]] = []  # (rev, scan, valid, touched)
+        self.revolutions_sent = 0
+
+    @property
+    def spinning(self) -> bool:
+        return self._spinning.is_set()
+
+    def start(self) -> LDS01Emulator:
+        self._thread = threading.Thread(target=self._run, name="lds01-emulator", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        self._link.close()
+
+    def unplug(self) -> None:
+        self._link.close()
+
+    def __enter__(self) -> LDS01Emulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _poll_commands(self, timeout_s: float) -> bool:
+        try:
+            data = self._link.read(timeout_s)
+        except OSError:
+            return False
+        for b in data:
+            if b == ord("b"):
+                self._spinning.set()
+            elif b == ord("e"):
+                self._spinning.clear()
+            self.commands.append(bytes([b]))
+        return True
+
+    def _run(self) -> None:
+        period = 60.0 / self.rpm
+        rate = getattr(self.clock, "rate", 1.0)
+        while not self._stop.is_set():
+            if not self._poll_commands(0.005):
+                return
+            if not self._spinning.is_set():
+                continue
+            t0 = self.clock.now()
+            scan, valid = self.scan_source()
+            data = encode_revolution(scan, valid, self.rpm)
+            touched = False
+            if self.corrupt is not None:
+                new = self.corrupt(self.revolutions_sent, data)
+                touched, data = new != data, new
+            self.sent.append((self.revolutions_sent, np.asarray(scan, np.float32), np.asarray(valid, bool), touched))
+            self.revolutions_sent += 1
+            # send the revolution spread over its period, a chunk per ~5 ms of wall time
+            n_chunks = max(1, min(PACKETS_PER_REV, int(period / rate / 0.005)))
+            bounds = np.linspace(0, len(data), n_chunks + 1).astype(int)
+            for j in range(n_chunks):
+                if self._stop.is_set():
+                    return
+                try:
+                    self._link.write(data[bounds[j] : bounds[j + 1]])
+                except OSError:
+                    return
+                wait = t0 + period * (j + 1) / n_chunks - self.clock.now()
+                if wait > 0:
+                    self._stop.wait(wait / rate)
+                if not self._poll_commands(0.0):
+                    return
+                if not self._spinning.is_set():
+                    break

@@ -1,0 +1,394 @@
+"""OpenCR driver: the TurtleBot3's wheel/IMU/battery board over dynamixel-sdk (Protocol 2.0, ID 200).
+
+Uses ROBOTIS' own ``PortHandler`` / ``PacketHandler``. One :meth:`OpenCR.read_state` is one block read
+(addr 10..143: uptime, battery, IMU gyro + orientation, wheel velocities and positions); one
+:meth:`OpenCR.set_velocity` is one 24-byte write at addr 150 (linear x, 0.01 m/s ... angular z,
+0.01 rad/s), as ``turtlebot3_node`` does. A background thread writes a changing heartbeat byte
+(addr 19) every 100 ms: the firmware zeroes the command 500 ms after the byte stops changing, so the
+robot stops if this process dies. Every transaction holds one lock (the SDK's port is not
+thread-safe) and is retried a bounded number of times before :class:`OpenCRCommError`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import struct
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navgym.real import control_table as ct
+from navgym.real.clock import Clock, MonotonicClock
+from navgym.real.errors import (
+    DeviceDisconnectedError,
+    DevicePortError,
+    OpenCRCommError,
+    OpenCRDataError,
+    OpenCRModelError,
+    OpenCRNoResponseError,
+    OpenCRStatusError,
+    RealRobotError,
+    check_port,
+    port_error,
+)
+
+log = logging.getLogger(__name__)
+T = TypeVar("T")
+_INT32 = 2**31
+
+
+@dataclass(frozen=True, slots=True)
+class OpenCRConfig:
+    """``rx_timeout_ms``: how long one status packet may take (the SDK's default is ~34 ms at 1 Mbps;
+    the emulator on a loaded machine may need more). ``max_retries``: extra attempts per transaction."""
+
+    port: str = "/dev/ttyACM0"
+    baudrate: int = ct.BAUDRATE
+    device_id: int = ct.DEVICE_ID
+    expected_model: int = ct.MODEL_NUMBER
+    heartbeat_period_s: float = 0.1
+    max_retries: int = 3
+    rx_timeout_ms: float = 50.0
+    calibrate_imu: bool = False  # the ROS node writes addr 59 and waits 5 s at start-up
+    max_linear_mps: float = 0.22  # |command| accepted by set_velocity (the firmware clamps lower)
+    max_angular_radps: float = 2.84
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.device_id < 0xFD:
+            raise ValueError(f"device_id must be in [0, 252], got {self.device_id}")
+        if self.baudrate not in (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000):
+            raise ValueError(f"baudrate {self.baudrate} is not one the OpenCR supports (1000000 is the default)")
+        if not 0.01 <= self.heartbeat_period_s <= 0.4:
+            raise ValueError(
+                f"heartbeat_period_s must be in [0.01, 0.4] (watchdog is 0.5 s), got {self.heartbeat_period_s}"
+            )
+        if not 0 <= self.max_retries <= 20:
+            raise ValueError(f"max_retries must be in [0, 20], got {self.max_retries}")
+        if not 1.0 <= self.rx_timeout_ms <= 2000.0:
+            raise ValueError(f"rx_timeout_ms must be in [1, 2000], got {self.rx_timeout_ms}")
+        if not (self.max_linear_mps > 0 and self.max_angular_radps > 0):
+            raise ValueError(f"velocity limits must be > 0, got {self.max_linear_mps}, {self.max_angular_radps}")
+
+
+@dataclass(frozen=True, slots=True)
+class OpenCRState:
+    """One block read. ``ticks`` raw cumulative int32 (left, right), 4096/rev, both + forward."""
+
+    stamp_s: float  # host clock when the reply arrived
+    millis: int  # board uptime [ms]
+    device_status: int  # 0 running, -1 wheel motors not connected
+    battery_v: float
+    battery_pct: float
+    gyro_radps: NDArray[np.float64]  # (3,)
+    orientation_wxyz: NDArray[np.float64]  # (4,)
+    wheel_velocity_units: NDArray[np.int64]  # (2,) 0.229 rpm
+    ticks: NDArray[np.int64]  # (2,)
+
+    @property
+    def wheel_speed_mps(self) -> NDArray[np.float64]:
+        return np.asarray(self.wheel_velocity_units * ct.WHEEL_UNIT_MPS, dtype=np.float64)
+
+    @property
+    def yaw_rad(self) -> float:
+        w, x, y, z = self.orientation_wxyz
+        return math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
+
+
+@dataclass(frozen=True, slots=True)
+class FirmwareInfo:
+    model_number: int
+    model_information: int  # 1 Burger, 2 Waffle, 3 Waffle + OpenMANIPULATOR
+    firmware_version: int
+
+
+@dataclass(slots=True)
+class CommStats:
+    transactions: int = 0
+    retries: int = 0
+    timeouts: int = 0
+    corrupt: int = 0  # bad CRC / truncated status packets (COMM_RX_CORRUPT)
+    other_failures: int = 0
+    status_errors: int = 0
+    stale_replies: int = 0  # status packets that answered an earlier instruction
+    heartbeats: int = 0
+    heartbeat_failures: int = 0
+    log: list[str] = field(default_factory=list)
+
+
+def _timeout_port_handler(base: type, rx_timeout_ms: float) -> type:
+    """The SDK's PortHandler with a configurable status-packet timeout (the rest unchanged)."""
+
+    class PortHandler(base):  # type: ignore[misc, valid-type]
+        def setPacketTimeout(self, packet_length: int) -> None:
+            self.packet_start_time = self.getCurrentTime()
+            self.packet_timeout = self.tx_time_per_byte * packet_length + rx_timeout_ms
+
+    return PortHandler
+
+
+class OpenCR:
+    """``connect()`` -> ``set_torque(True)`` -> ``set_velocity`` / ``read_state`` ... -> ``close()``."""
+
+    def __init__(self, config: OpenCRConfig | None = None, *, clock: Clock | None = None) -> None:
+        import dynamixel_sdk as sdk
+
+        self._sdk = sdk
+        self.config = config or OpenCRConfig()
+        self.clock = clock or MonotonicClock()
+        self.stats = CommStats()
+        self._lock = threading.Lock()
+        self._port: Any = None
+        self._ph = sdk.PacketHandler(2.0)
+        self._hb_stop = threading.Event()
+        self._hb_thread: threading.Thread | None = None
+        self._hb_counter = 0
+        self._fault: RealRobotError | None = None
+        self._closed = False
+        self.last_velocity_raw: tuple[int, int] | None = None
+        self.firmware: FirmwareInfo | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+    @property
+    def is_connected(self) -> bool:
+        return self._port is not None and not self._closed
+
+    def connect(self) -> FirmwareInfo:
+        """Open the port, check the model number, start the heartbeat. Raises DevicePortError,
+        OpenCRNoResponseError, OpenCRModelError."""
+        c = self.config
+        check_port(c.port, "OpenCR")
+        port = _timeout_port_handler(self._sdk.PortHandler, c.rx_timeout_ms)(c.port)
+        try:
+            ok = port.openPort() and port.setBaudRate(c.baudrate)
+        except Exception as e:  # serial.SerialException / OSError from pyserial
+            raise port_error(c.port, "OpenCR", e) from e
+        if not ok:
+            raise DevicePortError(f"OpenCR: could not open {c.port} at {c.baudrate} baud")
+        self._port = port
+        try:
+            model = self._read_bytes(ct.ADDR_MODEL_NUMBER, 7, what="model number")
+        except OpenCRCommError as e:
+            self._close_port()
+            if self.stats.timeouts >= self.stats.transactions:
+                raise OpenCRNoResponseError(
+                    f"OpenCR: no answer from ID {c.device_id} on {c.port} (is the TurtleBot3 firmware flashed "
+                    f"and the board powered? is another program using the port?)"
+                ) from e
+            raise
+        number, info, version = struct.unpack_from("<HIB", model, 0)
+        if number != c.expected_model:
+            self._close_port()
+            raise OpenCRModelError(
+                f"OpenCR: device {c.device_id} on {c.port} reports model number {number:#06x}, expected "
+                f"{c.expected_model:#06x} (the OpenCR turtlebot3_ros2 firmware)"
+            )
+        self.firmware = FirmwareInfo(number, info, version)
+        log.info("OpenCR on %s: model %#06x, model info %d, firmware %d", c.port, number, info, version)
+        self._heartbeat_once()
+        self._hb_thread = threading.Thread(target=self._heartbeat_loop, name="opencr-heartbeat", daemon=True)
+        self._hb_thread.start()
+        if c.calibrate_imu:
+            self._write(ct.ADDR_IMU_RECALIBRATION, b"\x01", what="IMU calibration")
+            self.clock.sleep(5.0)
+        return self.firmware
+
+    def close(self) -> None:
+        """Zero velocity, then torque off, then stop the heartbeat and close the port. Idempotent;
+        never raises (failures are logged: the firmware watchdog stops the wheels regardless)."""
+        if self._closed:
+            return
+        if self._port is not None:
+            for what, fn in (
+                ("zero velocity", lambda: self.set_velocity(0.0, 0.0)),
+                ("torque off", lambda: self.set_torque(False)),
+            ):
+                try:
+                    fn()
+                except Exception as e:
+                    log.warning("OpenCR close: %s failed: %s", what, e)
+        self._closed = True
+        self._hb_stop.set()
+        if self._hb_thread is not None and self._hb_thread is not threading.current_thread():
+            self._hb_thread.join(timeout=2.0)
+        self._close_port()
+
+    def _close_port(self) -> None:
+        with self._lock:
+            if self._port is not None:
+                try:
+                    self._port.closePort()
+                except Exception as e:
+                    log.debug("closePort: %s", e)
+                self._port = None
+
+    # ------------------------------------------------------------------ commands
+    def set_torque(self, enabled: bool) -> None:
+        self._write(ct.ADDR_TORQUE_ENABLE, bytes([int(bool(enabled))]), what="torque enable")
+
+    def set_velocity(self, v_mps: float, omega_radps: float) -> tuple[int, int]:
+        """Write cmd_vel (one 24-byte block at 150). Returns the raw (0.01 m/s, 0.01 rad/s) values.
+        Raises ValueError for non-finite or out-of-range values (callers clamp first)."""
+        c = self.config
+        for name, val, lim in (("v_mps", v_mps, c.max_linear_mps), ("omega_radps", omega_radps, c.max_angular_radps)):
+            if not math.isfinite(val) or abs(val) > lim + 1e-9:
+                raise ValueError(f"{name} must be finite and within +-{lim}, got {val}")
+        lin = int(v_mps / ct.CMD_LINEAR_UNIT_MPS)  # truncation toward zero, as the node's C++ cast
+        ang = int(omega_radps / ct.CMD_ANGULAR_UNIT_RADPS)
+        self._write(ct.ADDR_CMD_LINEAR_X, struct.pack("<6i", lin, 0, 0, 0, 0, ang), what="velocity command")
+        self.last_velocity_raw = (lin, ang)
+        return lin, ang
+
+    def read_state(self) -> OpenCRState:
+        raw = self._read_bytes(ct.STATE_BLOCK_ADDR, ct.STATE_BLOCK_LEN, what="state block")
+        stamp = self.clock.now()
+
+        def at(addr: int, fmt: str) -> tuple[Any, ...]:
+            return struct.unpack_from(fmt, raw, addr - ct.STATE_BLOCK_ADDR)
+
+        gyro = np.array(at(ct.ADDR_IMU_GYRO, "<3f"), dtype=np.float64)
+        quat = np.array(at(ct.ADDR_IMU_ORIENTATION, "<4f"), dtype=np.float64)
+        volt, pct = at(ct.ADDR_BATTERY_VOLTAGE, "<II")
+        st = OpenCRState(
+            stamp_s=stamp,
+            millis=at(ct.ADDR_MILLIS, "<I")[0],
+            device_status=at(ct.ADDR_DEVICE_STATUS, "<b")[0],
+            battery_v=volt * ct.BATTERY_UNIT_V,
+            battery_pct=pct * ct.BATTERY_PCT_UNIT,
+            gyro_radps=gyro,
+            orientation_wxyz=quat,
+            wheel_velocity_units=np.array(at(ct.ADDR_PRESENT_VELOCITY, "<2i"), dtype=np.int64),
+            ticks=np.array(at(ct.ADDR_PRESENT_POSITION, "<2i"), dtype=np.int64),
+        )
+        _validate(st, self.config.port)
+        return st
+
+    def read_firmware(self) -> FirmwareInfo:
+        number, info, version = struct.unpack("<HIB", self._read_bytes(0, 7, what="model number"))
+        return FirmwareInfo(number, info, version)
+
+    # ------------------------------------------------------------------ transport
+    def _raise_fault(self) -> None:
+        if self._fault is not None:
+            raise self._fault
+        if self._closed or self._port is None:
+            raise OpenCRCommError(f"OpenCR on {self.config.port} is not connected")
+
+    def _read_bytes(self, addr: int, n: int, *, what: str) -> bytes:
+        def op() -> tuple[Any, int, int]:
+            data, comm, err = self._ph.readTxRx(self._port, self.config.device_id, addr, n)
+            if comm == self._sdk.COMM_SUCCESS and len(data) != n:
+                # a late status packet of an earlier (timed-out) instruction: not our answer
+                self.stats.stale_replies += 1
+                return data, self._sdk.COMM_RX_CORRUPT, 0
+            return data, comm, err
+
+        return bytes(self._transact(op, what))
+
+    def _write(self, addr: int, data: bytes, *, what: str) -> None:
+        def op() -> tuple[None, int, int]:
+            res, err = self._ph.writeTxRx(self._port, self.config.device_id, addr, len(data), list(data))
+            return None, res, err
+
+        self._transact(op, what)
+
+    def _transact(self, op: Callable[[], tuple[T, int, int]], what: str) -> T:
+        sdk, c = self._sdk, self.config
+        self._raise_fault()
+        last = ""
+        for attempt in range(c.max_retries + 1):
+            with self._lock:
+                if self._port is None:
+                    raise OpenCRCommError(f"OpenCR on {c.port} is not connected")
+                self.stats.transactions += 1
+                if attempt:
+                    self.stats.retries += 1
+                try:
+                    result, comm, err = op()
+                except Exception as e:  # pyserial raises SerialException / OSError when the device vanishes
+                    self._port.is_using = False
+                    fault = DeviceDisconnectedError(
+                        f"OpenCR on {c.port} disconnected during {what}: {e} (USB cable? board power?)"
+                    )
+                    self._fault = fault
+                    raise fault from e
+            if comm == sdk.COMM_SUCCESS:
+                code = err & 0x7F
+                if err & ct.ERR_ALERT_BIT:
+                    log.warning("OpenCR hardware alert bit set in status of %s", what)
+                if code == 0:
+                    return result
+                self.stats.status_errors += 1
+                if code != ct.ERR_CRC:  # our instruction arrived intact but was refused: do not retry
+                    raise OpenCRStatusError(f"OpenCR refused {what}: {self._ph.getRxPacketError(err)} (error {code})")
+                last = "the board saw a CRC error in our instruction"
+            else:
+                if comm == sdk.COMM_RX_TIMEOUT:
+                    self.stats.timeouts += 1
+                elif comm == sdk.COMM_RX_CORRUPT:
+                    self.stats.corrupt += 1
+                else:
+                    self.stats.other_failures += 1
+                last = self._ph.getTxRxResult(comm)
+            if comm == sdk.COMM_RX_TIMEOUT or comm == sdk.COMM_RX_CORRUPT:
+                self._drain()  # a late reply to this attempt must not answer the next one
+            self.stats.log.append(f"{what}: {last}")
+            del self.stats.log[:-50]
+            log.debug("OpenCR %s attempt %d failed: %s", what, attempt + 1, last)
+        raise OpenCRCommError(f"OpenCR: {what} failed {c.max_retries + 1} times on {c.port}: {last}")
+
+    def _drain(self) -> None:
+        with self._lock:
+            if self._port is None:
+                return
+            time.sleep(self.config.rx_timeout_ms / 2000.0)
+            try:
+                self._port.clearPort()
+            except Exception as e:
+                log.debug("clearPort: %s", e)
+
+    # ------------------------------------------------------------------ heartbeat
+    def _heartbeat_once(self) -> None:
+        self._hb_counter = self._hb_counter % 255 + 1  # 1..255: always a change from the last value
+        self._write(ct.ADDR_HEARTBEAT, bytes([self._hb_counter]), what="heartbeat")
+        self.stats.heartbeats += 1
+
+    def _heartbeat_loop(self) -> None:
+        period = self.config.heartbeat_period_s
+        next_t = self.clock.now() + period
+        while not self.clock.wait(self._hb_stop, next_t - self.clock.now()):
+            next_t += period
+            try:
+                self._heartbeat_once()
+            except (DeviceDisconnectedError, OpenCRStatusError) as e:
+                log.error("OpenCR heartbeat stopped: %s", e)
+                self._fault = self._fault or e
+                return
+            except OpenCRCommError as e:
+                self.stats.heartbeat_failures += 1
+                log.warning("OpenCR heartbeat failed: %s", e)
+            next_t = max(next_t, self.clock.now())
+
+
+def _validate(st: OpenCRState, port: str) -> None:
+    q = st.orientation_wxyz
+    if not (np.all(np.isfinite(st.gyro_radps)) and np.all(np.isfinite(q))):
+        raise OpenCRDataError(f"OpenCR on {port}: non-finite IMU values gyro={st.gyro_radps} q={q}")
+    if not 0.9 <= float(np.linalg.norm(q)) <= 1.1:
+        raise OpenCRDataError(f"OpenCR on {port}: IMU orientation {q} is not a unit quaternion")
+    if np.any(np.abs(st.gyro_radps) > 40.0):  # +-2000 deg/s full scale = 34.9 rad/s
+        raise OpenCRDataError(f"OpenCR on {port}: gyro {st.gyro_radps} rad/s beyond the sensor's range")
+    if not 0.0 <= st.battery_v <= 20.0:
+        raise OpenCRDataError(f"OpenCR on {port}: battery voltage {st.battery_v} V out of range [0, 20]")
+    if np.any(np.abs(st.wheel_velocity_units) > 1023):
+        raise OpenCRDataError(f"OpenCR on {port}: wheel velocity {st.wheel_velocity_units} beyond the servo's range")
+
+
+def wrap_tick_delta(now: NDArray[np.int64], before: NDArray[np.int64]) -> NDArray[np.int64]:
+    """int32 tick difference across a counter wrap."""
+    return ((np.asarray(now, dtype=np.int64) - before + _INT32) % (2 * _INT32)) - _INT32
