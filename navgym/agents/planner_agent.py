@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from navgym.constants import ROBOT_RADIUS_M, SCAN_OFFSET_X_M
 from navgym.control import PurePursuit, PurePursuitConfig, project_onto_path
-from navgym.planners import Planner, PlanningError, make_planner, path_collides
+from navgym.planners import Planner, PlanningError, make_planner, path_collides, path_length
 from navgym.planners.costmap import Costmap, CostmapConfig, build_costmap
 
 logger = logging.getLogger(__name__)
@@ -43,7 +43,7 @@ FloatArray = NDArray[np.float64]
 class PlannerAgentConfig:
     """Tuning of :class:`PlannerAgent` (distances in metres, periods in env steps of 0.2 s)."""
 
-    inflation_radius_m: float = ROBOT_RADIUS_M + 0.045  # robot radius plus a margin for SLAM pose error
+    inflation_radius_m: float = ROBOT_RADIUS_M + 0.055  # robot radius plus a margin for SLAM pose error
     gradient_radius_m: float = 0.25  # Nav2-style cost gradient beyond the inflation: keeps clearance
     cost_scaling_per_m: float = 8.0
     gradient_weight: float = 2.0
@@ -53,6 +53,8 @@ class PlannerAgentConfig:
     path_check_skip_m: float = 0.15  # the blocked-path check ignores the path's first stretch
     goal_tolerance_m: float = 0.08  # stop here (the env's success radius is larger)
     start_search_radius_m: float = 0.4  # an inflated start is moved to the nearest free cell within this
+    goal_search_radius_m: float = 0.15  # an inflated goal likewise (the env's success radius is 0.2 m)
+    explore_shortcut_ratio: float = 1.25  # take the path through unknown space if the known one is this much longer
     stuck_window_steps: int = 30
     stuck_progress_m: float = 0.05
     too_close_ahead_m: float = 0.05  # free gap [m] in front of the robot's disc that triggers recovery
@@ -71,12 +73,20 @@ class PlannerAgentConfig:
             "footprint_clear_radius_m",
             "path_check_skip_m",
             "start_search_radius_m",
+            "goal_search_radius_m",
+            "explore_shortcut_ratio",
             "too_close_ahead_m",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {v}")
-        for name in ("max_cross_track_m", "goal_tolerance_m", "stuck_progress_m", "backoff_speed_mps", "rotate_speed_radps"):
+        for name in (
+            "max_cross_track_m",
+            "goal_tolerance_m",
+            "stuck_progress_m",
+            "backoff_speed_mps",
+            "rotate_speed_radps",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
@@ -87,7 +97,9 @@ class PlannerAgentConfig:
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.backoff_speed_mps > self.follower.max_linear_mps:
-            raise ValueError(f"backoff_speed_mps must be <= {self.follower.max_linear_mps}, got {self.backoff_speed_mps}")
+            raise ValueError(
+                f"backoff_speed_mps must be <= {self.follower.max_linear_mps}, got {self.backoff_speed_mps}"
+            )
         if self.rotate_speed_radps > self.follower.max_angular_radps:
             raise ValueError(
                 f"rotate_speed_radps must be <= {self.follower.max_angular_radps}, got {self.rotate_speed_radps}"
@@ -116,7 +128,7 @@ def scan_points(scan: FloatArray, valid: NDArray[np.bool_]) -> FloatArray:
 def nearest_free_cell(cm: Costmap, xy: FloatArray, radius_m: float) -> FloatArray | None:
     """World centre of the free costmap cell nearest to ``xy`` within ``radius_m`` (None if none)."""
     rc = cm.world_to_cell(np.asarray(xy, dtype=np.float64)[:2])
-    k = int(math.ceil(radius_m / cm.resolution_m))
+    k = math.ceil(radius_m / cm.resolution_m)
     h, w = cm.shape
     r0, r1 = max(int(rc[0]) - k, 0), min(int(rc[0]) + k + 1, h)
     c0, c1 = max(int(rc[1]) - k, 0), min(int(rc[1]) + k + 1, w)
@@ -159,6 +171,7 @@ class PlannerAgent:
         self.config = config or PlannerAgentConfig()
         self.planner: Planner = make_planner(planner, **planner_kw) if isinstance(planner, str) else planner
         self.planner_name = planner if isinstance(planner, str) else type(planner).__name__
+        self.name = self.planner_name  # label in comparison tables
         self.follower = PurePursuit(self.config.follower)
         self._env: Any = None
         self.plan_times_s: list[float] = []
@@ -224,7 +237,7 @@ class PlannerAgent:
                 prefix, start = [start.copy()], alt
         g_rc = cm.world_to_cell(goal)
         if cm.in_bounds(g_rc) and not cm.free[g_rc[0], g_rc[1]]:
-            alt = nearest_free_cell(cm, goal, 0.25)
+            alt = nearest_free_cell(cm, goal, self.config.goal_search_radius_m)
             if alt is not None:
                 goal = alt
         res = self.planner.plan(cm, start, goal)
@@ -234,16 +247,22 @@ class PlannerAgent:
         return path
 
     def _plan(self, pose: FloatArray, goal: FloatArray, reason: str) -> None:
+        """Plan on the known map; if that fails, or the path through unknown space is much shorter
+        (``explore_shortcut_ratio``), take the path through unknown space (optimistic exploration)."""
         t0 = time.perf_counter()
         path: FloatArray | None = None
         through_unknown = False
-        for unknown in (False, True):
+        try:
+            path = self._plan_on(self._costmap(pose, False), pose, goal)
+        except PlanningError as e:
+            logger.debug("plan on the known map failed: %s", e)
+        if path is None or self.config.explore_shortcut_ratio > 0:
             try:
-                path = self._plan_on(self._costmap(pose, unknown), pose, goal)
-                through_unknown = unknown
-                break
+                explore = self._plan_on(self._costmap(pose, True), pose, goal)
+                if path is None or self.config.explore_shortcut_ratio * path_length(explore) < path_length(path):
+                    path, through_unknown = explore, True
             except PlanningError as e:
-                logger.debug("plan (unknown_traversable=%s) failed: %s", unknown, e)
+                logger.debug("plan through unknown space failed: %s", e)
         dt = time.perf_counter() - t0
         self.plan_times_s.append(dt)
         self.replan_reasons[reason] += 1

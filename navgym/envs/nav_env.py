@@ -410,6 +410,8 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "collision": bool(frame.collision),
             "stamp_s": float(frame.stamp_s),
             "judge": judge,
+            # who judged the collision: sim contact points, or the real robot's scan (radius + margin)
+            "collision_judge": str(frame.extras.get("collision_source", "contacts")),
             "goal_distance_m": self._distance,
             "action_clipped": False,
         }
