@@ -21,7 +21,8 @@ from navgym.constants import (
     WHEEL_RADIUS_M,
 )
 from navgym.envs.backend import Twist
-from navgym.envs.kinematic import FastRayCaster, KinematicBackend
+from navgym.envs.fast_raycast import FastRayCaster
+from navgym.envs.kinematic import KinematicBackend
 from navgym.envs.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.sim.worlds import World, make_world, stage_world, turtlebot3_world
 

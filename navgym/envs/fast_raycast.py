@@ -1,0 +1,172 @@
+"""Analytic 2D lidar for the kinematic backend: World.ray_cast and World.clearance in numba.
+
+:class:`FastRayCaster` gives the same distances as :meth:`World.ray_cast` (same formulas, float64) from
+precomputed segment/cylinder arrays, after culling every segment and cylinder that is out of range or
+(for a convex polygon seen from outside) back-facing.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from navgym.sim.worlds import World
+
+FloatArray = NDArray[np.float64]
+
+
+# ----------------------------------------------------------------------------- numba kernels
+@numba.njit(cache=True)
+def _cast_kernel(
+    ox: float,
+    oy: float,
+    dx: FloatArray,
+    dy: FloatArray,
+    max_range: float,
+    seg: FloatArray,
+    seg_poly: NDArray[np.int64],
+    n_poly: int,
+    cyl: FloatArray,
+) -> FloatArray:
+    nb = dx.shape[0]
+    ns = seg.shape[0]
+    # which polygons contain the origin (then every one of their edges must stay: the ray exits)
+    inside = np.ones(n_poly, dtype=np.bool_)
+    side = np.empty(ns)
+    for j in range(ns):
+        ex = seg[j, 2] - seg[j, 0]
+        ey = seg[j, 3] - seg[j, 1]
+        side[j] = ex * (oy - seg[j, 1]) - ey * (ox - seg[j, 0])  # > 0: origin on the inner side (CCW)
+        if side[j] < 0.0:
+            inside[seg_poly[j]] = False
+    # cull: back-facing edges of polygons seen from outside, and edges farther than max_range
+    active = np.empty(ns, dtype=np.int64)
+    na = 0
+    for j in range(ns):
+        if side[j] > 0.0 and not inside[seg_poly[j]]:
+            continue
+        ax = seg[j, 0]
+        ay = seg[j, 1]
+        ex = seg[j, 2] - ax
+        ey = seg[j, 3] - ay
+        ee = max(ex * ex + ey * ey, 1e-18)
+        u = min(max(((ox - ax) * ex + (oy - ay) * ey) / ee, 0.0), 1.0)
+        qx = ax + u * ex - ox
+        qy = ay + u * ey - oy
+        if qx * qx + qy * qy > max_range * max_range:
+            continue
+        active[na] = j
+        na += 1
+    nc = cyl.shape[0]
+    cact = np.empty(nc, dtype=np.int64)
+    nca = 0
+    for k in range(nc):
+        cx = cyl[k, 0] - ox
+        cy = cyl[k, 1] - oy
+        if math.sqrt(cx * cx + cy * cy) - cyl[k, 2] <= max_range:
+            cact[nca] = k
+            nca += 1
+    out = np.empty(nb)
+    for i in range(nb):
+        bx = dx[i]
+        by = dy[i]
+        best = np.inf
+        for m in range(na):  # same formulas as World.ray_cast
+            j = active[m]
+            ax = seg[j, 0]
+            ay = seg[j, 1]
+            ex = seg[j, 2] - ax
+            ey = seg[j, 3] - ay
+            denom = bx * ey - by * ex
+            if abs(denom) <= 1e-12:
+                continue
+            aox = ax - ox
+            aoy = ay - oy
+            t = (aox * ey - aoy * ex) / denom
+            s = (aox * by - aoy * bx) / denom
+            if t >= 0.0 and s >= 0.0 and s <= 1.0 and t < best:
+                best = t
+        for m in range(nca):
+            k = cact[m]
+            cx = cyl[k, 0] - ox
+            cy = cyl[k, 1] - oy
+            r = cyl[k, 2]
+            b = bx * cx + by * cy
+            cc = (cx * cx + cy * cy) - r * r
+            disc = b * b - cc
+            if disc < 0.0:
+                continue
+            sq = math.sqrt(disc)
+            t1 = b - sq
+            t2 = b + sq
+            t = t1 if t1 >= 0.0 else (t2 if t2 >= 0.0 else np.inf)
+            if t < best:
+                best = t
+        out[i] = best if best <= max_range else np.inf
+    return out
+
+
+@numba.njit(cache=True)
+def clearance_kernel(
+    px: float, py: float, seg: FloatArray, seg_poly: NDArray[np.int64], n_poly: int, cyl: FloatArray
+) -> float:
+    """Signed distance to the nearest obstacle surface, as World.clearance (negative inside)."""
+    best = np.inf
+    inside = np.ones(n_poly, dtype=np.bool_)
+    for j in range(seg.shape[0]):
+        ax = seg[j, 0]
+        ay = seg[j, 1]
+        ex = seg[j, 2] - ax
+        ey = seg[j, 3] - ay
+        if ex * (py - ay) - ey * (px - ax) < 0.0:
+            inside[seg_poly[j]] = False
+        ee = max(ex * ex + ey * ey, 1e-18)
+        u = min(max(((px - ax) * ex + (py - ay) * ey) / ee, 0.0), 1.0)
+        qx = px - (ax + u * ex)
+        qy = py - (ay + u * ey)
+        d = math.sqrt(qx * qx + qy * qy)
+        if d < best:
+            best = d
+    contained = n_poly > 0 and bool(inside.any())
+    for k in range(cyl.shape[0]):
+        cx = px - cyl[k, 0]
+        cy = py - cyl[k, 1]
+        dc = math.sqrt(cx * cx + cy * cy) - cyl[k, 2]
+        if dc <= 0.0:
+            contained = True
+        if abs(dc) < best:
+            best = abs(dc)
+    return -best if contained else best
+
+
+class FastRayCaster:
+    """World.ray_cast and World.clearance of one world, ~10x faster (numba, culled)."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        segs = [np.hstack([p, np.roll(p, -1, axis=0)]) for p in world.polygons]
+        self._seg = np.ascontiguousarray(np.vstack(segs) if segs else np.zeros((0, 4)), dtype=np.float64)
+        self._seg_poly = np.concatenate(
+            [np.full(len(p), i, dtype=np.int64) for i, p in enumerate(world.polygons)] or [np.zeros(0, np.int64)]
+        )
+        self._n_poly = len(world.polygons)
+        self._cyl = np.ascontiguousarray(world.cylinders, dtype=np.float64).reshape(-1, 3)
+
+    def ray_cast(self, origin_xy: Any, angles_rad: FloatArray, max_range_m: float) -> FloatArray:
+        """Distance along each ray to the first obstacle surface; inf beyond ``max_range_m``."""
+        ang = np.asarray(angles_rad, dtype=np.float64).reshape(-1)
+        return self.ray_cast_dirs(origin_xy, np.cos(ang), np.sin(ang), max_range_m)
+
+    def ray_cast_dirs(self, origin_xy: Any, cos_a: FloatArray, sin_a: FloatArray, max_range_m: float) -> FloatArray:
+        ox, oy = float(origin_xy[0]), float(origin_xy[1])
+        return _cast_kernel(
+            ox, oy, cos_a, sin_a, float(max_range_m), self._seg, self._seg_poly, self._n_poly, self._cyl
+        )
+
+    def clearance(self, xy: Any) -> float:
+        """Signed distance [m] from one point to the nearest obstacle surface (negative inside)."""
+        return float(clearance_kernel(float(xy[0]), float(xy[1]), self._seg, self._seg_poly, self._n_poly, self._cyl))

@@ -1,0 +1,385 @@
+"""EKF-SLAM with range-bearing landmarks (design document section 4.1, Algorithm 1).
+
+State xi = [x, y, theta, m1x, m1y, ..., mNx, mNy] (eq. 4.1) and its covariance live in preallocated
+buffers whose capacity doubles as landmarks are added; the active block is a view. Costs per call:
+predict O(N) (only the pose block and the pose-landmark cross terms change), association O(N) per
+detection (vectorised over all landmarks), landmark initialisation O(N), correction O(N^2) per detection.
+
+Data association (eq. 4.3): D^2 < chi2.ppf(gate_prob, 2) associates to the nearest landmark;
+D^2 > chi2.ppf(new_landmark_prob, 2) (a larger threshold) for every landmark starts a new one; in
+between the detection is ambiguous and dropped (counted in ``rejected``), so a landmark is not
+duplicated. A landmark takes at most one detection per ``update`` call (see ``EKFSLAM.update``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.stats import chi2
+
+from navgym.constants import HALF_TRACK_M, WHEEL_RADIUS_M
+from navgym.geometry import FloatArray, as_pose, wrap_angle
+from navgym.slam.ekf_update import inverse_measurement, joseph_update_inplace, mahalanobis_all, symmetrize_inplace
+from navgym.slam.motion import (
+    MotionNoiseConfig,
+    motion_jacobian,
+    motion_jacobian_control,
+    motion_model,
+    ticks_to_wheel_increments,
+    twist_jacobian,
+    wheel_process_noise,
+    wrap_scalar,
+)
+from navgym.slam.types import Detection
+
+__all__ = ["EKFSLAM", "EKFConfig", "UpdateStats"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class EKFConfig:
+    """EKF-SLAM settings.
+
+    ``gate_prob``: chi-square (2 dof) probability of the association gate (0.99 -> D^2 < 9.21).
+    ``new_landmark_prob``: larger probability whose quantile a detection must exceed for every
+    landmark to start a new one (0.9999 -> D^2 > 18.42). ``max_wheel_increment_rad`` and
+    ``max_range_m`` bound what ``predict``/``update`` accept (larger values are glitches and raise).
+    """
+
+    gate_prob: float = 0.99
+    new_landmark_prob: float = 0.9999
+    wheel_radius_m: float = WHEEL_RADIUS_M
+    half_track_m: float = HALF_TRACK_M
+    motion_noise: MotionNoiseConfig = field(default_factory=MotionNoiseConfig)
+    max_landmarks: int = 1000
+    initial_capacity: int = 16
+    max_wheel_increment_rad: float = 1.0e4
+    min_range_m: float = 1.0e-3
+    max_range_m: float = 1.0e4
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.gate_prob < 1.0:
+            raise ValueError(f"gate_prob must be in (0, 1), got {self.gate_prob}")
+        if not self.gate_prob <= self.new_landmark_prob < 1.0:
+            raise ValueError(
+                f"new_landmark_prob must be in [gate_prob, 1) = [{self.gate_prob}, 1), got {self.new_landmark_prob}"
+            )
+        for name in ("wheel_radius_m", "half_track_m", "max_wheel_increment_rad", "min_range_m", "max_range_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {v}")
+        if self.min_range_m >= self.max_range_m:
+            raise ValueError(f"min_range_m must be < max_range_m, got {self.min_range_m}, {self.max_range_m}")
+        if not isinstance(self.motion_noise, MotionNoiseConfig):
+            raise ValueError(f"motion_noise must be a MotionNoiseConfig, got {self.motion_noise!r}")
+        if self.max_landmarks < 0 or self.initial_capacity < 1:
+            raise ValueError(
+                f"need max_landmarks >= 0 and initial_capacity >= 1, got {self.max_landmarks}, {self.initial_capacity}"
+            )
+
+    @property
+    def gate_d2(self) -> float:
+        return float(chi2.ppf(self.gate_prob, 2))
+
+    @property
+    def new_landmark_d2(self) -> float:
+        return float(chi2.ppf(self.new_landmark_prob, 2))
+
+
+@dataclass(frozen=True, slots=True)
+class UpdateStats:
+    """Outcome of one ``update`` call. ``nis``: NIS (nu^T Psi^-1 nu) of each associated correction, in
+    order; ``assignments``: per detection the landmark index it updated or created, -1 if dropped."""
+
+    associated: int = 0
+    new: int = 0
+    rejected: int = 0
+    nis: tuple[float, ...] = ()
+    assignments: tuple[int, ...] = ()
+
+
+class EKFSLAM:
+    """EKF-SLAM (Algorithm 1): ``predict`` with wheel odometry, ``update`` with landmark detections.
+
+    >>> slam = EKFSLAM(start_pose=(0.0, 0.0, 0.0))
+    >>> slam.predict(np.array([100, 120]))        # encoder tick increments (left, right)
+    >>> stats = slam.update(detections)           # list[Detection] in the robot frame
+    >>> slam.pose, slam.pose_cov, slam.landmarks
+    """
+
+    def __init__(
+        self, start_pose: object = (0.0, 0.0, 0.0), config: EKFConfig | None = None, start_cov: object = None
+    ) -> None:
+        self.config = config or EKFConfig()
+        self._gate = self.config.gate_d2
+        self._new_d2 = self.config.new_landmark_d2
+        self._jt = twist_jacobian(self.config.wheel_radius_m, self.config.half_track_m)
+        self.reset(start_pose, start_cov)
+
+    # ---- state ---------------------------------------------------------------------------------
+    def reset(self, start_pose: object = (0.0, 0.0, 0.0), start_cov: object = None) -> None:
+        """Forget the map; the pose starts at ``start_pose`` with covariance ``start_cov`` (default 0)."""
+        pose = as_pose(start_pose)
+        cov = np.zeros((3, 3)) if start_cov is None else np.asarray(start_cov, dtype=np.float64)
+        if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+            raise ValueError(f"start_cov must be a finite 3x3 matrix, got {start_cov!r}")
+        cov = 0.5 * (cov + cov.T)
+        if np.linalg.eigvalsh(cov)[0] < -1e-12 * max(1.0, float(np.abs(cov).max())):
+            raise ValueError(f"start_cov must be positive semi-definite, got {start_cov!r}")
+        cap = self.config.initial_capacity
+        self._x = np.zeros(3 + 2 * cap)
+        self._P = np.zeros((3 + 2 * cap, 3 + 2 * cap))
+        self._work = np.zeros_like(self._P)
+        self._x[:3] = pose
+        self._x[2] = wrap_angle(pose[2])
+        self._P[:3, :3] = cov
+        self._n_lm = 0
+        self._ids: dict[int, int] = {}
+        self.last_stats = UpdateStats()
+        self.total_associated = 0
+        self.total_new = 0
+        self.total_rejected = 0
+        self._warned_full = False
+
+    @property
+    def n_landmarks(self) -> int:
+        return self._n_lm
+
+    @property
+    def state_dim(self) -> int:
+        return 3 + 2 * self._n_lm
+
+    @property
+    def mean(self) -> FloatArray:
+        """State xi (3+2N,), a copy."""
+        return self._x[: self.state_dim].copy()
+
+    @property
+    def cov(self) -> FloatArray:
+        """Covariance (3+2N, 3+2N), a copy."""
+        n = self.state_dim
+        return self._P[:n, :n].copy()
+
+    @property
+    def pose(self) -> FloatArray:
+        return self._x[:3].copy()
+
+    @property
+    def pose_cov(self) -> FloatArray:
+        return self._P[:3, :3].copy()
+
+    @property
+    def landmarks(self) -> FloatArray:
+        """Landmark positions (N, 2) [m]."""
+        return self._x[3 : self.state_dim].reshape(self._n_lm, 2).copy()
+
+    @property
+    def landmark_covs(self) -> FloatArray:
+        """Marginal covariance of each landmark (N, 2, 2)."""
+        i = np.arange(3, self.state_dim, 2)
+        out = np.empty((self._n_lm, 2, 2))
+        out[:, 0, 0] = self._P[i, i]
+        out[:, 0, 1] = self._P[i, i + 1]
+        out[:, 1, 0] = self._P[i + 1, i]
+        out[:, 1, 1] = self._P[i + 1, i + 1]
+        return out
+
+    @property
+    def known_ids(self) -> dict[int, int]:
+        """Known-correspondence mode: external landmark id -> landmark index."""
+        return dict(self._ids)
+
+    # ---- prediction ----------------------------------------------------------------------------
+    def predict(self, dticks: object) -> None:
+        """Prediction with encoder tick increments (left, right) since the last call."""
+        self.predict_wheels(ticks_to_wheel_increments(dticks))
+
+    def predict_wheels(self, dphi: object) -> None:
+        """Prediction with wheel angle increments (left, right) [rad] (Algorithm 1 lines 2-4)."""
+        d = np.asarray(dphi, dtype=np.float64).reshape(-1)
+        if d.shape != (2,) or not (math.isfinite(d[0]) and math.isfinite(d[1])):
+            raise ValueError(f"dphi must be 2 finite wheel increments [rad], got {dphi!r}")
+        if np.abs(d).max() > self.config.max_wheel_increment_rad:
+            raise ValueError(
+                f"wheel increment {d.tolist()} rad exceeds "
+                f"max_wheel_increment_rad = {self.config.max_wheel_increment_rad}"
+            )
+        n = self.state_dim
+        x, P = self._x, self._P
+        pose = x[:3].copy()
+        u = self._jt @ d  # eq. 3.19: u = V_b dt = (dtheta, dx)
+        A = motion_jacobian(pose, u)  # eq. 3.22
+        W = motion_jacobian_control(pose, u) @ self._jt  # dg/d(dphi)
+        Q = wheel_process_noise(d, self.config.motion_noise)
+        x[:3] = motion_model(pose, u)  # eq. 3.20/3.21
+        p_rr = A @ P[:3, :3] @ A.T + W @ Q @ W.T  # eq. 3.8 on the pose block
+        P[:3, :3] = 0.5 * (p_rr + p_rr.T)
+        if n > 3:
+            # A P_rm with A = I + e0 a + e1 b on column theta: O(N); landmark blocks untouched.
+            P[0, 3:n] += A[0, 2] * P[2, 3:n]
+            P[1, 3:n] += A[1, 2] * P[2, 3:n]
+            P[3:n, :3] = P[:3, 3:n].T
+
+    # ---- update --------------------------------------------------------------------------------
+    def update(self, detections: Sequence[Detection]) -> UpdateStats:
+        """Correct with detections of unknown correspondence (Algorithm 1 lines 6-18).
+
+        Association (eq. 4.3) is decided for the whole scan against the predicted state, so it does
+        not depend on the order of the detections: pairs with D^2 < gate are matched greedily in
+        increasing D^2, each landmark and detection at most once; an unmatched detection whose D^2
+        exceeds the new-landmark threshold for every landmark starts a landmark; the rest are
+        dropped. Matched detections then correct the state sequentially (in the order given), and
+        new landmarks are initialised last, from the corrected state.
+        """
+        dets = [self._check_detection(det) for det in detections]
+        assign = [-1] * len(dets)
+        is_new = [False] * len(dets)
+        if dets and self._n_lm:
+            n = self.state_dim
+            z = np.array([d[0] for d in dets])
+            R = np.array([d[1] for d in dets])
+            d2 = mahalanobis_all(self._x[:n], self._P[:n, :n], self._n_lm, z, R)  # (D, N)
+            cand = np.argwhere(d2 < self._gate)
+            taken: set[int] = set()
+            for i, j in cand[np.argsort(d2[cand[:, 0], cand[:, 1]], kind="stable")].tolist():
+                if assign[i] < 0 and j not in taken:
+                    assign[i] = j
+                    taken.add(j)
+            best = d2.min(axis=1)
+            is_new = [assign[i] < 0 and bool(best[i] > self._new_d2) for i in range(len(dets))]
+        elif dets:
+            is_new = [True] * len(dets)
+        nis: list[float] = []
+        rejected = 0
+        for i, (z_i, R_i) in enumerate(dets):
+            if assign[i] >= 0:
+                v = self._correct(assign[i], z_i, R_i)
+                if v is None:
+                    assign[i] = -1
+                    rejected += 1
+                else:
+                    nis.append(v)
+            elif not is_new[i]:
+                rejected += 1  # ambiguous (gate < D^2 < new threshold) or its landmark was taken
+        new = 0
+        for i, (z_i, R_i) in enumerate(dets):
+            if is_new[i]:
+                if self._add_landmark(z_i, R_i):
+                    assign[i] = self._n_lm - 1
+                    new += 1
+                else:
+                    rejected += 1
+        return self._finish(len(nis), new, rejected, nis, assign)
+
+    def update_known(self, detections: Sequence[Detection], ids: Sequence[int]) -> UpdateStats:
+        """Correct with known correspondences: ``ids[i]`` is the external id of detection i's landmark.
+
+        Detections of known ids correct the state in the order given; unseen ids are initialised
+        afterwards (as in ``update``); repeated unseen ids in one call are initialised once and then
+        used as corrections.
+        """
+        if len(ids) != len(detections):
+            raise ValueError(f"need one id per detection, got {len(ids)} ids for {len(detections)} detections")
+        dets = [self._check_detection(det) for det in detections]
+        keys = [int(v) for v in ids]
+        assign = [-1] * len(dets)
+        nis: list[float] = []
+        new = rejected = 0
+        pending: list[int] = []
+        for i, (z_i, R_i) in enumerate(dets):
+            j = self._ids.get(keys[i])
+            if j is None:
+                pending.append(i)
+                continue
+            v = self._correct(j, z_i, R_i)
+            if v is None:
+                rejected += 1
+            else:
+                nis.append(v)
+                assign[i] = j
+        for i in pending:
+            z_i, R_i = dets[i]
+            j = self._ids.get(keys[i])
+            if j is not None:  # a repeated id of a landmark initialised in this call
+                v = self._correct(j, z_i, R_i)
+                if v is None:
+                    rejected += 1
+                else:
+                    nis.append(v)
+                    assign[i] = j
+            elif self._add_landmark(z_i, R_i):
+                self._ids[keys[i]] = self._n_lm - 1
+                assign[i] = self._n_lm - 1
+                new += 1
+            else:
+                rejected += 1
+        return self._finish(len(nis), new, rejected, nis, assign)
+
+    # ---- internals -----------------------------------------------------------------------------
+    def _finish(self, assoc: int, new: int, rejected: int, nis: list[float], assign: list[int]) -> UpdateStats:
+        if assoc:  # sequential corrections leave rounding-level asymmetry; remove it once per call
+            n = self.state_dim
+            symmetrize_inplace(self._P[:n, :n], self._work[:n, :n])
+        self.last_stats = UpdateStats(assoc, new, rejected, tuple(nis), tuple(assign))
+        self.total_associated += assoc
+        self.total_new += new
+        self.total_rejected += rejected
+        return self.last_stats
+
+    def _check_detection(self, det: object) -> tuple[FloatArray, FloatArray]:
+        z = np.asarray(getattr(det, "z", None), dtype=np.float64)
+        R = np.asarray(getattr(det, "R", None), dtype=np.float64)
+        if z.shape != (2,) or not (math.isfinite(z[0]) and math.isfinite(z[1])):
+            raise ValueError(f"detection z must be finite (range, bearing), got {getattr(det, 'z', det)!r}")
+        if not self.config.min_range_m <= z[0] <= self.config.max_range_m:
+            raise ValueError(
+                f"detection range {z[0]} m outside [min_range_m, max_range_m] = "
+                f"[{self.config.min_range_m}, {self.config.max_range_m}]"
+            )
+        if R.shape != (2, 2) or not all(math.isfinite(v) for v in R.flat):
+            raise ValueError(f"detection R must be a finite 2x2 matrix, got {getattr(det, 'R', det)!r}")
+        r00, r01, r10, r11 = R.flat
+        off = 0.5 * (r01 + r10)
+        if not (r00 > 0.0 and r00 * r11 - off * off > 0.0):
+            raise ValueError(f"detection R must be symmetric positive definite, got {R.tolist()}")
+        return np.array([z[0], wrap_scalar(z[1])]), np.array([[r00, off], [off, r11]])
+
+    def _correct(self, j: int, z: FloatArray, R: FloatArray) -> float | None:
+        n = self.state_dim
+        return joseph_update_inplace(self._x[:n], self._P[:n, :n], j, z, R, self._work[:n, :n], symmetrize=False)
+
+    def _grow(self) -> None:
+        cap = 2 * ((self._x.size - 3) // 2)
+        size = 3 + 2 * cap
+        n = self.state_dim
+        x = np.zeros(size)
+        P = np.zeros((size, size))
+        x[:n] = self._x[:n]
+        P[:n, :n] = self._P[:n, :n]
+        self._x, self._P, self._work = x, P, np.zeros_like(P)
+
+    def _add_landmark(self, z: FloatArray, R: FloatArray) -> bool:
+        """Initialise a landmark by inverting h (Algorithm 1 line 11), covariance via G_x, G_z. O(N)."""
+        if self._n_lm >= self.config.max_landmarks:
+            if not self._warned_full:
+                logger.warning("landmark capacity max_landmarks=%d reached; new detections dropped", self._n_lm)
+                self._warned_full = True
+            return False
+        n = self.state_dim
+        if n + 2 > self._x.size:
+            self._grow()
+        x, P = self._x, self._P
+        m, g_x, g_z = inverse_measurement(x[:3], z)
+        cross = g_x @ P[:3, :n]  # cov(m_new, xi) = G_x cov(pose, xi)
+        p_mm = cross[:, :3] @ g_x.T + g_z @ R @ g_z.T  # G_x P_rr G_x^T + G_z R G_z^T
+        x[n : n + 2] = m
+        P[n : n + 2, :n] = cross
+        P[:n, n : n + 2] = cross.T
+        P[n : n + 2, n : n + 2] = 0.5 * (p_mm + p_mm.T)
+        self._n_lm += 1
+        return True
