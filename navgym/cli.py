@@ -26,6 +26,7 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", default="reports/planners")
     pl.add_argument("--pairs", type=int, default=50, help="start-goal pairs per map")
     pl.add_argument("--seed", type=int, default=0)
+    pl.add_argument("--map-yaml", default=None, help="a SLAM map (map_server YAML), e.g. the demo's map.yaml")
     pl.set_defaults(module="navgym.eval.planner_compare")
 
     r = sub.add_parser("real", help="the physical TurtleBot3")

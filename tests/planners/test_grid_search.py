@@ -1,0 +1,222 @@
+"""A* and Dijkstra: optimal against an independent scipy.sparse.csgraph Dijkstra, endpoints exact, every
+touched cell free, A* never expands more than Dijkstra, typed failures."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from navgym.planners import (
+    AStarPlanner,
+    BudgetExhaustedError,
+    DijkstraPlanner,
+    GoalOccupiedError,
+    NoPathError,
+    OutOfMapError,
+    PlanningError,
+    StartOccupiedError,
+    make_planner,
+)
+from navgym.slam.grid import OccupancyGrid
+from tests.planners.test_paths import polyline_free_reference
+
+
+def reference_cost(free: np.ndarray, penalty: np.ndarray | None, weight: float, res: float, s, g) -> float:
+    """Shortest cost on the 8-connected graph (diagonals only past two free side cells), by csgraph."""
+    h, w = free.shape
+    idx = np.arange(h * w).reshape(h, w)
+    rows, cols, wts = [], [], []
+    for dr, dc in [(0, 1), (1, 0), (1, 1), (1, -1), (0, -1), (-1, 0), (-1, -1), (-1, 1)]:
+        for r in range(h):
+            for c in range(w):
+                rr, cc = r + dr, c + dc
+                if not (0 <= rr < h and 0 <= cc < w and free[r, c] and free[rr, cc]):
+                    continue
+                if dr and dc and not (free[r, cc] and free[rr, c]):
+                    continue
+                step = res * math.hypot(dr, dc)
+                if penalty is not None:
+                    step *= 1.0 + weight * 0.5 * (penalty[r, c] + penalty[rr, cc])
+                rows.append(idx[r, c])
+                cols.append(idx[rr, cc])
+                wts.append(step)
+    m = coo_matrix((wts, (rows, cols)), shape=(h * w, h * w)).tocsr()
+    return float(dijkstra(m, indices=idx[s])[idx[g]])
+
+
+def path_graph_cost(cm, path: np.ndarray) -> float:
+    """Cost of the cell sequence behind a returned path, recomputed from its points."""
+    cells = cm.world_to_cell(path)
+    total = 0.0
+    for a, b in itertools.pairwise(cells):
+        d = np.abs(b - a)
+        assert d.max() <= 1, "consecutive path cells must be 8-neighbours"
+        step = cm.resolution_m * math.hypot(*d)
+        if cm.penalty is not None:
+            step *= 1.0 + cm.config.gradient_weight * 0.5 * (cm.penalty[tuple(a)] + cm.penalty[tuple(b)])
+        total += step
+    return total
+
+
+def random_problem(seed: int, density: float, unknown: float):
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(3, 28, size=2)
+    v = np.where(rng.random((h, w)) < density, 100, rng.integers(0, 50, size=(h, w)))
+    v[rng.random((h, w)) < unknown] = -1
+    res = float(rng.choice([0.05, 0.1]))
+    origin = (float(rng.uniform(-3, 3)), float(rng.uniform(-3, 3)))
+    return rng, OccupancyGrid.from_array(v, res, origin)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    density=st.floats(0.0, 0.45),
+    unknown=st.sampled_from([0.0, 0.1]),
+    unknown_ok=st.booleans(),
+    inflation=st.sampled_from([0.0, 0.05, 0.105]),
+    band=st.sampled_from([0.0, 0.25]),
+)
+def test_optimal_equal_costs_and_free_paths(
+    seed: int, density: float, unknown: float, unknown_ok: bool, inflation: float, band: float
+) -> None:
+    rng, grid = random_problem(seed, density, unknown)
+    kw = {"inflation_radius_m": inflation, "unknown_traversable": unknown_ok, "gradient_radius_m": band}
+    astar, dijk = AStarPlanner(**kw), DijkstraPlanner(**kw)
+    cm = astar.costmap(grid)
+    free_cells = np.argwhere(cm.free)
+    assume(len(free_cells) >= 1)
+    s_rc, g_rc = (tuple(free_cells[rng.integers(len(free_cells))]) for _ in range(2))
+    # any point inside the start / goal cells, given as (x, y) or (x, y, theta)
+    s = cm.cell_to_world(np.array(s_rc)) + rng.uniform(-0.49, 0.49, 2) * cm.resolution_m
+    g = cm.cell_to_world(np.array(g_rc)) + rng.uniform(-0.49, 0.49, 2) * cm.resolution_m
+    g3 = (g[0], g[1], float(rng.uniform(-np.pi, np.pi)))
+    ref = reference_cost(cm.free, cm.penalty, cm.config.gradient_weight, cm.resolution_m, s_rc, g_rc)
+    if not np.isfinite(ref):
+        for planner in (astar, dijk):
+            with pytest.raises(NoPathError):
+                planner.plan(grid, s, g3)
+        return
+    a, d = astar.plan(grid, s, g3), dijk.plan(grid, s, g3)
+    assert a.cost_m == pytest.approx(ref, rel=1e-9, abs=1e-12)
+    assert d.cost_m == pytest.approx(ref, rel=1e-9, abs=1e-12)
+    assert a.expanded <= d.expanded
+    for res in (a, d):
+        assert res.path.ndim == 2 and res.path.shape[1] == 2 and len(res.path) >= 2
+        np.testing.assert_array_equal(res.path[0], s)
+        np.testing.assert_array_equal(res.path[-1], g)
+        assert polyline_free_reference(cm.free, res.path, cm.resolution_m, cm.origin_xy)
+        assert path_graph_cost(cm, res.path) == pytest.approx(res.cost_m, rel=1e-9, abs=1e-12)
+        assert res.time_s >= 0 and res.raw_path is None
+
+
+def test_walled_off_goal_raises_no_path() -> None:
+    v = np.zeros((30, 30), dtype=int)
+    v[10:21, 10] = v[10:21, 20] = v[10, 10:21] = v[20, 10:21] = 100  # closed square room
+    grid = OccupancyGrid.from_array(v, 0.05)
+    for planner in (AStarPlanner(), DijkstraPlanner()):
+        with pytest.raises(NoPathError, match=r"\(0\.100, 0\.100\).*\(0\.775, 0\.775\)"):
+            planner.plan(grid, (0.1, 0.1), (0.775, 0.775))
+    # a one-cell diagonal gap is not a passage: no corner cutting
+    v = np.zeros((6, 6), dtype=int)
+    v[np.arange(6), np.arange(6)[::-1]] = 100
+    grid = OccupancyGrid.from_array(v, 0.05)
+    with pytest.raises(NoPathError):
+        AStarPlanner(inflation_radius_m=0.0).plan(grid, (0.025, 0.025), (0.275, 0.275))
+
+
+def test_occupied_and_out_of_map_raise_typed_errors() -> None:
+    v = np.zeros((20, 20), dtype=int)
+    v[10, 10] = 100
+    v[0, 19] = -1
+    grid = OccupancyGrid.from_array(v, 0.05, (1.0, 2.0))
+    p = AStarPlanner()
+    free_xy = (1.1, 2.1)
+    with pytest.raises(StartOccupiedError, match=r"start \(1\.525, 2\.525\).*occupied"):
+        p.plan(grid, (1.525, 2.525), free_xy)
+    with pytest.raises(GoalOccupiedError, match=r"goal \(1\.600, 2\.525\).*inflation"):
+        p.plan(grid, free_xy, (1.6, 2.525))
+    with pytest.raises(GoalOccupiedError, match="unknown"):
+        p.plan(grid, free_xy, (1.975, 2.025))
+    assert AStarPlanner(unknown_traversable=True).plan(grid, free_xy, (1.975, 2.025)).path[-1, 0] == 1.975
+    with pytest.raises(OutOfMapError, match=r"goal \(0\.500, 2\.100\)"):
+        p.plan(grid, free_xy, (0.5, 2.1))
+    with pytest.raises(OutOfMapError, match="start"):
+        p.plan(grid, (1.1, 3.0), free_xy)
+    assert issubclass(OutOfMapError, PlanningError) and issubclass(BudgetExhaustedError, PlanningError)
+    with pytest.raises(ValueError, match="start"):
+        p.plan(grid, (np.nan, 1.0), free_xy)
+
+
+def test_budget_same_cell_and_factory() -> None:
+    grid = OccupancyGrid.from_array(np.zeros((40, 40), dtype=int), 0.05)
+    with pytest.raises(BudgetExhaustedError, match="max_expansions=5"):
+        DijkstraPlanner(max_expansions=5).plan(grid, (0.3, 0.3), (1.7, 1.7))
+    r = AStarPlanner().plan(grid, (0.51, 0.51), (0.52, 0.53))
+    assert r.cost_m == 0.0 and r.expanded == 1 and len(r.path) == 2
+    # open grid: A* with the consistent heuristic and g tie-break walks straight to the goal
+    r = AStarPlanner().plan(grid, (0.325, 0.325), (1.675, 0.325))
+    assert r.expanded == 28 and r.cost_m == pytest.approx(27 * 0.05)
+    assert isinstance(make_planner("astar"), AStarPlanner)
+    assert isinstance(make_planner("Dijkstra", inflation_radius_m=0.0), DijkstraPlanner)
+    with pytest.raises(ValueError, match="unknown planner"):
+        make_planner("bfs")
+    with pytest.raises(ValueError, match="max_expansions"):
+        AStarPlanner(max_expansions=0)
+
+
+def test_gradient_keeps_clearance() -> None:
+    v = np.zeros((30, 60), dtype=int)
+    v[:18, 30] = 100  # a wall with a gap above it: the plain path hugs the wall end
+    grid = OccupancyGrid.from_array(v, 0.05)
+    s, g = (0.5, 0.3), (2.5, 0.3)
+    plain = AStarPlanner().plan(grid, s, g)
+    soft = AStarPlanner(gradient_radius_m=0.4, gradient_weight=5.0)
+    cm = soft.costmap(grid)
+    grad = soft.plan(grid, s, g)
+    dmin = [float(cm.dist_m[tuple(cm.world_to_cell(p.path[1:-1]).T)].min()) for p in (plain, grad)]
+    assert dmin[1] > dmin[0]
+    assert grad.cost_m >= plain.cost_m
+
+
+def test_queue_overflow_is_reported_and_the_safe_bound_solves() -> None:
+    from navgym.planners.grid_search import FOUND, OVERFLOW, grid_search
+
+    free = np.ones((30, 30), dtype=bool)
+    free[5:25, 15] = False
+    pen = np.zeros((0, 0))
+    for use_h in (True, False):
+        args = (free, pen, 1.0, 2, 2, 27, 27, 0.05, use_h, 0)
+        assert grid_search(*args, 0)[0] == OVERFLOW
+        status, cost, _, cells = grid_search(*args, 8)
+        assert status == FOUND and cost == pytest.approx(reference_cost(free, None, 1.0, 0.05, (2, 2), (27, 27)))
+        np.testing.assert_array_equal(cells[[0, -1]], [[2, 2], [27, 27]])
+
+
+def test_comparison_harness_smoke(tmp_path) -> None:
+    from scipy import ndimage
+
+    from navgym.eval.planner_compare import compare, random_obstacle_grid, sample_pairs
+
+    rng = np.random.default_rng(5)
+    grid = random_obstacle_grid(rng, 0.2)
+    assert (grid.to_ros() == 100).mean() >= 0.2
+    cm = AStarPlanner().costmap(grid)
+    labels, _ = ndimage.label(cm.free)
+    for s, g in sample_pairs(grid, rng, 20, min_distance_m=1.5):
+        rs, rg = cm.world_to_cell(s), cm.world_to_cell(g)
+        assert labels[tuple(rs)] == labels[tuple(rg)] != 0 and np.hypot(*(g - s)) >= 1.5
+    rows = compare(tmp_path, pairs=3, seed=0, progress=False)
+    assert {p.name for p in tmp_path.iterdir()} >= {"planners.md", "planners.csv", "planners.png"}
+    assert len(rows) == 4 * 3  # 4 map families x 3 planners
+    for r in rows:
+        assert r["pairs"] == 3 and 0.0 <= r["success_rate"] <= 1.0
+        if r["planner"] == "A*":
+            assert r["length_ratio_to_astar"] == 1.0

@@ -1,0 +1,131 @@
+"""RRT (Algorithm 3): reproducible per seed, every edge collision-free, exact endpoints, success rate on
+seeded random maps, typed failures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from navgym.eval.planner_compare import DENSITIES, random_obstacle_grid, sample_pairs
+from navgym.planners import (
+    AStarPlanner,
+    BudgetExhaustedError,
+    NoPathError,
+    PlanningError,
+    RRTPlanner,
+    StartOccupiedError,
+    path_length,
+)
+from tests.planners.test_paths import polyline_free_reference
+
+
+def problem(seed: int, density: float):
+    rng = np.random.default_rng(seed)
+    grid = random_obstacle_grid(rng, density)  # the comparison's 100 x 100 maps at 0.05 m
+    ((s, g),) = sample_pairs(grid, rng, 1, min_distance_m=1.0)
+    return grid, s, g
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), density=st.sampled_from(DENSITIES), smooth=st.booleans())
+def test_paths_free_exact_endpoints_and_reproducible(seed: int, density: float, smooth: bool) -> None:
+    grid, s, g = problem(seed, density)
+    planner = RRTPlanner(seed=seed % 1000, smooth=smooth)
+    cm = planner.costmap(grid)
+    res = planner.plan(grid, s, g)
+    again = RRTPlanner(seed=seed % 1000, smooth=smooth).plan(grid, s, g)
+    np.testing.assert_array_equal(res.path, again.path)  # same seed, same path
+    np.testing.assert_array_equal(res.raw_path, again.raw_path)
+    for p in (res.path, res.raw_path):
+        np.testing.assert_array_equal(p[0], s)
+        np.testing.assert_array_equal(p[-1], g)
+        assert polyline_free_reference(cm.free, p, cm.resolution_m, cm.origin_xy)
+    steps = np.linalg.norm(np.diff(res.raw_path, axis=0), axis=1)
+    cfg = planner.config
+    assert np.all(steps[:-1] <= cfg.step_m + 1e-12)  # fixed steer step (eq. 5.2)
+    assert steps[-1] < cfg.goal_tolerance_m  # the exact goal connection
+    assert res.raw_cost_m == pytest.approx(path_length(res.raw_path))
+    assert res.cost_m == pytest.approx(path_length(res.path))
+    assert res.cost_m <= res.raw_cost_m + 1e-12  # shortcuts never lengthen the path
+    if not smooth:
+        np.testing.assert_array_equal(res.path, res.raw_path)
+    # no collision-free polyline can beat the straight line; A* on the same costmap is an upper bound
+    # for the optimum only up to grid effects, so compare with the straight-line distance
+    assert res.cost_m >= np.hypot(*(g - s)) - 1e-12
+
+
+def test_different_seeds_differ() -> None:
+    grid, s, g = problem(3, 0.15)
+    a, b = RRTPlanner(seed=1).plan(grid, s, g), RRTPlanner(seed=2).plan(grid, s, g)
+    assert not np.array_equal(a.raw_path, b.raw_path)
+    rng_path = RRTPlanner().plan(grid, s, g, rng=np.random.default_rng(1)).raw_path
+    np.testing.assert_array_equal(rng_path, a.raw_path)
+
+
+def test_success_rate_on_random_maps() -> None:
+    ok = total = 0
+    for density in DENSITIES:
+        for k in range(20):
+            grid, s, g = problem(1000 + k, density)
+            total += 1
+            try:
+                RRTPlanner(seed=k).plan(grid, s, g)
+                ok += 1
+            except BudgetExhaustedError:
+                pass
+    assert ok / total >= 0.95, f"RRT solved {ok}/{total}"
+
+
+def test_typed_failures() -> None:
+    v = np.zeros((30, 30), dtype=int)
+    v[10:21, 10] = v[10:21, 20] = v[10, 10:21] = v[20, 10:21] = 100
+    from navgym.slam.grid import OccupancyGrid
+
+    grid = OccupancyGrid.from_array(v, 0.05)
+    with pytest.raises(NoPathError, match="different free regions"):
+        RRTPlanner().plan(grid, (0.1, 0.1), (0.775, 0.775))
+    with pytest.raises(StartOccupiedError, match=r"\(0\.525, 0\.525\)"):
+        RRTPlanner().plan(grid, (0.525, 0.525), (0.1, 0.1))
+    with pytest.raises(BudgetExhaustedError, match="max_iterations=3"):
+        RRTPlanner(max_iterations=3).plan(grid, (0.1, 0.1), (1.4, 1.4))
+    with pytest.raises(ValueError, match="goal_bias"):
+        RRTPlanner(goal_bias=1.0)
+    with pytest.raises(ValueError, match="step_m"):
+        RRTPlanner(step_m=0.0)
+    assert issubclass(BudgetExhaustedError, PlanningError)
+
+
+def test_close_goal_connects_directly() -> None:
+    from navgym.slam.grid import OccupancyGrid
+
+    grid = OccupancyGrid.from_array(np.zeros((20, 20), dtype=int), 0.05)
+    res = RRTPlanner().plan(grid, (0.3, 0.3), (0.4, 0.35, 1.0))
+    assert res.expanded == 2 and len(res.path) == 2
+    astar = AStarPlanner().plan(grid, (0.325, 0.325), (0.925, 0.325))
+    rrt = RRTPlanner().plan(grid, (0.325, 0.325), (0.925, 0.325))
+    assert rrt.cost_m == pytest.approx(0.6) and astar.cost_m == pytest.approx(0.6)
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), density=st.sampled_from(DENSITIES))
+def test_rrt_star_never_worse_than_rrt_for_the_same_seed(seed: int, density: float) -> None:
+    """Same samples, same nearest/steer, so the same nodes; choose-parent and rewiring only lower costs."""
+    from navgym.planners import RRTStarPlanner
+
+    grid, s, g = problem(seed, density)
+    plain = RRTPlanner(seed=seed % 97, smooth=False).plan(grid, s, g)
+    star_planner = RRTStarPlanner(seed=seed % 97, smooth=False, refine_iterations=0)
+    star = star_planner.plan(grid, s, g)
+    assert star.raw_cost_m <= plain.raw_cost_m + 1e-9
+    assert star.expanded == plain.expanded  # it stops at the same iteration
+    refined = RRTStarPlanner(seed=seed % 97, refine_iterations=300).plan(grid, s, g)
+    assert refined.raw_cost_m <= star.raw_cost_m + 1e-9
+    cm = star_planner.costmap(grid)
+    for p in (star.raw_path, refined.raw_path, refined.path):
+        np.testing.assert_array_equal(p[[0, -1]], [s, g])
+        assert polyline_free_reference(cm.free, p, cm.resolution_m, cm.origin_xy)
+    np.testing.assert_array_equal(
+        refined.path, RRTStarPlanner(seed=seed % 97, refine_iterations=300).plan(grid, s, g).path
+    )
