@@ -121,9 +121,9 @@ def save_map(
     if not (0.0 <= free_thresh < occupied_thresh <= 1.0):
         raise ValueError(f"need 0 <= free_thresh < occupied_thresh <= 1, got {free_thresh}, {occupied_thresh}")
     yaml_path = Path(yaml_path)
-    yaml_path.parent.mkdir(parents=True, exist_ok=True)
     if yaml_path.suffix.lower() not in (".yaml", ".yml"):
         raise ValueError(f"yaml_path must end in .yaml or .yml, got {yaml_path}")
+    yaml_path.parent.mkdir(parents=True, exist_ok=True)
     pgm_path = yaml_path.with_suffix(".pgm")
     v = grid.to_ros().astype(np.int64)  # row 0 = bottom
     free_int = int(np.rint(free_thresh * 100.0))

@@ -33,8 +33,12 @@ def test_unit_to_action_inverts_rescale() -> None:
 
 
 def test_transform_observation_reads_only_the_estimate() -> None:
-    obs = {"scan": np.full(360, 0.0, np.float32), "goal_polar": np.array([10.0, np.pi / 2]),
-           "pose_cov": np.diag([0.04, 0.09, 0.01]), "last_action": np.array([0.11, -1.42])}
+    obs = {
+        "scan": np.full(360, 0.0, np.float32),
+        "goal_polar": np.array([10.0, np.pi / 2]),
+        "pose_cov": np.diag([0.04, 0.09, 0.01]),
+        "last_action": np.array([0.11, -1.42]),
+    }
     o = transform_observation(obs, 36)
     assert np.allclose(o["goal"], [1.0, 0.0, 1.0], atol=1e-6)
     assert np.allclose(o["pose_std"], [0.2, 0.3, 0.1], atol=1e-6)
@@ -56,8 +60,18 @@ def test_sb3_check_env_on_the_training_env() -> None:
 def test_short_training_saves_a_model_that_reloads_and_acts(tmp_path) -> None:
     from navgym.agents.sb3 import SB3Agent, train
 
-    res = train("EKFNavFast-v0", "ppo", timesteps=2048, n_envs=2, seed=3, out_dir=tmp_path, eval_freq=1024,
-                eval_episodes=1, subproc=False, progress=False)
+    res = train(
+        "EKFNavFast-v0",
+        "ppo",
+        timesteps=2048,
+        n_envs=2,
+        seed=3,
+        out_dir=tmp_path,
+        eval_freq=1024,
+        eval_episodes=1,
+        subproc=False,
+        progress=False,
+    )
     assert res.model_path.exists() and (tmp_path / "vecnormalize.pkl").exists()
     assert res.eval_log is not None
     agent = SB3Agent.load(tmp_path)
