@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from navgym.eval.navigation import shortest_path_length_m, spl
+
 log = logging.getLogger(__name__)
 
 TRAIN_WORLD = "turtlebot3_world"
@@ -86,19 +88,6 @@ def build_agent(agent_spec: str) -> tuple[Any, dict[str, Any]]:
     return agent, env_kwargs
 
 
-def shortest_length_m(world: Any, start_xy: Sequence[float], goal_xy: Sequence[float]) -> float:
-    """Shortest collision-free length: Dijkstra on the world's ground-truth raster inflated by the robot radius."""
-    from navgym.planners import DijkstraPlanner, PlanningError
-    from navgym.slam.grid import OccupancyGrid
-
-    occ, origin = world.raster(0.05)
-    grid = OccupancyGrid.from_array(np.where(occ, 100, 0), 0.05, origin)
-    try:
-        return float(DijkstraPlanner().plan(grid, start_xy, goal_xy).cost_m)
-    except PlanningError:
-        return float("nan")
-
-
 def run_episode(spec: EpisodeSpec, agent_spec: str, backend: str = "kinematic", max_steps: int = 600) -> EpisodeResult:
     """Run one agent on one episode; everything is rebuilt from the specs (safe in any process)."""
     import gymnasium as gym
@@ -126,13 +115,13 @@ def run_episode(spec: EpisodeSpec, agent_spec: str, backend: str = "kinematic", 
         length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
         success = bool(info.get("is_success", False))
         collision = bool(info.get("collision", False))
-        shortest = shortest_length_m(world, path[0], goal)
+        shortest = shortest_path_length_m(world, path[0], goal)
         dt = float(env.unwrapped.config.control_period_s)
         time_s = steps * dt
         from navgym.constants import FIRMWARE_MAX_LINEAR_MPS, ROBOT_RADIUS_M
 
         t_opt = shortest / FIRMWARE_MAX_LINEAR_MPS if math.isfinite(shortest) else float("nan")
-        spl = float(success) * shortest / max(length, shortest) if math.isfinite(shortest) else 0.0
+        spl_value = spl(success, shortest, length)
         sct = float(success) * t_opt / max(time_s, t_opt) if math.isfinite(t_opt) else 0.0
         clearance = float(np.min(world.clearance(path)) - ROBOT_RADIUS_M)
         return EpisodeResult(
@@ -146,7 +135,7 @@ def run_episode(spec: EpisodeSpec, agent_spec: str, backend: str = "kinematic", 
             length,
             shortest,
             time_s,
-            spl,
+            spl_value,
             sct,
             clearance,
             float(np.sqrt(np.mean(sq_err))) if sq_err else 0.0,
