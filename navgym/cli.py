@@ -29,6 +29,23 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--map-yaml", default=None, help="a SLAM map (map_server YAML), e.g. the demo's map.yaml")
     pl.set_defaults(module="navgym.eval.planner_compare")
 
+    se = sub.add_parser("slam-eval", help="SLAM vs odometry over seeded tours (ATE, ANEES, landmarks, map IoU)")
+    se.add_argument("--seeds", type=int, default=10)
+    se.add_argument("--minutes", type=float, default=5.0)
+    se.add_argument("--backend", default="pybullet", choices=["pybullet", "kinematic"])
+    se.add_argument("--world", default="turtlebot3_world")
+    se.add_argument("--out", default=None, help="also write slam_eval.md here")
+    se.set_defaults(module="navgym.eval.acceptance", entry="run_slam_eval")
+
+    nv = sub.add_parser("navigate", help="PlannerAgent on seeded episodes: success, collisions, SPL, plan times")
+    nv.add_argument("--episodes", type=int, default=50)
+    nv.add_argument("--planners", default="astar,dijkstra,rrt")
+    nv.add_argument("--env", default="EKFNav-v0")
+    nv.add_argument("--world", default="turtlebot3_world")
+    nv.add_argument("--seed", type=int, default=0)
+    nv.add_argument("--out", default=None, help="also write navigate.md/json here")
+    nv.set_defaults(module="navgym.eval.acceptance", entry="run_navigate")
+
     r = sub.add_parser("real", help="the physical TurtleBot3")
     rsub = r.add_subparsers(dest="real_command", required=True)
     rc = rsub.add_parser("check", help="ping the OpenCR, print firmware/battery/IMU, spin the lidar")
