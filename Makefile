@@ -31,8 +31,10 @@ $(RL): $(CORE)
 demo: $(CORE)
 	MPLBACKEND=Agg $(PY) -m navgym.cli demo --out $(OUT)
 
+# The wall-clock-sensitive tests (device emulators on a scaled real clock) run alone after the rest.
 test: $(RL)
-	MPLBACKEND=Agg $(PY) -m pytest -n 2 -q
+	MPLBACKEND=Agg $(PY) -m pytest -n 2 -q -m "not slow and not hardware and not serial"
+	MPLBACKEND=Agg $(PY) -m pytest -q -m "serial and not slow and not hardware"
 
 bench: $(CORE)
 	MPLBACKEND=Agg $(PY) -m benchmarks

@@ -18,6 +18,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from navgym.constants import LIDAR_MAX_RANGE_M
+from navgym.envs.backend import RobotBackend
 from navgym.envs.nav_env import GOAL_BOUND_M
 from navgym.envs.reward import reward_terms
 from navgym.envs.slam_support import (
@@ -28,6 +29,7 @@ from navgym.envs.slam_support import (
     pose_nees,
 )
 from navgym.geometry import FloatArray, wrap_angle
+from navgym.sim.worlds import World
 from navgym.slam.ekf import EKFSLAM, EKFConfig, UpdateStats
 from navgym.slam.grid import OccupancyGrid
 from navgym.slam.landmarks import LandmarkConfig, extract_landmarks
@@ -85,7 +87,9 @@ class EKFSLAMWrapper(
 
     ## Starting State
     The wrapped env's start pose; the filter's mean is set to it with zero covariance and the first scan
-    initialises the map and landmarks.
+    initialises the map and landmarks. ``reset(options={"keep_map": True, "goal": (x, y)})`` instead
+    continues from where the robot stands with the same filter, landmarks and grid (a sequence of goals
+    on one SLAM map; in sim the robot is re-placed at its current true pose, at rest).
 
     ## Episode End
     1. Termination: as the wrapped env (collision; goal within tolerance judged from ground truth in
@@ -212,6 +216,7 @@ class EKFSLAMWrapper(
         self._goal_dist = 0.0
         self._n_detections = 0
         self._last_stats = UpdateStats()
+        self._has_reset = False
 
     # ------------------------------------------------------------------ attributes for agents / planners
     @property
@@ -255,13 +260,30 @@ class EKFSLAMWrapper(
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, Any]]:
-        obs, info = self.env.reset(seed=seed, options=options)
-        start = np.asarray(info.get("start_pose", (0.0, 0.0, 0.0)), dtype=np.float64)
-        self.slam = EKFSLAM(start, self.ekf_config)  # known start: zero pose covariance (section 4.1)
-        self._odom, self._odom_cov = start.copy(), np.zeros((3, 3))
+        """Start an episode. ``options`` go to the wrapped env (``start``, ``goal``, ``world``), except
+        ``keep_map`` (bool, default False): continue from where the robot stands with the same filter
+        (pose, covariance, landmarks), dead reckoning and occupancy grid, toward a new ``goal`` (sampled
+        when absent); a sequence of goals on one SLAM map. It needs a previous reset and rejects
+        ``start`` / ``world``: in sim the robot is re-placed at its current true pose, at rest."""
+        opts = dict(options or {})
+        keep_map = bool(opts.pop("keep_map", False))
+        if keep_map:
+            if not self._has_reset:
+                raise ValueError("options['keep_map'] needs a previous reset: there is no map to keep yet")
+            bad = sorted(k for k in ("start", "world") if opts.get(k) is not None)
+            if bad:
+                raise ValueError(f"options['keep_map'] continues from the current pose; {bad} not allowed with it")
+            here = self._true if self._true is not None else self.slam.pose  # sim: where the robot truly is
+            opts["start"] = tuple(float(v) for v in here)
+        obs, info = self.env.reset(seed=seed, options=opts or None)
+        self._has_reset = True
         self._ticks = np.asarray(obs["wheel_ticks"], dtype=np.int64).copy()
         self._last_action = np.zeros(2, dtype=np.float32)
-        self._new_grid(start)
+        if not keep_map:
+            start = np.asarray(info.get("start_pose", (0.0, 0.0, 0.0)), dtype=np.float64)
+            self.slam = EKFSLAM(start, self.ekf_config)  # known start: zero pose covariance (section 4.1)
+            self._odom, self._odom_cov = start.copy(), np.zeros((3, 3))
+            self._new_grid(start)
         self._true = self._pose_true(info)
         self._last_stats = self._perceive(obs)
         self._goal_dist = float(np.hypot(*(self._goal - self.slam.pose[:2])))
@@ -290,6 +312,10 @@ class EKFSLAMWrapper(
             out["goal_distance_m"] = dist
             out["is_success"] = bool(reached and not collision)
             terminated = reached or collision
+            if terminated:  # the episode is over: do not leave the real robot driving its last command
+                stop = getattr(getattr(self.env.unwrapped, "backend", None), "stop", None)
+                if callable(stop):
+                    stop()
         return self._observation(obs), reward, bool(terminated), bool(truncated), out
 
     # ------------------------------------------------------------------ internals
@@ -403,8 +429,8 @@ class EKFSLAMWrapper(
 
 
 def make_ekf_nav(
-    backend: str = "pybullet",
-    world: str = "turtlebot3_world",
+    backend: str | RobotBackend = "pybullet",
+    world: str | World | None = "turtlebot3_world",
     pose_source: PoseSource = "ekf",
     render_mode: str | None = None,
     *,
@@ -415,6 +441,7 @@ def make_ekf_nav(
     scan_downsample: int = 1,
     flat_cov: bool = False,
     grid_resolution_m: float = 0.05,
+    real_grid_size_m: float = 20.0,
     **nav_kwargs: Any,
 ) -> EKFSLAMWrapper:
     """Gymnasium entry point of ``EKFNav-v0`` / ``EKFNavFast-v0``: ``NavEnv(backend, world, ...)`` wrapped
@@ -437,4 +464,5 @@ def make_ekf_nav(
         ekf_config=ekf_config,
         landmark_config=landmark_config,
         grid_resolution_m=grid_resolution_m,
+        real_grid_size_m=real_grid_size_m,
     )

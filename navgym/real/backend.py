@@ -4,7 +4,10 @@
 waits ``duration_s`` on the backend's clock, reads the board's state block and takes the newest lidar
 revolution, and returns the same :class:`SensorFrame` as the simulators: cumulative wheel ticks since
 ``reset`` (wrap-safe), the scan in the sim's convention (beam i at i degrees CCW, metres, 0.0 = no
-return) with its validity mask, and a timestamp since reset. There is no ground truth
+return) with its validity mask, and a timestamp since reset. The LDS-01 measures beam after beam over a
+0.2 s revolution that ends up to one revolution before the step does, while the sim scans at the frame's
+pose; with ``deskew_scan`` (default) each beam is moved from the odometry pose at its measurement time
+into the frame's pose (as a ROS scan consumer does with TF at the beam stamps). There is no ground truth
 (``pose_true=None``); ``collision`` is judged from the scan: at least ``collision_min_beams`` returns
 inside ROBOT_RADIUS_M + ``collision_margin_m`` of base_footprint, which also stops the robot.
 
@@ -19,8 +22,10 @@ at the current pose.
 from __future__ import annotations
 
 import atexit
+import dataclasses
 import logging
 import math
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,6 +37,7 @@ from navgym.constants import (
     FIRMWARE_MAX_ANGULAR_RADPS,
     FIRMWARE_MAX_LINEAR_MPS,
     HALF_TRACK_M,
+    LIDAR_SCAN_PERIOD_S,
     ROBOT_RADIUS_M,
     SCAN_OFFSET_X_M,
     TICK_TO_RAD,
@@ -62,6 +68,7 @@ class TurtleBot3BackendConfig:
     drive_home_on_reset: bool = False
     home_tolerance_m: float = 0.05
     home_timeout_s: float = 60.0
+    deskew_scan: bool = True  # move each beam from the pose it was measured at into the frame's pose
 
     def __post_init__(self) -> None:
         if not 0 < self.max_linear_mps <= FIRMWARE_MAX_LINEAR_MPS + 1e-9:
@@ -87,6 +94,51 @@ def scan_collision(scan: LidarScan | SensorFrame, radius_m: float, min_beams: in
     x = r * np.cos(_BEAM_ANGLES) + SCAN_OFFSET_X_M  # base_scan -> base_footprint
     y = r * np.sin(_BEAM_ANGLES)
     return int(np.count_nonzero(valid & (np.hypot(x, y) < radius_m))) >= min_beams
+
+
+def _pose_at(history: deque[tuple[float, NDArray[np.float64]]], t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(len(t), 3) odometry poses at clock times ``t``, linear between the reads in ``history`` (stamp,
+    pose) and held constant outside them (theta interpolated on the shortest arc)."""
+    stamps = np.array([h[0] for h in history])
+    poses = np.array([h[1] for h in history])
+    th = poses[0, 2] + np.concatenate([[0.0], np.cumsum(wrap_angle(np.diff(poses[:, 2])))])  # unwrapped
+    return np.stack([np.interp(t, stamps, poses[:, 0]), np.interp(t, stamps, poses[:, 1]), np.interp(t, stamps, th)], 1)
+
+
+def deskew_scan(
+    scan: LidarScan,
+    history: deque[tuple[float, NDArray[np.float64]]],
+    t_frame: float,
+    min_range_m: float,
+    max_range_m: float,
+) -> LidarScan:
+    """The revolution as seen from the odometry pose at ``t_frame``: device sample n = 359 - i (beam i)
+    is measured at stamp - T + (n + 0.5) T / 360 (T = 60 / rpm), moved into the frame's base_scan and
+    binned to the nearest degree (the nearer return wins a shared bin; emptied bins read no return)."""
+    period = 60.0 / scan.rpm if 60.0 <= scan.rpm <= 600.0 else LIDAR_SCAN_PERIOD_S
+    n = 359 - np.arange(360)
+    t_beam = np.asarray(scan.stamp_s - period + (n + 0.5) * period / 360.0, dtype=np.float64)
+    poses = _pose_at(history, t_beam)
+    (frame,) = _pose_at(history, np.array([t_frame]))
+    if not np.any(poses != frame):  # no motion since the revolution began: nothing to move
+        return scan
+    r = np.asarray(scan.ranges_m, dtype=np.float64)
+    # beam end in base_footprint at its own pose -> odometry frame -> the frame pose's base_scan
+    bx, by = r * np.cos(_BEAM_ANGLES) + SCAN_OFFSET_X_M, r * np.sin(_BEAM_ANGLES)
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    wx, wy = poses[:, 0] + c * bx - s * by - frame[0], poses[:, 1] + s * bx + c * by - frame[1]
+    cf, sf = math.cos(frame[2]), math.sin(frame[2])
+    fx, fy = cf * wx + sf * wy - SCAN_OFFSET_X_M, -sf * wx + cf * wy
+    rng = np.hypot(fx, fy)
+    ok = np.flatnonzero(scan.valid & (rng >= min_range_m) & (rng <= max_range_m))
+    ok = ok[np.argsort(rng[ok], kind="stable")]  # near to far: np.unique keeps a bin's nearest return
+    bins, first = np.unique(np.rint(np.rad2deg(np.arctan2(fy[ok], fx[ok]))).astype(np.int64) % 360, return_index=True)
+    ok = ok[first]
+    ranges = np.zeros(360, dtype=np.float32)
+    intensity = np.zeros(360, dtype=np.uint16)
+    valid = np.zeros(360, dtype=bool)
+    ranges[bins], intensity[bins], valid[bins] = rng[ok], scan.intensities[ok], True
+    return dataclasses.replace(scan, ranges_m=ranges, valid=valid, intensities=intensity)
 
 
 def _arc(pose: NDArray[np.float64], dticks: NDArray[np.int64]) -> NDArray[np.float64]:
@@ -117,6 +169,7 @@ class TurtleBot3Backend:
         self._raw_prev = np.zeros(2, dtype=np.int64)
         self._ticks = np.zeros(2, dtype=np.int64)  # cumulative since reset
         self._session_pose = np.zeros(3)  # odometry since connect (for drive home)
+        self._pose_history: deque[tuple[float, NDArray[np.float64]]] = deque(maxlen=32)  # (stamp, session pose)
         self.last_command = Twist(0.0, 0.0)
         self.last_state: OpenCRState | None = None
         self.last_scan: LidarScan | None = None
@@ -146,6 +199,7 @@ class TurtleBot3Backend:
             newest = self.lidar.latest()
             scan = self.lidar.wait_scan(-1 if newest is None else newest.seq, self.config.first_scan_timeout_s)
             state = self._read()
+            scan = self._deskewed(scan, state)
             self._t_reset = state.stamp_s
             self._ticks = np.zeros(2, dtype=np.int64)  # odometry re-zeroed at the current pose
             return self._frame(state, scan, collision=False)
@@ -163,6 +217,16 @@ class TurtleBot3Backend:
             raise ValueError(f"command must be finite, got {cmd}")
         try:
             return self._step(cmd, duration_s)
+        except BaseException:
+            self.close()
+            raise
+
+    def stop(self) -> None:
+        """Command zero velocity now (episode ended); the robot stays connected and powered."""
+        if self._closed or not self._connected:
+            return
+        try:
+            self._send(0.0, 0.0)
         except BaseException:
             self.close()
             raise
@@ -211,6 +275,7 @@ class TurtleBot3Backend:
         self._raw_prev = state.ticks.copy()
         self._ticks = self._ticks + d
         self._session_pose = _arc(self._session_pose, d)
+        self._pose_history.append((state.stamp_s, self._session_pose.copy()))
         self.last_state = state
         return state
 
@@ -224,13 +289,21 @@ class TurtleBot3Backend:
             )
         return scan
 
+    def _deskewed(self, scan: LidarScan, state: OpenCRState) -> LidarScan:
+        if not self.config.deskew_scan:
+            return scan
+        lid = self.config.lidar
+        return deskew_scan(scan, self._pose_history, state.stamp_s, lid.min_range_m, lid.max_range_m)
+
     def _step(self, cmd: Twist, duration_s: float) -> SensorFrame:
         t0 = self.clock.now()
         self._send(cmd.v_mps, cmd.omega_radps)
+        c = self.config
+        if c.deskew_scan:
+            self._read()  # the pose where the command changes, for the scan deskew
         self.clock.sleep(t0 + duration_s - self.clock.now())
         state = self._read()
-        scan = self._fresh_scan()
-        c = self.config
+        scan = self._deskewed(self._fresh_scan(), state)
         collision = scan_collision(scan, ROBOT_RADIUS_M + c.collision_margin_m, c.collision_min_beams)
         if collision and c.stop_on_collision:
             self._send(0.0, 0.0)

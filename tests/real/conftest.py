@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -41,3 +42,13 @@ def lds_emu(clock: ScaledClock) -> Iterator[LDS01Emulator]:
     emu = LDS01Emulator(plant.scan, clock=clock).start()
     yield emu
     emu.stop()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Every real-robot test talks to emulators on a scaled wall clock (heartbeat watchdog, lidar spin):
+    mark them ``serial`` so ``make test`` runs them alone, after the parallel suite, on an unloaded CPU."""
+    here = Path(__file__).parent
+    for item in items:
+        if here in Path(str(item.fspath)).parents:
+            item.add_marker(pytest.mark.serial)

@@ -1,10 +1,13 @@
 """An LDS-01 on a pseudo-terminal: streams correctly framed 42-byte packets, 60 per revolution at
 300 rpm of the emulator's clock, from scans of a world (fact sheet 4.2).
 
-Each revolution takes one scan from ``scan_source`` (beam i at i degrees CCW, metres, 0 = no return)
-and sends device sample n = 6p + k = beam 359 - n, range in mm, the speed field in 0.1 rpm and the
-XV-11-style checksum. It waits for 'b' before spinning (unless ``spin_on_power``) and stops on 'e'.
-``corrupt`` (tests) may rewrite a revolution's bytes before they are sent.
+Device sample n = 6p + k is beam 359 - n (beam i at i degrees CCW, metres, 0 = no return), sent as
+range in mm with the speed field in 0.1 rpm and the XV-11-style checksum. As on the device, a packet
+is measured while the head sweeps its 6 degrees and sent when that is done: the revolution goes out in
+chunks, each encoded from a ``scan_source`` snapshot taken at the end of its time slot, so a robot
+that moves during a revolution yields a skewed scan, as the real LDS-01 does. It waits for 'b' before
+spinning (unless ``spin_on_power``) and stops on 'e'. ``corrupt`` (tests) may rewrite a revolution's
+bytes before they are sent; such a revolution is encoded from one snapshot taken at its start.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from navgym.constants import LIDAR_BEAMS
 from navgym.real.clock import Clock, MonotonicClock
 from navgym.real.emulators.pty_link import PtyLink
 from navgym.real.lds01 import INDEX_FIRST, PACKETS_PER_REV, READINGS_PER_PACKET, SYNC, packet_checksum
@@ -23,13 +27,15 @@ from navgym.real.lds01 import INDEX_FIRST, PACKETS_PER_REV, READINGS_PER_PACKET,
 ScanSource = Callable[[], tuple[NDArray[np.float32], NDArray[np.bool_]]]
 
 
-def encode_revolution(ranges_m: NDArray[np.floating], valid: NDArray[np.bool_], rpm: float = 300.0) -> bytes:
-    """60 packets (2520 bytes) for one revolution of beams in the sim's convention."""
+def encode_packets(
+    ranges_m: NDArray[np.floating], valid: NDArray[np.bool_], first: int, stop: int, rpm: float = 300.0
+) -> bytes:
+    """Packets ``first`` .. ``stop - 1`` (42 bytes each) of a revolution of beams in the sim's convention."""
     mm = np.where(valid, np.round(np.asarray(ranges_m, dtype=np.float64) * 1000.0), 0.0)
     mm = np.clip(mm, 0, 0xFFFF).astype(np.int64)
     out = bytearray()
     speed = round(rpm * 10.0) & 0xFFFF
-    for p in range(PACKETS_PER_REV):
+    for p in range(first, stop):
         pkt = bytearray([SYNC, INDEX_FIRST + p]) + struct.pack("<H", speed)
         for k in range(READINGS_PER_PACKET):
             beam = 359 - (READINGS_PER_PACKET * p + k)  # device order is clockwise
@@ -39,6 +45,11 @@ def encode_revolution(ranges_m: NDArray[np.floating], valid: NDArray[np.bool_], 
         pkt += struct.pack("<H", packet_checksum(pkt))
         out += pkt
     return bytes(out)
+
+
+def encode_revolution(ranges_m: NDArray[np.floating], valid: NDArray[np.bool_], rpm: float = 300.0) -> bytes:
+    """60 packets (2520 bytes) for one revolution of beams in the sim's convention."""
+    return encode_packets(ranges_m, valid, 0, PACKETS_PER_REV, rpm)
 
 
 class LDS01Emulator:
@@ -109,34 +120,72 @@ class LDS01Emulator:
     def _run(self) -> None:
         period = 60.0 / self.rpm
         rate = getattr(self.clock, "rate", 1.0)
+        # a revolution is sent in chunks, one per ~5 ms of wall time
+        n_chunks = max(1, min(PACKETS_PER_REV, int(period / rate / 0.005)))
         while not self._stop.is_set():
-            if not self._poll_commands(0.005):
+            # back to back revolutions while spinning (else wait for 'b'), as the device's 300 rpm
+            if not self._poll_commands(0.0 if self._spinning.is_set() else 0.005):
                 return
             if not self._spinning.is_set():
                 continue
-            t0 = self.clock.now()
-            scan, valid = self.scan_source()
-            data = encode_revolution(scan, valid, self.rpm)
-            touched = False
             if self.corrupt is not None:
-                new = self.corrupt(self.revolutions_sent, data)
-                touched, data = new != data, new
-            self.sent.append((self.revolutions_sent, np.asarray(scan, np.float32), np.asarray(valid, bool), touched))
-            self.revolutions_sent += 1
-            # send the revolution spread over its period, a chunk per ~5 ms of wall time
-            n_chunks = max(1, min(PACKETS_PER_REV, int(period / rate / 0.005)))
-            bounds = np.linspace(0, len(data), n_chunks + 1).astype(int)
-            for j in range(n_chunks):
-                if self._stop.is_set():
+                if not self._send_corruptible_revolution(period, rate, n_chunks):
                     return
-                try:
-                    self._link.write(data[bounds[j] : bounds[j + 1]])
-                except OSError:
-                    return
-                wait = t0 + period * (j + 1) / n_chunks - self.clock.now()
-                if wait > 0:
-                    self._stop.wait(wait / rate)
-                if not self._poll_commands(0.0):
-                    return
-                if not self._spinning.is_set():
-                    break
+            elif not self._send_revolution(period, rate, n_chunks):
+                return
+
+    def _wait_until(self, t: float, rate: float) -> None:
+        wait = t - self.clock.now()
+        if wait > 0:
+            self._stop.wait(wait / rate)
+
+    def _send_revolution(self, period: float, rate: float, n_chunks: int) -> bool:
+        """One revolution, each chunk of packets measured over its slot and sent at the slot's end.
+        False when the emulator should stop (stop requested, pty closed)."""
+        t0 = self.clock.now()
+        ranges = np.zeros(LIDAR_BEAMS, dtype=np.float32)
+        valid = np.zeros(LIDAR_BEAMS, dtype=bool)
+        bounds = np.linspace(0, PACKETS_PER_REV, n_chunks + 1).astype(int)
+        for j in range(n_chunks):
+            self._wait_until(t0 + period * (j + 1) / n_chunks, rate)
+            if self._stop.is_set():
+                return False
+            scan, ok = self.scan_source()
+            p0, p1 = int(bounds[j]), int(bounds[j + 1])
+            beams = 359 - np.arange(READINGS_PER_PACKET * p0, READINGS_PER_PACKET * p1)
+            ranges[beams], valid[beams] = np.asarray(scan, np.float32)[beams], np.asarray(ok, bool)[beams]
+            try:
+                self._link.write(encode_packets(scan, ok, p0, p1, self.rpm))
+            except OSError:
+                return False
+            if not self._poll_commands(0.0):
+                return False
+            if not self._spinning.is_set():
+                break
+        self.sent.append((self.revolutions_sent, ranges, valid, False))
+        self.revolutions_sent += 1
+        return True
+
+    def _send_corruptible_revolution(self, period: float, rate: float, n_chunks: int) -> bool:
+        """One revolution from one snapshot, rewritten by ``corrupt``, spread over its period."""
+        t0 = self.clock.now()
+        scan, valid = self.scan_source()
+        data = encode_revolution(scan, valid, self.rpm)
+        new = self.corrupt(self.revolutions_sent, data) if self.corrupt is not None else data
+        touched, data = new != data, new
+        self.sent.append((self.revolutions_sent, np.asarray(scan, np.float32), np.asarray(valid, bool), touched))
+        self.revolutions_sent += 1
+        bounds = np.linspace(0, len(data), n_chunks + 1).astype(int)
+        for j in range(n_chunks):
+            if self._stop.is_set():
+                return False
+            try:
+                self._link.write(data[bounds[j] : bounds[j + 1]])
+            except OSError:
+                return False
+            self._wait_until(t0 + period * (j + 1) / n_chunks, rate)
+            if not self._poll_commands(0.0):
+                return False
+            if not self._spinning.is_set():
+                break
+        return True
