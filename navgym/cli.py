@@ -20,6 +20,8 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--backend", default="pybullet", choices=["pybullet", "kinematic"])
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--minutes", type=float, default=5.0, help="simulated minutes of the SLAM tour")
+    d.add_argument("--goals", type=int, default=None, help="how many of the demo goals to visit (default: all)")
+    d.add_argument("--planner-pairs", type=int, default=50, help="start-goal pairs per map in the planner comparison")
     d.set_defaults(module="navgym.eval.demo")
 
     pl = sub.add_parser("planners", help="compare A*, Dijkstra and RRT on SLAM and random maps")

@@ -1,9 +1,15 @@
-"""``navgym demo`` (``make demo``): the SLAM tour on the default world and its report folder.
+"""``navgym demo`` (``make demo``): SLAM and navigation on the default world, and its report folder.
 
-Drives the scripted exploration tour through ``EKFNav`` for ``--minutes`` of simulated time, then writes
-``trajectories.png``, ``landmarks.png``, ``map.png`` + ``map.pgm``/``map.yaml``, ``nees.png``,
-``last_frame.png``, TUM trajectories (``gt.tum``, ``slam.tum``, ``odom.tum``) and ``report.md`` with the
-ATE table (SLAM against odometry) and the counts: the design document's chapter 7.1 / 7.3 material.
+1. The SLAM tour: the scripted exploration tour through ``EKFNav`` for ``--minutes`` of simulated time;
+   writes ``trajectories.png``, ``landmarks.png``, ``map.png`` + ``map.pgm``/``map.yaml``, ``nees.png``,
+   ``last_frame.png`` and TUM trajectories (``gt.tum``, ``slam.tum``, ``odom.tum``).
+2. Navigation: in the same env, on the same live SLAM map, the planner agent visits a fixed sequence of
+   goals (:mod:`navgym.eval.demo_navigation`); writes ``navigation.png`` and the per-goal table.
+3. The planner comparison (A*, Dijkstra, RRT) on the tour's own ``map.yaml`` and on seeded random maps
+   (:func:`navgym.eval.planner_compare.compare`); writes ``planners.png``, ``planners.md``/``.csv``.
+
+``report.md`` gathers the ATE table, the filter consistency, the counts, the map quality, the per-goal
+table and the planner table: the design document's chapter 7.1 / 7.3 material.
 """
 
 from __future__ import annotations
@@ -15,29 +21,42 @@ from pathlib import Path
 import numpy as np
 
 from navgym.constants import LIDAR_SCAN_PERIOD_S
+from navgym.eval.demo_navigation import demo_goals, goal_table, navigation_figure, run_goal_sequence
 from navgym.eval.metrics import chi2_band
+from navgym.eval.navigation import NavEpisodeRecord, summarize_navigation
 from navgym.eval.plots import plot_landmarks, plot_map, plot_nees, plot_trajectories
 from navgym.eval.slam_eval import TourLog, TourScore, run_tour, score_tour
 from navgym.eval.trajectory_io import write_tum
 
 log = logging.getLogger(__name__)
 
-__all__ = ["run", "write_report"]
+__all__ = ["DEFAULT_PLANNER_PAIRS", "MAX_STEPS_PER_GOAL", "run", "write_report"]
+
+DEFAULT_PLANNER_PAIRS = 50  # start-goal pairs per map family: the issue's (and Nav2's) protocol
+MAX_STEPS_PER_GOAL = 600  # 120 s per goal, the time limit of the EKFNav-v0 registration
 
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``navgym demo``: ``args.out``, ``args.world``, ``args.backend``, ``args.seed``,
-    ``args.minutes``. Returns 0 (the report is written even when a check fails; it says so)."""
+    ``args.minutes``; optional ``args.goals`` (how many of the world's demo goals, default all) and
+    ``args.planner_pairs`` (pairs per map of the planner comparison, 0 skips it). Returns 0 (the report is
+    written even when a check fails; it says so)."""
     from tqdm import tqdm
 
     out = Path(args.out)
+    seed = int(args.seed)
     minutes = float(args.minutes)
     if not (np.isfinite(minutes) and minutes > 0):
         raise ValueError(f"--minutes must be > 0, got {args.minutes}")
+    pairs = int(getattr(args, "planner_pairs", DEFAULT_PLANNER_PAIRS))
+    if pairs < 0:
+        raise ValueError(f"planner_pairs must be >= 0 (0 skips the comparison), got {pairs}")
+    goals = demo_goals(args.world, getattr(args, "goals", None))
     n_steps = round(minutes * 60.0 / LIDAR_SCAN_PERIOD_S)
-    with tqdm(total=n_steps, unit="step", desc=f"SLAM tour ({args.backend}, {args.world})") as bar:
+    total = n_steps + len(goals) * MAX_STEPS_PER_GOAL  # each goal fills its budget when it ends
+    with tqdm(total=total, unit="step", desc=f"SLAM tour ({args.backend}, {args.world})") as bar:
         tour = run_tour(
-            int(args.seed),
+            seed,
             minutes,
             backend=args.backend,
             world=args.world,
@@ -45,17 +64,51 @@ def run(args: argparse.Namespace) -> int:
             close=False,
             render_mode="rgb_array",
         )
-    try:
-        score = score_tour(tour)
-        write_report(out, tour, score, backend=args.backend, seed=int(args.seed))
-    finally:
-        tour.env.close()
-    log.info("report written to %s (ATE SLAM %.4f m, odometry %.3f m)", out, score.ate_slam_m, score.ate_odom_m)
+        try:
+            score = score_tour(tour)
+            slam_md = write_report(out, tour, score, backend=args.backend, seed=seed)  # at the tour's end
+            bar.set_description(f"navigation: {len(goals)} goals")
+            nav = run_goal_sequence(
+                tour.env, goals, max_steps_per_goal=MAX_STEPS_PER_GOAL, seed=seed, progress=bar.update
+            )
+            grid = tour.env.get_wrapper_attr("occupancy_grid")
+            navigation_figure(out / "navigation.png", nav, goals, world=tour.world, grid=grid)
+        finally:
+            tour.env.close()
+    planners = _planner_comparison(out, pairs, seed)
+    md = [slam_md, _navigation_md(nav, len(goals))]
+    if planners is not None:
+        md.append(_planners_md(planners, pairs))
+    (out / "report.md").write_text("\n".join([*md, _files_md(navigation=True, planners=planners is not None)]))
+    ok = sum(r.success for r in nav)
+    log.info(
+        "report written to %s (ATE SLAM %.4f m, odometry %.3f m; %d/%d goals reached)",
+        out,
+        score.ate_slam_m,
+        score.ate_odom_m,
+        ok,
+        len(goals),
+    )
     return 0
 
 
-def write_report(out: Path, tour: TourLog, score: TourScore, *, backend: str, seed: int) -> None:
-    """All figures, the map pair, the TUM files and ``report.md`` for one scored tour."""
+def _planner_comparison(out: Path, pairs: int, seed: int) -> str | None:
+    """The planner comparison on the tour's ``map.yaml``: its markdown table, or a line saying why not."""
+    if pairs == 0:
+        return None
+    from navgym.eval.planner_compare import compare, markdown_table
+
+    try:
+        rows = compare(out, pairs, seed, map_yaml=out / "map.yaml")
+    except ValueError as e:  # e.g. a map too small to hold the pairs 1 m apart (very short tours)
+        log.warning("planner comparison skipped: %s", e)
+        return f"Skipped: {e}"
+    return markdown_table(rows)
+
+
+def write_report(out: Path, tour: TourLog, score: TourScore, *, backend: str, seed: int) -> str:
+    """All SLAM figures, the map pair, the TUM files and ``report.md`` for one scored tour (its env open and
+    still at the tour's end); returns the report's SLAM sections (markdown) for :func:`run` to extend."""
     from navgym.slam.map_io import save_map
 
     out.mkdir(parents=True, exist_ok=True)
@@ -96,7 +149,9 @@ def write_report(out: Path, tour: TourLog, score: TourScore, *, backend: str, se
         from matplotlib.image import imsave
 
         imsave(out / "last_frame.png", frame)
-    (out / "report.md").write_text(_report_md(tour, score, slam, lm, lm_cov, backend=backend, seed=seed))
+    md = _report_md(tour, score, slam, lm, lm_cov, backend=backend, seed=seed)
+    (out / "report.md").write_text("\n".join([md, _files_md(navigation=False, planners=False)]))
+    return md
 
 
 def _report_md(
@@ -154,9 +209,69 @@ def _report_md(
         "",
         f"{100 * m.coverage_free:.1f} % of the reachable free space was observed. Scored on what the robot can "
         "see: the free space connected to the start and the obstacle-surface cells bordering it.",
+    ]
+    return "\n".join(lines)
+
+
+def _navigation_md(nav: list[NavEpisodeRecord], n_goals: int) -> str:
+    ok = sum(r.success for r in nav)
+    lines = [
         "",
-        "Files: `trajectories.png`, `landmarks.png`, `map.png`, `map.pgm` + `map.yaml` (map_server), `nees.png`, "
-        "`last_frame.png`, `gt.tum` / `slam.tum` / `odom.tum` (TUM format, e.g. `evo_ape tum gt.tum slam.tum -a`).",
+        "## Navigation on the SLAM map (chapter 7.1)",
+        "",
+        f"After the tour, in the same env and on the same live map, the A* planner agent visits {n_goals} goals "
+        "in order: each goal is an episode started with `reset(options={'keep_map': True, 'goal': ...})`, so the "
+        "filter, the landmarks and the grid carry over and the robot starts where the previous leg ended. The "
+        "agent sees only the SLAM pose, the scan and the map; ground truth scores the legs. See `navigation.png`.",
+        "",
+        goal_table(nav),
+        "",
+    ]
+    if nav:
+        s = summarize_navigation(nav)
+        lines.append(
+            f"**{ok} / {n_goals} goals reached**, {sum(r.collision for r in nav)} collision(s), mean SPL "
+            f"{s['spl']:.3f}, {sum(r.path_length_m for r in nav):.1f} m in {sum(r.time_s for r in nav):.1f} s; "
+            f"planning time over all {sum(r.n_plans for r in nav)} calls: median {s['plan_time_median_ms']:.1f} ms, "
+            f"p95 {s['plan_time_p95_ms']:.1f} ms."
+        )
+    if len(nav) < n_goals:
+        lines.append(f"Goals {len(nav) + 1}..{n_goals} were not attempted: a collision ends the sequence.")
+    lines += [
+        "",
+        "Reached: within the env's 0.2 m success radius (ground truth) without collision. Driven: the true path "
+        "length. Shortest: Dijkstra on the world's ground-truth raster inflated by the robot radius, shortcut to "
+        "near the any-angle geodesic; the driven length can be up to the 0.2 m success radius shorter. SPL "
+        "(Anderson et al. 2018) = S * shortest / max(driven, shortest). Time: simulated, 0.2 s per step.",
         "",
     ]
     return "\n".join(lines)
+
+
+def _planners_md(table: str, pairs: int) -> str:
+    return "\n".join(
+        [
+            "## Planner comparison on the SLAM map (chapter 7.3)",
+            "",
+            f"A*, Dijkstra and RRT on the tour's `map.yaml` (`slam_map`: unknown cells are obstacles) and on seeded "
+            f"random maps at 10/15/20 % obstacle density, {pairs} start-goal pairs per map family (fixed seed, "
+            "Nav2's protocol); `length / A*` is the mean ratio over the pairs both solved. See `planners.png`, "
+            "`planners.csv` and `planners_trials.csv`.",
+            "",
+            table,
+            "",
+        ]
+    )
+
+
+def _files_md(*, navigation: bool, planners: bool) -> str:
+    files = (
+        "Files: `trajectories.png`, `landmarks.png`, `map.png`, `map.pgm` + `map.yaml` (map_server, the map at the "
+        "tour's end), `nees.png`, `last_frame.png`, `gt.tum` / `slam.tum` / `odom.tum` (TUM format, e.g. "
+        "`evo_ape tum gt.tum slam.tum -a`)"
+    )
+    if navigation:
+        files += ", `navigation.png`"
+    if planners:
+        files += ", `planners.png`, `planners.md`, `planners.csv`, `planners_trials.csv`"
+    return files + ".\n"

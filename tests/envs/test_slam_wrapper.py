@@ -279,6 +279,66 @@ def test_invalid_arguments_raise() -> None:
         make_ekf_nav(backend="kinematic", local_map_size=-1)
 
 
+# ------------------------------------------------------------------------------ a sequence of goals on one map
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_keep_map_reset_is_one_more_update_at_the_same_pose(backend: str) -> None:
+    """reset(keep_map=True): nothing is re-initialised; the reset's scan is one more EKF update and one
+    more grid ray-cast at the pose the robot stands at, and the next steps predict from the new ticks."""
+    import copy
+
+    env = make_ekf_nav(backend=backend)
+    try:
+        env.reset(seed=2, options={"start": START, "goal": GOAL})
+        for a in _actions(25):
+            _, _, term, _, info = env.step(a)
+            assert not term
+        true_before = info["pose_true"].copy()
+        slam_ref, grid_ref = copy.deepcopy(env.slam), env.occupancy_grid.copy()
+        odom_before = env.odom_pose
+        obs, info = env.reset(options={"keep_map": True, "goal": (1.65, 1.65)})
+        # the robot stays where it was (PyBullet lets it settle for a few physics steps)
+        np.testing.assert_allclose(info["pose_true"][:2], true_before[:2], atol=2e-3)
+        np.testing.assert_allclose(info["start_pose"], true_before)
+        np.testing.assert_array_equal(env.goal_xy, [1.65, 1.65])
+        np.testing.assert_array_equal(env.odom_pose, odom_before)  # dead reckoning continues
+        scan, valid = obs["scan"].astype(np.float64), obs["valid"].astype(bool)
+        slam_ref.update(env.detect(scan, valid))
+        np.testing.assert_array_equal(env.slam.mean, slam_ref.mean)
+        np.testing.assert_array_equal(env.slam.cov, slam_ref.cov)
+        assert np.linalg.norm(env.slam.pose_cov) > 0  # not the known-start zero covariance
+        grid_ref.update(
+            env.slam.pose, scan, valid, angles_rad=env._angles, sensor_offset_xy=env.landmark_config.sensor_offset_xy
+        )
+        np.testing.assert_array_equal(env.occupancy_grid.log_odds, grid_ref.log_odds)
+        np.testing.assert_array_equal(obs["goal_polar"][0], np.float32(np.hypot(*(env.goal_xy - env.est_pose[:2]))))
+        err_at_reset = info["pose_error_m"]
+        for _ in range(10):  # the encoders restart at the reset: no jump in the prediction
+            _, _, _, _, info = env.step(np.array([0.1, 0.0], dtype=np.float32))
+        assert info["pose_error_m"] < err_at_reset + 0.02
+        assert np.hypot(*(info["pose_true"][:2] - true_before[:2])) > 0.1  # it did drive
+        # without keep_map the next reset starts afresh at the known start
+        obs, info = env.reset(seed=2, options={"start": START, "goal": GOAL})
+        np.testing.assert_array_equal(obs["pose_cov"], np.zeros((3, 3)))
+        assert env.slam.n_landmarks == info["new"]
+    finally:
+        env.close()
+
+
+def test_keep_map_reset_rejects_what_it_cannot_do() -> None:
+    env = make_ekf_nav(backend="kinematic")
+    try:
+        with pytest.raises(ValueError, match="previous reset"):
+            env.reset(options={"keep_map": True, "goal": GOAL})
+        env.reset(seed=0, options={"start": START, "goal": GOAL})
+        with pytest.raises(ValueError, match="start"):
+            env.reset(options={"keep_map": True, "start": START})
+        _, info = env.reset(options={"keep_map": True})  # no goal: NavEnv samples one reachable from here
+        np.testing.assert_allclose(info["start_pose"], START)
+        assert np.hypot(*(env.goal_xy - np.array(START[:2]))) >= env.unwrapped.config.min_start_goal_distance_m
+    finally:
+        env.close()
+
+
 # ------------------------------------------------------------------------------ the real-robot path
 class _NoWorldBackend:
     """A backend without world or ground truth, as the real robot (kinematic motion underneath)."""

@@ -1,0 +1,254 @@
+"""The navigation part of ``navgym demo``: after the SLAM tour, the planner agent visits a fixed sequence
+of goals in the *same* env, on the same live SLAM map (issue 5's "make demo now navigates").
+
+Each goal is one episode started with ``reset(options={"keep_map": True, "goal": g})``: the filter, the
+landmarks and the occupancy grid carry over and the robot starts where the previous leg ended. The agent
+(:class:`~navgym.agents.PlannerAgent`) sees only the estimated pose, the scan and the wrapper's map; ground
+truth is read here for scoring only (driven length, shortest length, SPL, final error), as in
+:func:`navgym.eval.navigation.run_navigation_episodes`, whose record and trace types are reused.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from navgym.eval.navigation import NavEpisodeRecord, NavTrace, shortest_path_length_m, spl
+from navgym.geometry import FloatArray
+
+log = logging.getLogger(__name__)
+
+__all__ = ["DEMO_GOALS", "demo_goals", "goal_table", "navigation_figure", "run_goal_sequence"]
+
+# Goals spread over each arena, visited in order after the tour; every one keeps >= 0.28 m clearance.
+# turtlebot3_world: between the pillars ({-1.1, 0, 1.1}^2), the outer corners, then back to the start.
+DEMO_GOALS: dict[str, tuple[tuple[float, float], ...]] = {
+    "turtlebot3_world": ((0.55, 0.55), (1.65, 1.65), (-1.65, 1.65), (-0.55, -0.55), (1.65, -1.65), (-2.0, -0.5)),
+    "stage": ((1.75, 1.75), (-1.75, 1.75), (1.0, 0.0), (-1.75, -1.75), (1.75, -1.75), (0.0, 0.0)),
+}
+
+
+def demo_goals(world_name: str, n: int | None = None) -> FloatArray:
+    """The first ``n`` (all when None) demo goals of ``world_name`` as a (K, 2) array."""
+    if world_name not in DEMO_GOALS:
+        raise ValueError(f"no demo goals for world {world_name!r}; available: {sorted(DEMO_GOALS)}")
+    goals = np.array(DEMO_GOALS[world_name], dtype=np.float64)
+    if n is not None:
+        if not 1 <= int(n) <= len(goals):
+            raise ValueError(f"n must be in [1, {len(goals)}] for {world_name!r}, got {n}")
+        goals = goals[: int(n)]
+    return goals
+
+
+def run_goal_sequence(
+    env: Any,
+    goals: Sequence[Sequence[float]] | FloatArray,
+    *,
+    planner: str | Any = "astar",
+    agent_config: Any = None,
+    max_steps_per_goal: int = 600,
+    seed: int = 0,
+    progress: Callable[[int], None] | None = None,
+) -> list[NavEpisodeRecord]:
+    """Drive ``env`` (an open, already reset ``EKFSLAMWrapper`` in sim) to each goal in turn, one
+    ``keep_map`` episode per goal of at most ``max_steps_per_goal`` steps (timeout past that).
+
+    Returns one :class:`NavEpisodeRecord` per attempted goal, each with its :class:`NavTrace` (planned paths,
+    SLAM and true positions; ``grid`` is None, the final map is ``env.get_wrapper_attr("occupancy_grid")``).
+    A collision ends the sequence: the robot touches an obstacle and cannot be re-placed there, so the
+    remaining goals are not attempted (logged). ``progress(n)`` is called with every step and, at the end
+    of a goal, with its unused step budget, so a bar of total ``len(goals) * max_steps_per_goal`` fills up.
+    """
+    from navgym.agents import PlannerAgent
+
+    g_all = np.asarray(goals, dtype=np.float64)
+    if g_all.ndim != 2 or g_all.shape[1] != 2 or len(g_all) == 0 or not np.all(np.isfinite(g_all)):
+        raise ValueError(f"goals must be a finite (K >= 1, 2) array, got shape {g_all.shape}")
+    if int(max_steps_per_goal) < 1:
+        raise ValueError(f"max_steps_per_goal must be >= 1, got {max_steps_per_goal}")
+    base = env.unwrapped
+    world = getattr(base, "world", None)
+    if world is None:
+        raise ValueError("run_goal_sequence scores against ground truth: it needs a simulated world")
+    dt = float(getattr(getattr(base, "config", None), "control_period_s", 0.2))
+    records: list[NavEpisodeRecord] = []
+    for k, goal in enumerate(g_all):
+        obs, info = env.reset(options={"keep_map": True, "goal": (float(goal[0]), float(goal[1]))})
+        agent = PlannerAgent(planner, agent_config)
+        agent.reset(env, obs, info)
+        start = np.asarray(info["pose_true"], dtype=np.float64)[:3].copy()  # scoring only
+        true_xy, est_xy = [start[:2].copy()], [np.asarray(obs["pose"], dtype=np.float64)[:2]]
+        term = trunc = collision = False
+        steps = 0
+        while not term and steps < max_steps_per_goal:
+            obs, _r, term, trunc, info = env.step(agent.act(obs))
+            steps += 1
+            true_xy.append(np.asarray(info["pose_true"], dtype=np.float64)[:2])
+            est_xy.append(np.asarray(obs["pose"], dtype=np.float64)[:2])
+            collision |= bool(info.get("collision", False))
+            if progress is not None:
+                progress(1)
+            if trunc:
+                break
+        if progress is not None and steps < max_steps_per_goal:
+            progress(max_steps_per_goal - steps)
+        t, e = np.asarray(true_xy), np.asarray(est_xy)
+        length = float(np.sum(np.linalg.norm(np.diff(t, axis=0), axis=1)))
+        success = bool(info.get("is_success", False)) and not collision
+        shortest = shortest_path_length_m(world, start[:2], goal)
+        trace = NavTrace(start, goal.copy(), tuple(p.path for p in agent.plans if p.path is not None), e, t)
+        records.append(
+            NavEpisodeRecord(
+                episode=k + 1,
+                seed=seed,
+                planner=agent.planner_name,
+                start_xy=(float(start[0]), float(start[1])),
+                goal_xy=(float(goal[0]), float(goal[1])),
+                success=success,
+                collision=collision,
+                timeout=not term,
+                steps=steps,
+                time_s=steps * dt,
+                path_length_m=length,
+                shortest_m=shortest,
+                spl=spl(success, shortest, length),
+                final_distance_m=float(np.hypot(*(t[-1] - goal))),
+                pose_rmse_m=float(np.sqrt(np.mean(np.sum((e - t) ** 2, axis=1)))),
+                n_plans=len(agent.plans),
+                n_recoveries=agent.recoveries,
+                plan_times_s=tuple(agent.plan_times_s),
+                trace=trace,
+            )
+        )
+        log.info(
+            "goal %d (%.2f, %.2f): success=%s collision=%s %.2f m (shortest %.2f) in %.1f s",
+            k + 1,
+            goal[0],
+            goal[1],
+            success,
+            collision,
+            length,
+            shortest,
+            steps * dt,
+        )
+        if collision:
+            log.warning("collision on the way to goal %d: goals %d..%d not attempted", k + 1, k + 2, len(g_all))
+            if progress is not None:
+                progress(max_steps_per_goal * (len(g_all) - k - 1))
+            break
+    return records
+
+
+def goal_table(records: Sequence[NavEpisodeRecord]) -> str:
+    """Markdown, one row per goal: success, collision, driven / shortest length, SPL, time, SLAM pose
+    error (RMSE over the leg), plans and planning time (median, max)."""
+    rows = [
+        "| goal | x, y [m] | reached | collision | driven [m] | shortest [m] | SPL | time [s] | "
+        "SLAM error RMSE [m] | plans | recoveries | plan time median / max [ms] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in records:
+        pt = np.asarray(r.plan_times_s, dtype=np.float64) * 1e3
+        med, mx = (float(np.median(pt)), float(pt.max())) if len(pt) else (math.nan, math.nan)
+        rows.append(
+            f"| {r.episode} | {r.goal_xy[0]:+.2f}, {r.goal_xy[1]:+.2f} | {'yes' if r.success else 'no'} | "
+            f"{'yes' if r.collision else 'no'} | {r.path_length_m:.2f} | {r.shortest_m:.2f} | {r.spl:.3f} | "
+            f"{r.time_s:.1f} | {r.pose_rmse_m:.4f} | {r.n_plans} | {r.n_recoveries} | {med:.1f} / {mx:.1f} |"
+        )
+    return "\n".join(rows)
+
+
+def navigation_figure(
+    path: str | Path,
+    records: Sequence[NavEpisodeRecord],
+    goals: Sequence[Sequence[float]] | FloatArray,
+    *,
+    world: Any = None,
+    grid: Any = None,
+    title: str | None = None,
+) -> Path:
+    """``navigation.png`` of a goal sequence: the final SLAM map (map_server shades), the true obstacle
+    outlines, per leg (one colour each) the planned paths (dotted) and the driven SLAM path over the true
+    path (wide grey), the numbered goals (red: not reached) and the start of the sequence."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle, Polygon
+
+    g_all = np.asarray(goals, dtype=np.float64).reshape(-1, 2)
+    fig = Figure(figsize=(10.4, 6.6), dpi=120, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    if grid is not None:
+        img = np.where(grid.observed, 1.0 - grid.probability(), 0.8)  # as map.png: white free, grey unknown
+        ax.imshow(img, origin="lower", extent=grid.extent_m, cmap="gray", vmin=0.0, vmax=1.0, interpolation="nearest")
+    handles: list[Any] = []
+    if world is not None:
+        for poly in world.polygons:
+            ax.add_patch(Polygon(poly, closed=True, fill=False, edgecolor="#ff7f0e", lw=0.6, zorder=1))
+        for x, y, r in world.cylinders:
+            ax.add_patch(Circle((x, y), r, fill=False, edgecolor="#ff7f0e", lw=0.6, zorder=1))
+        handles.append(Line2D([], [], color="#ff7f0e", lw=0.8, label="true obstacles"))
+    colours = [f"C{i}" for i in (0, 2, 4, 1, 9, 6, 5, 8)]  # tab10 without red (failures) and grey (truth)
+    for k, r in enumerate(records):
+        c, tr = colours[k % len(colours)], r.trace
+        if tr is None:
+            continue
+        for p in tr.planned_paths:
+            ax.plot(p[:, 0], p[:, 1], ":", color=c, lw=0.9, alpha=0.6, zorder=2)
+        ax.plot(tr.true_xy[:, 0], tr.true_xy[:, 1], color="#9a9a9a", lw=3.5, solid_capstyle="round", zorder=3)
+        ax.plot(tr.est_xy[:, 0], tr.est_xy[:, 1], color=c, lw=1.4, zorder=4)
+        verdict = "reached" if r.success else ("collision" if r.collision else "not reached")
+        handles.append(
+            Line2D([], [], color=c, lw=1.6, label=f"leg {k + 1}: {r.path_length_m:.1f} m, {r.time_s:.0f} s, {verdict}")
+        )
+    handles += [
+        Line2D([], [], color="#9a9a9a", lw=3.5, label="true path (SLAM path on top)"),
+        Line2D([], [], color="k", ls=":", lw=0.9, label="planned paths (every replan)"),
+    ]
+    if records and records[0].trace is not None:
+        ax.plot(*records[0].trace.start[:2], "s", color="k", ms=7, zorder=6)
+        handles.append(Line2D([], [], marker="s", color="k", ls="", ms=7, label="start (end of the SLAM tour)"))
+    for k, g in enumerate(g_all):
+        reached = k < len(records) and records[k].success
+        edge = colours[k % len(colours)] if reached else "#d62728"
+        ax.plot(*g, "o", ms=15, mfc="white" if reached else "#fde0e0", mec=edge, mew=2.0, zorder=7)
+        ax.text(
+            float(g[0]),
+            float(g[1]),
+            str(k + 1),
+            ha="center",
+            va="center",
+            fontsize=9,
+            fontweight="bold",
+            color="k" if reached else "#d62728",
+            zorder=8,
+        )
+    handles.append(Line2D([], [], marker="o", ms=11, mfc="white", mec="k", mew=1.5, ls="", label="goal k (in order)"))
+    if sum(r.success for r in records) < len(g_all):
+        handles.append(
+            Line2D([], [], marker="o", ms=11, mfc="#fde0e0", mec="#d62728", mew=1.5, ls="", label="goal not reached")
+        )
+    if world is not None:
+        xmin, ymin, xmax, ymax = world.bounds
+        ax.set_xlim(xmin - 0.1, xmax + 0.1)
+        ax.set_ylim(ymin - 0.1, ymax + 0.1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ok = sum(r.success for r in records)
+    ax.set_title(
+        title
+        or f"Navigation on the SLAM map: {ok} / {len(g_all)} goals reached, "
+        f"{sum(r.path_length_m for r in records):.1f} m, {sum(r.collision for r in records)} collision(s)"
+    )
+    fig.legend(handles=handles, loc="outside right upper", fontsize=9, framealpha=0.95)
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    return out
