@@ -1,5 +1,9 @@
 """Mapping speed: landmark extraction per scan and occupancy-grid update per 360-beam scan.
 
+Landmark extraction is timed on the scan at the default start and as the mean over scans from 100
+random free poses in turtlebot3_world (LDS-01 noise); target 1 ms per scan (issue 4: the SLAM wrapper
+should cost no more than the PyBullet step, ~2 ms).
+
 Baseline measured in the same run: a per-beam Python loop over the scalar Amanatides-Woo walk
 (``traverse_segment_reference``) with the same update rule, so the ratio shows what vectorising buys.
 """
@@ -14,7 +18,7 @@ import numpy as np
 from navgym.constants import SCAN_OFFSET_X_M
 from navgym.envs.sensor_models import LidarConfig, lidar_measure
 from navgym.geometry import se2_compose
-from navgym.sim.worlds import make_world
+from navgym.sim.worlds import World, make_world
 from navgym.slam.grid import GridConfig, OccupancyGrid
 from navgym.slam.landmarks import extract_landmarks
 from navgym.slam.raycast import traverse_segment_reference
@@ -66,6 +70,21 @@ def _loop_update(grid: OccupancyGrid, pose: np.ndarray, scan: np.ndarray, valid:
         grid.observed[r, cc] = True
 
 
+def _random_pose_scans(
+    world: World, lc: LidarConfig, n: int, rng: np.random.Generator
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``n`` LDS-01 scans from random free poses (0.2 m clearance) in ``world``."""
+    xmin, ymin, xmax, ymax = world.bounds
+    out = []
+    while len(out) < n:
+        xy = rng.uniform([xmin, ymin], [xmax, ymax])
+        if not world.is_free(xy, 0.2):
+            continue
+        sp = se2_compose(np.array([*xy, rng.uniform(-np.pi, np.pi)]), np.array([SCAN_OFFSET_X_M, 0.0, 0.0]))
+        out.append(lidar_measure(world.ray_cast(sp[:2], sp[2] + lc.angles_rad, lc.max_range_m), rng, lc))
+    return out
+
+
 def main() -> None:
     world = make_world("turtlebot3_world")
     lc = LidarConfig()
@@ -77,6 +96,9 @@ def main() -> None:
 
     t_lm = _time_per_call(lambda: extract_landmarks(scan, valid))
     n_det = len(extract_landmarks(scan, valid))
+    many = _random_pose_scans(world, lc, 100, rng)
+    t_many = _time_per_call(lambda: [extract_landmarks(s, v) for s, v in many], repeats=3) / len(many)
+    det_many = sum(len(extract_landmarks(s, v)) for s, v in many) / len(many)
     size = 384 * 0.05  # the TurtleBot3 map: 384 x 384 cells at 0.05 m
     grids = {t: OccupancyGrid(size, size, 0.05, (-9.6, -9.6), GridConfig(traversal=t)) for t in ("numba", "numpy")}
     t_grid = {t: _time_per_call(lambda g=g: g.update(pose, scan, valid)) for t, g in grids.items()}
@@ -86,7 +108,11 @@ def main() -> None:
 
     print("| operation | time per scan [ms] | target [ms] | ratio to loop baseline |")
     print("|---|---:|---:|---:|")
-    print(f"| landmark extraction (turtlebot3_world scan, {n_det} pillars) | {1e3 * t_lm:.3f} | - | - |")
+    print(f"| landmark extraction (turtlebot3_world scan at the start, {n_det} pillars) | {1e3 * t_lm:.3f} | 1.0 | - |")
+    print(
+        f"| landmark extraction, mean over {len(many)} random turtlebot3_world poses ({det_many:.1f} pillars/scan) "
+        f"| {1e3 * t_many:.3f} | 1.0 | - |"
+    )
     for t in grids:
         print(
             f"| grid update ({t}), 360 beams, 384x384 @ 0.05 m, turtlebot3_world scan | {1e3 * t_grid[t]:.3f} | 1.0 "

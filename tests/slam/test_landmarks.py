@@ -11,6 +11,8 @@ from navgym.constants import SCAN_OFFSET_X_M
 from navgym.envs.sensor_models import LidarConfig, lidar_measure
 from navgym.geometry import se2_compose, se2_inverse, transform_points
 from navgym.sim.worlds import World, make_world
+from navgym.slam.circle_fit import center_covariance_nb, line_sse_nb, mean_inscribed_angle_nb
+from navgym.slam.clustering import is_closed
 from navgym.slam.landmarks import LandmarkConfig, extract_landmarks, fit_circle, fit_circle_known_radius
 from navgym.slam.types import Detection
 
@@ -266,3 +268,105 @@ def test_config_validation() -> None:
         LandmarkConfig(cluster_threshold_m=0.0)
     with pytest.raises(ValueError, match="max_gap_beams"):
         LandmarkConfig(max_gap_beams=-1)
+
+
+# ------------------------------------------------------------------------------------------ compiled kernels
+def _beam_arc(center: np.ndarray, radius: float, beams: int = 360) -> tuple[np.ndarray, np.ndarray]:
+    """(true ranges, unit beam directions) of the beams from the origin that hit the near side of a circle."""
+    ang = np.arange(beams) * (2.0 * np.pi / beams)
+    u = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    b = u @ center
+    disc = b**2 - (center @ center - radius**2)
+    hit = (disc > 0) & (b > 0)
+    return b[hit] - np.sqrt(disc[hit]), u[hit]
+
+
+@pytest.mark.parametrize("radius_fixed", [True, False])
+def test_center_covariance_matches_monte_carlo_nees(radius_fixed: bool) -> None:
+    """Range noise along each beam: the centre errors of the known-radius (or free) fit have mean NEES 2
+    under the kernel's covariance, within the two-sided 99.9 % chi^2 band (small-noise regime)."""
+    c = np.array([1.0, 0.5])
+    r_true, u = _beam_arc(c, R_PILLAR)
+    sigma = (0.01 / 3.0) * (1.0 + 0.5 * np.linspace(0.0, 1.0, r_true.size))  # unequal per-beam noise
+    cov = center_covariance_nb(np.ascontiguousarray(r_true[:, None] * u), c[0], c[1], sigma, radius_fixed)
+    rng = np.random.default_rng(12)
+    nees = []
+    for _ in range(1000):
+        p = (r_true + rng.normal(0.0, sigma))[:, None] * u
+        free = fit_circle(p)
+        fit = fit_circle_known_radius(p, R_PILLAR, free.center) if radius_fixed else free
+        e = fit.center - c
+        nees.append(float(e @ np.linalg.solve(cov, e)))
+    m = len(nees)
+    lo, hi = chi2.ppf([0.0005, 0.9995], 2 * m) / m
+    assert lo < np.mean(nees) < hi
+
+
+def test_line_sse_and_inscribed_angle_kernels_match_geometry() -> None:
+    rng = np.random.default_rng(13)
+    for _ in range(50):
+        pts = rng.normal(size=(int(rng.integers(3, 40)), 2))
+        s = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
+        assert line_sse_nb(pts) == pytest.approx(s[-1] ** 2, rel=1e-9, abs=1e-15)
+        # inscribed angle theorem: every point on an arc of span a sees the chord under pi - a / 2
+        span = rng.uniform(0.2, 1.9 * np.pi)
+        c, r = rng.uniform(-3, 3, 2), rng.uniform(0.05, 2.0)
+        th = np.sort(rng.uniform(0.0, span, int(rng.integers(3, 30))))
+        th[0], th[-1] = 0.0, span
+        arc = c + r * np.stack([np.cos(th), np.sin(th)], axis=1)
+        assert mean_inscribed_angle_nb(arc) == pytest.approx(np.pi - span / 2, abs=1e-9)
+    line = np.stack([np.linspace(0, 2, 9), 0.5 * np.linspace(0, 2, 9) - 1], axis=1)
+    assert line_sse_nb(line) < 1e-25
+    assert mean_inscribed_angle_nb(line) == pytest.approx(np.pi, abs=1e-6)
+
+
+def test_partial_scan_is_open_and_detects_the_same_pillar() -> None:
+    """A 180-beam half scan (angles given, not closed) sees the pillar the full scan sees, to 1e-9;
+    a pillar cut by the end of an open scan is a clipped silhouette and gives nothing."""
+    world = _one_obstacle_world(cylinders=np.array([[1.2, 0.3, R_PILLAR]]))
+    scan, valid = _scan(world, np.zeros(3), np.random.default_rng(14), "lds01")
+    angles = LidarConfig().angles_rad
+    assert is_closed(angles) and is_closed(np.roll(angles, 77)) and not is_closed(angles[:180])
+    (full,) = extract_landmarks(scan, valid)
+    keep = np.r_[270:360, 0:90]  # -90 .. +89 degrees
+    (half,) = extract_landmarks(scan[keep], valid[keep], angles_rad=np.unwrap(angles[keep]))
+    assert np.allclose(half.z, full.z, atol=1e-9) and np.allclose(half.R, full.R, rtol=1e-9)
+    hit = np.flatnonzero(valid)
+    cut = np.arange(hit[len(hit) // 2], hit[len(hit) // 2] + 180)  # the scan starts inside the pillar
+    assert extract_landmarks(scan[cut % 360], valid[cut % 360], angles_rad=angles[cut % 360]) == []
+
+
+def test_strided_and_integer_inputs_give_the_same_detections() -> None:
+    world = make_world("turtlebot3_world")
+    scan, valid = _scan(world, np.array([-2.0, -0.5, 0.0]), np.random.default_rng(15))
+    ref = extract_landmarks(scan, valid)
+    assert len(ref) >= 3
+    wide = np.zeros(720)
+    wide[::2] = scan  # a non-contiguous view of the same ranges
+    for got in (
+        extract_landmarks(wide[::2], valid.astype(np.int8)),
+        extract_landmarks(scan.astype(np.float32).astype(np.float64), valid, angles_rad=LidarConfig().angles_rad),
+    ):
+        assert len(got) == len(ref)
+        for a, b in zip(got, ref, strict=True):
+            assert np.allclose(a.z, b.z, atol=1e-9) and np.allclose(a.R, b.R, rtol=1e-9)
+            assert a.point_count == b.point_count
+
+
+def test_fit_circle_through_three_points_is_the_circumcircle() -> None:
+    """Three points: the algebraic fit's null vector is the circle through them (perpendicular bisectors)."""
+    rng = np.random.default_rng(16)
+    for _ in range(200):
+        a, b, c = rng.uniform(-3, 3, (3, 2))
+        d = 2 * (a[0] * (b[1] - c[1]) + b[0] * (c[1] - a[1]) + c[0] * (a[1] - b[1]))
+        if abs(d) < 0.1:
+            continue  # nearly collinear: the circumcentre is ill-conditioned
+        sq = (a @ a, b @ b, c @ c)
+        ux = (sq[0] * (b[1] - c[1]) + sq[1] * (c[1] - a[1]) + sq[2] * (a[1] - b[1])) / d
+        uy = (sq[0] * (c[0] - b[0]) + sq[1] * (a[0] - c[0]) + sq[2] * (b[0] - a[0])) / d
+        fit = fit_circle(np.array([a, b, c]))
+        r = np.hypot(a[0] - ux, a[1] - uy)
+        assert np.allclose(fit.center, [ux, uy], atol=1e-8 * max(1.0, r))
+        assert fit.radius_m == pytest.approx(r, rel=1e-8) and fit.residual_m < 1e-8 * max(1.0, r)
+    line = np.stack([np.linspace(0, 1, 3), 2 * np.linspace(0, 1, 3) + 1], axis=1)
+    assert not np.isfinite(fit_circle(line).radius_m)
