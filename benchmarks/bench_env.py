@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import importlib.util
 import time
-from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
 
 import navgym  # noqa: F401  (registers the ids)
+from benchmarks._timing import best_rate
 from navgym.envs.kinematic import FastRayCaster
 from navgym.envs.nav_env import NavEnv
 from navgym.sim.worlds import turtlebot3_world
@@ -53,16 +53,6 @@ def _reset_ms(env: gym.Env, n: int = 20) -> float:
     for _ in range(n):
         env.reset()
     return (time.perf_counter() - t0) / n * 1e3
-
-
-def _call_rate(fn: Callable[[], object], n: int, repeats: int = 3) -> float:
-    best = 0.0
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = max(best, n / (time.perf_counter() - t0))
-    return best
 
 
 def main() -> None:
@@ -101,8 +91,8 @@ def main() -> None:
     caster = FastRayCaster(world)
     ang = np.arange(360) * np.pi / 180.0
     caster.ray_cast(POSES[0], ang, 3.5)  # compile / load the numba kernel outside the timing
-    ref_rate = np.mean([_call_rate(lambda p=p: world.ray_cast(p, ang, 3.5), 200) for p in POSES])
-    fast_rate = np.mean([_call_rate(lambda p=p: caster.ray_cast(p, ang, 3.5), 2000) for p in POSES])
+    ref_rate = np.mean([best_rate(lambda p=p: world.ray_cast(p, ang, 3.5), 200) for p in POSES])
+    fast_rate = np.mean([best_rate(lambda p=p: caster.ray_cast(p, ang, 3.5), 2000) for p in POSES])
     errs = []
     for p in POSES:
         ref, got = world.ray_cast(p, ang, 3.5), caster.ray_cast(p, ang, 3.5)

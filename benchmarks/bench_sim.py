@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import importlib.util
 import time
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pybullet as pb
 
+from benchmarks._timing import best_rate
 from navgym.constants import HALF_TRACK_M, TICK_TO_RAD, WHEEL_RADIUS_M
 from navgym.envs.backend import Twist
 from navgym.envs.sensor_models import LidarConfig, OdometryNoiseConfig
@@ -32,17 +32,6 @@ from navgym.sim.worlds import World, turtlebot3_world
 
 N_STEPS = 150
 POSES = [(-2.0, -0.5, 0.0), (0.55, 0.55, 0.3), (-0.55, 0.3, 2.0), (1.6, -0.6, -1.0), (0.0, -1.7, 1.2)]
-
-
-def _rate(fn: Callable[[], None], n: int, repeats: int = 3) -> float:
-    """Best of ``repeats`` runs of n calls (the machine is shared: the best run is the least disturbed)."""
-    best = 0.0
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = max(best, n / (time.perf_counter() - t0))
-    return best
 
 
 def _floor(backend: PyBulletBackend, n: int) -> float:
@@ -64,12 +53,12 @@ def _floor(backend: PyBulletBackend, n: int) -> float:
             c.stepSimulation()
         c.rayTestBatch(fr, to, collisionFilterMask=SCENE_GROUP)
 
-    return _rate(one, n)
+    return best_rate(one, n)
 
 
 def _backend_rate(backend: PyBulletBackend | object, n: int, seed: int = 0) -> float:
     rng = np.random.default_rng(seed)
-    m = 3 * n  # _rate runs 3 repeats
+    m = 3 * n  # best_rate runs 3 repeats
     vs, ws = rng.uniform(-0.1, 0.22, m), rng.uniform(-2.0, 2.0, m)
     cmds = [Twist(float(v), float(w)) for v, w in zip(vs, ws, strict=True)]
     backend.reset(seed=seed)  # type: ignore[attr-defined]
@@ -80,7 +69,7 @@ def _backend_rate(backend: PyBulletBackend | object, n: int, seed: int = 0) -> f
         if f.collision:
             backend.reset()  # type: ignore[attr-defined]
 
-    return _rate(one, n)
+    return best_rate(one, n)
 
 
 def _speed_table() -> None:

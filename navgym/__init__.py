@@ -22,8 +22,6 @@ _ENVS = {
 
 for _id, (_entry, _kwargs, _steps, _nondet) in _ENVS.items():
     if _id not in registry:
-        register(
-            id=_id, entry_point=_entry, kwargs=_kwargs, max_episode_steps=_steps, nondeterministic=_nondet
-        )
+        register(id=_id, entry_point=_entry, kwargs=_kwargs, max_episode_steps=_steps, nondeterministic=_nondet)
 
 __all__ = ["__version__"]

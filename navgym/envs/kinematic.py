@@ -39,6 +39,7 @@ from navgym.constants import (
     WHEEL_RADIUS_M,
 )
 from navgym.envs.backend import SensorFrame, Twist
+from navgym.envs.backend_common import check_world, parse_reset_options, start_pose
 from navgym.envs.fast_raycast import FastRayCaster, clearance_kernel
 from navgym.envs.sensor_models import EncoderModel, LidarConfig, OdometryNoiseConfig, lidar_measure
 from navgym.geometry import wrap_angle
@@ -160,8 +161,7 @@ class KinematicBackend:
         control_period_s: float = 0.2,
         substep_s: float = 0.02,
     ) -> None:
-        if not isinstance(world, World):
-            raise ValueError(f"world must be a navgym.sim.worlds.World, got {type(world).__name__}")
+        check_world(world)
         if not (math.isfinite(control_period_s) and control_period_s > 0):
             raise ValueError(f"control_period_s must be a finite positive number, got {control_period_s}")
         if not (math.isfinite(substep_s) and 0 < substep_s <= control_period_s):
@@ -203,26 +203,12 @@ class KinematicBackend:
         return self._angles.copy()
 
     def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None) -> SensorFrame:
-        options = dict(options or {})
-        unknown = set(options) - {"start", "world"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: 'start', 'world'")
-        if "world" in options and options["world"] is not None:
-            if not isinstance(options["world"], World):
-                raise ValueError(f"options['world'] must be a World, got {type(options['world']).__name__}")
-            self._set_world(options["world"])
+        new_world, start = parse_reset_options(options)
+        if new_world is not None:
+            self._set_world(new_world)
         if seed is not None or not self._ready:
             self._rng = np.random.default_rng(seed)
-        start = options.get("start")
-        pose = np.asarray(self.world.default_start if start is None else start, dtype=np.float64).reshape(-1)
-        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
-            raise ValueError(f"start must be a finite (x, y, theta), got {start!r}")
-        clear = self.caster.clearance(pose[:2])
-        if clear < ROBOT_RADIUS_M:
-            raise ValueError(
-                f"start {tuple(pose)} is {clear:.3f} m from an obstacle in {self.world.name!r}; "
-                f"need >= ROBOT_RADIUS_M = {ROBOT_RADIUS_M}"
-            )
+        pose = start_pose(self.world, start, self.caster.clearance)
         self._pose = np.array([pose[0], pose[1], wrap_angle(pose[2])])
         self._rates = np.zeros(2)
         self._angles = np.zeros(2)

@@ -13,7 +13,7 @@ import argparse
 import csv
 import logging
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, fields
 from multiprocessing import get_context
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from navgym.eval.navigation import shortest_path_length_m, spl
+from navgym.eval.navigation import drive_episode, shortest_path_length_m, spl
 
 log = logging.getLogger(__name__)
 
@@ -88,36 +88,42 @@ def build_agent(agent_spec: str) -> tuple[Any, dict[str, Any]]:
     return agent, env_kwargs
 
 
+ENV_IDS = {"kinematic": "EKFNavFast-v0", "pybullet": "EKFNav-v0"}  # backend -> the EKF-SLAM env on it
+
+
+def _env_id(backend: str) -> str:
+    if backend not in ENV_IDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {sorted(ENV_IDS)}")
+    return ENV_IDS[backend]
+
+
+def _info_pose_est(_obs: Any, info: Mapping[str, Any]) -> Any:
+    return info["pose_est"]  # the SLAM estimate whatever the agent observes (gt-<planner> sees ground truth)
+
+
 def run_episode(spec: EpisodeSpec, agent_spec: str, backend: str = "kinematic", max_steps: int = 600) -> EpisodeResult:
     """Run one agent on one episode; everything is rebuilt from the specs (safe in any process)."""
     import gymnasium as gym
 
     import navgym  # noqa: F401
 
+    env_id = _env_id(backend)
     agent, env_kwargs = build_agent(agent_spec)
-    env_id = "EKFNavFast-v0" if backend == "kinematic" else "EKFNav-v0"
     env = gym.make(env_id, world=spec.world, max_episode_steps=max_steps, **env_kwargs)
     try:
         obs, info = env.reset(seed=spec.seed)
         agent.reset(env, obs, info)
         world = env.unwrapped.world
         goal = np.asarray(env.unwrapped.goal, dtype=np.float64)
-        true_xy = [np.asarray(info["pose_true"])[:2]]
-        sq_err = []
-        term = trunc = False
-        steps = 0
-        while not (term or trunc):
-            obs, _r, term, trunc, info = env.step(agent.act(obs))
-            steps += 1
-            true_xy.append(np.asarray(info["pose_true"])[:2])
-            sq_err.append(float(np.sum((np.asarray(info["pose_est"])[:2] - true_xy[-1]) ** 2)))
-        path = np.asarray(true_xy)
+        ep = drive_episode(env, agent, obs, info, estimate=_info_pose_est)
+        path = ep.true_xy
+        sq_err = np.sum((ep.est_xy[1:] - path[1:]) ** 2, axis=1)  # the SLAM estimate after every step
         length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
-        success = bool(info.get("is_success", False))
-        collision = bool(info.get("collision", False))
+        success = bool(ep.info.get("is_success", False))
+        collision = bool(ep.info.get("collision", False))
         shortest = shortest_path_length_m(world, path[0], goal)
         dt = float(env.unwrapped.config.control_period_s)
-        time_s = steps * dt
+        time_s = ep.steps * dt
         from navgym.constants import FIRMWARE_MAX_LINEAR_MPS, ROBOT_RADIUS_M
 
         t_opt = shortest / FIRMWARE_MAX_LINEAR_MPS if math.isfinite(shortest) else float("nan")
@@ -131,15 +137,15 @@ def run_episode(spec: EpisodeSpec, agent_spec: str, backend: str = "kinematic", 
             spec.seed,
             success,
             collision,
-            bool(trunc and not term),
+            ep.truncated and not ep.terminated,
             length,
             shortest,
             time_s,
             spl_value,
             sct,
             clearance,
-            float(np.sqrt(np.mean(sq_err))) if sq_err else 0.0,
-            steps,
+            float(np.sqrt(np.mean(sq_err))) if len(sq_err) else 0.0,
+            ep.steps,
         )
     finally:
         env.close()
@@ -159,6 +165,9 @@ def run_suite(
     progress: bool = True,
 ) -> list[EpisodeResult]:
     """Every agent on every spec; results sorted by (agent order, episode id) whatever ran where."""
+    _env_id(backend)  # fail here, not in every worker
+    if not specs or not agents:
+        raise ValueError(f"need at least one episode spec and one agent, got {len(specs)} and {len(agents)}")
     jobs = [(s, a, backend) for a in agents for s in specs]
     results: list[EpisodeResult]
     if ray_address is not None:
@@ -280,18 +289,20 @@ def write_outputs(results: Sequence[EpisodeResult], out: Path) -> dict[str, Path
 
 
 def _plot(rows: Sequence[dict[str, Any]], png: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # the object API on an Agg canvas: no pyplot, so the caller's matplotlib backend and figures are untouched
+    from matplotlib import colormaps
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     metrics = [("success", "success rate"), ("spl", "SPL"), ("sct", "SCT"), ("collision", "collision rate")]
-    fig, axes = plt.subplots(1, len(metrics), figsize=(4 * len(metrics), 3.6))
+    fig = Figure(figsize=(4 * len(metrics), 3.6))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(metrics))
     names = [r["agent"] for r in rows]
     for ax, (key, label) in zip(axes, metrics, strict=True):
         m = [r[key][0] for r in rows]
         h = [r[key][1] if math.isfinite(r[key][1]) else 0.0 for r in rows]
-        ax.bar(names, m, yerr=h, capsize=4, color=plt.cm.tab10(np.arange(len(names)) % 10))
+        ax.bar(names, m, yerr=h, capsize=4, color=colormaps["tab10"](np.arange(len(names)) % 10))
         ax.set_ylim(0, 1.05)
         ax.set_title(label)
         ax.tick_params(axis="x", rotation=30)
@@ -299,7 +310,6 @@ def _plot(rows: Sequence[dict[str, Any]], png: Path) -> None:
     fig.suptitle("Agents on the same seeded episodes (95 % CI)")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
-    plt.close(fig)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -13,12 +13,19 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from navgym.eval.navigation import NavEpisodeRecord, NavTrace, shortest_path_length_m, spl
+from navgym.eval.navigation import (
+    NavEpisodeRecord,
+    draw_world_outline,
+    drive_episode,
+    frame_world_axes,
+    score_episode,
+)
 from navgym.geometry import FloatArray
 
 log = logging.getLogger(__name__)
@@ -82,61 +89,24 @@ def run_goal_sequence(
         agent = PlannerAgent(planner, agent_config)
         agent.reset(env, obs, info)
         start = np.asarray(info["pose_true"], dtype=np.float64)[:3].copy()  # scoring only
-        true_xy, est_xy = [start[:2].copy()], [np.asarray(obs["pose"], dtype=np.float64)[:2]]
-        term = trunc = collision = False
-        steps = 0
-        while not term and steps < max_steps_per_goal:
-            obs, _r, term, trunc, info = env.step(agent.act(obs))
-            steps += 1
-            true_xy.append(np.asarray(info["pose_true"], dtype=np.float64)[:2])
-            est_xy.append(np.asarray(obs["pose"], dtype=np.float64)[:2])
-            collision |= bool(info.get("collision", False))
-            if progress is not None:
-                progress(1)
-            if trunc:
-                break
-        if progress is not None and steps < max_steps_per_goal:
-            progress(max_steps_per_goal - steps)
-        t, e = np.asarray(true_xy), np.asarray(est_xy)
-        length = float(np.sum(np.linalg.norm(np.diff(t, axis=0), axis=1)))
-        success = bool(info.get("is_success", False)) and not collision
-        shortest = shortest_path_length_m(world, start[:2], goal)
-        trace = NavTrace(start, goal.copy(), tuple(p.path for p in agent.plans if p.path is not None), e, t)
-        records.append(
-            NavEpisodeRecord(
-                episode=k + 1,
-                seed=seed,
-                planner=agent.planner_name,
-                start_xy=(float(start[0]), float(start[1])),
-                goal_xy=(float(goal[0]), float(goal[1])),
-                success=success,
-                collision=collision,
-                timeout=not term,
-                steps=steps,
-                time_s=steps * dt,
-                path_length_m=length,
-                shortest_m=shortest,
-                spl=spl(success, shortest, length),
-                final_distance_m=float(np.hypot(*(t[-1] - goal))),
-                pose_rmse_m=float(np.sqrt(np.mean(np.sum((e - t) ** 2, axis=1)))),
-                n_plans=len(agent.plans),
-                n_recoveries=agent.recoveries,
-                plan_times_s=tuple(agent.plan_times_s),
-                trace=trace,
-            )
-        )
+        tick = None if progress is None else partial(progress, 1)
+        ep = drive_episode(env, agent, obs, info, max_steps=max_steps_per_goal, on_step=tick)
+        if progress is not None and ep.steps < max_steps_per_goal:
+            progress(max_steps_per_goal - ep.steps)
+        rec = score_episode(ep, agent, world, start, goal, episode=k + 1, seed=seed, dt_s=dt, timeout=not ep.terminated)
+        records.append(rec)
         log.info(
             "goal %d (%.2f, %.2f): success=%s collision=%s %.2f m (shortest %.2f) in %.1f s",
             k + 1,
             goal[0],
             goal[1],
-            success,
-            collision,
-            length,
-            shortest,
-            steps * dt,
+            rec.success,
+            rec.collision,
+            rec.path_length_m,
+            rec.shortest_m,
+            rec.time_s,
         )
-        if collision:
+        if rec.collision:
             log.warning("collision on the way to goal %d: goals %d..%d not attempted", k + 1, k + 2, len(g_all))
             if progress is not None:
                 progress(max_steps_per_goal * (len(g_all) - k - 1))
@@ -178,7 +148,6 @@ def navigation_figure(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
-    from matplotlib.patches import Circle, Polygon
 
     g_all = np.asarray(goals, dtype=np.float64).reshape(-1, 2)
     fig = Figure(figsize=(10.4, 6.6), dpi=120, layout="constrained")
@@ -189,10 +158,7 @@ def navigation_figure(
         ax.imshow(img, origin="lower", extent=grid.extent_m, cmap="gray", vmin=0.0, vmax=1.0, interpolation="nearest")
     handles: list[Any] = []
     if world is not None:
-        for poly in world.polygons:
-            ax.add_patch(Polygon(poly, closed=True, fill=False, edgecolor="#ff7f0e", lw=0.6, zorder=1))
-        for x, y, r in world.cylinders:
-            ax.add_patch(Circle((x, y), r, fill=False, edgecolor="#ff7f0e", lw=0.6, zorder=1))
+        draw_world_outline(ax, world, "#ff7f0e")
         handles.append(Line2D([], [], color="#ff7f0e", lw=0.8, label="true obstacles"))
     colours = [f"C{i}" for i in (0, 2, 4, 1, 9, 6, 5, 8)]  # tab10 without red (failures) and grey (truth)
     for k, r in enumerate(records):
@@ -234,13 +200,7 @@ def navigation_figure(
         handles.append(
             Line2D([], [], marker="o", ms=11, mfc="#fde0e0", mec="#d62728", mew=1.5, ls="", label="goal not reached")
         )
-    if world is not None:
-        xmin, ymin, xmax, ymax = world.bounds
-        ax.set_xlim(xmin - 0.1, xmax + 0.1)
-        ax.set_ylim(ymin - 0.1, ymax + 0.1)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    frame_world_axes(ax, world)
     ok = sum(r.success for r in records)
     ax.set_title(
         title

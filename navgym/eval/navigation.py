@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,11 +25,14 @@ from navgym.geometry import FloatArray
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "DrivenEpisode",
     "NavEpisodeRecord",
     "NavTrace",
+    "drive_episode",
     "navigation_plot",
     "navigation_table",
     "run_navigation_episodes",
+    "score_episode",
     "shortest_path_length_m",
     "summarize_navigation",
 ]
@@ -107,6 +110,104 @@ def spl(success: bool, shortest_m: float, driven_m: float) -> float:
     return float(shortest_m / max(driven_m, shortest_m))
 
 
+@dataclass(frozen=True)
+class DrivenEpisode:
+    """What :func:`drive_episode` saw: the last step's output and the positions along the way."""
+
+    obs: Any  # the last observation
+    info: dict[str, Any]  # the last info
+    terminated: bool
+    truncated: bool
+    steps: int
+    collision: bool  # ``info["collision"]`` on any step
+    true_xy: FloatArray  # (steps + 1, 2) ``info["pose_true"]`` from the reset on: scoring only
+    est_xy: FloatArray  # (steps + 1, 2) the agent-side position estimate (see ``estimate``)
+
+
+def _obs_pose(obs: Any, _info: Mapping[str, Any]) -> Any:
+    return obs["pose"]
+
+
+def drive_episode(
+    env: Any,
+    agent: Any,
+    obs: Any,
+    info: Mapping[str, Any],
+    *,
+    max_steps: int | None = None,
+    estimate: Callable[[Any, Mapping[str, Any]], Any] = _obs_pose,
+    on_step: Callable[[], None] | None = None,
+) -> DrivenEpisode:
+    """Step ``env`` with ``agent.act(obs)`` from the reset output ``(obs, info)`` until the episode
+    terminates or truncates, or after ``max_steps`` steps (None: no limit of its own).
+
+    Records ``info["pose_true"]`` and ``estimate(obs, info)`` (default ``obs["pose"]``) after the reset and
+    after every step; ``on_step()`` is called after every step.
+    """
+    if max_steps is not None and int(max_steps) < 1:
+        raise ValueError(f"max_steps must be >= 1 or None, got {max_steps}")
+    true_xy = [np.asarray(info["pose_true"], dtype=np.float64)[:2]]
+    est_xy = [np.asarray(estimate(obs, info), dtype=np.float64)[:2]]
+    term = trunc = collision = False
+    steps = 0
+    while not (term or trunc) and (max_steps is None or steps < max_steps):
+        obs, _r, term, trunc, info = env.step(agent.act(obs))
+        steps += 1
+        true_xy.append(np.asarray(info["pose_true"], dtype=np.float64)[:2])
+        est_xy.append(np.asarray(estimate(obs, info), dtype=np.float64)[:2])
+        collision |= bool(info.get("collision", False))
+        if on_step is not None:
+            on_step()
+    return DrivenEpisode(
+        obs, dict(info), bool(term), bool(trunc), steps, collision, np.asarray(true_xy), np.asarray(est_xy)
+    )
+
+
+def score_episode(
+    ep: DrivenEpisode,
+    agent: Any,
+    world: Any,
+    start: FloatArray,
+    goal: FloatArray,
+    *,
+    episode: int,
+    seed: int,
+    dt_s: float,
+    timeout: bool,
+    keep_trace: bool = True,
+    grid: Any = None,
+) -> NavEpisodeRecord:
+    """Score a driven episode against ground truth: success (the env's ``is_success`` and no collision), the
+    driven and shortest lengths, SPL, the final distance to ``goal``, the RMSE of the SLAM position, and
+    ``agent``'s plans (a :class:`PlannerAgent`). ``keep_trace`` adds a :class:`NavTrace` holding ``grid``."""
+    t, e = ep.true_xy, ep.est_xy
+    length = float(np.sum(np.linalg.norm(np.diff(t, axis=0), axis=1)))
+    success = bool(ep.info.get("is_success", False)) and not ep.collision
+    shortest = shortest_path_length_m(world, start[:2], goal)
+    plans = tuple(p.path for p in agent.plans if p.path is not None)
+    return NavEpisodeRecord(
+        episode=episode,
+        seed=seed,
+        planner=agent.planner_name,
+        start_xy=(float(start[0]), float(start[1])),
+        goal_xy=(float(goal[0]), float(goal[1])),
+        success=success,
+        collision=ep.collision,
+        timeout=timeout,
+        steps=ep.steps,
+        time_s=ep.steps * dt_s,
+        path_length_m=length,
+        shortest_m=shortest,
+        spl=spl(success, shortest, length),
+        final_distance_m=float(np.hypot(*(t[-1] - goal))),
+        pose_rmse_m=float(np.sqrt(np.mean(np.sum((e - t) ** 2, axis=1)))),
+        n_plans=len(agent.plans),
+        n_recoveries=agent.recoveries,
+        plan_times_s=tuple(agent.plan_times_s),
+        trace=NavTrace(start, goal.copy(), plans, e, t, grid) if keep_trace else None,
+    )
+
+
 def _progress(it: Iterable[int], enabled: bool, total: int) -> Iterable[int]:
     if not enabled:
         return it
@@ -153,63 +254,33 @@ def run_navigation_episodes(
             obs, info = env.reset(seed=seed + i)
             agent.reset(env, obs, info)
             goal = np.asarray(env.get_wrapper_attr("goal_xy"), dtype=np.float64).reshape(-1)[:2]
-            true_xy = [np.asarray(info["pose_true"], dtype=np.float64)[:2]]  # scoring only
-            est_xy = [np.asarray(obs["pose"], dtype=np.float64)[:2]]
-            start = np.asarray(info["pose_true"], dtype=np.float64)[:3].copy()
-            term = trunc = False
-            steps = 0
-            collision = False
-            while not (term or trunc):
-                obs, _r, term, trunc, info = env.step(agent.act(obs))
-                steps += 1
-                true_xy.append(np.asarray(info["pose_true"], dtype=np.float64)[:2])
-                est_xy.append(np.asarray(obs["pose"], dtype=np.float64)[:2])
-                collision |= bool(info.get("collision", False))
-            t = np.asarray(true_xy)
-            e = np.asarray(est_xy)
-            length = float(np.sum(np.linalg.norm(np.diff(t, axis=0), axis=1)))
-            success = bool(info.get("is_success", False)) and not collision
-            shortest = shortest_path_length_m(base.world, start[:2], goal)
-            trace = None
+            start = np.asarray(info["pose_true"], dtype=np.float64)[:3].copy()  # scoring only
+            ep = drive_episode(env, agent, obs, info)
+            grid = None
             if keep_traces:
                 grid = env.get_wrapper_attr("occupancy_grid")
-                trace = NavTrace(
-                    start,
-                    goal.copy(),
-                    tuple(p.path for p in agent.plans if p.path is not None),
-                    e,
-                    t,
-                    grid.copy() if hasattr(grid, "copy") else grid,
-                )
-            rec = NavEpisodeRecord(
+                grid = grid.copy() if hasattr(grid, "copy") else grid
+            rec = score_episode(
+                ep,
+                agent,
+                base.world,
+                start,
+                goal,
                 episode=i,
                 seed=seed + i,
-                planner=agent.planner_name,
-                start_xy=(float(start[0]), float(start[1])),
-                goal_xy=(float(goal[0]), float(goal[1])),
-                success=success,
-                collision=collision,
-                timeout=bool(trunc and not term),
-                steps=steps,
-                time_s=steps * dt,
-                path_length_m=length,
-                shortest_m=shortest,
-                spl=spl(success, shortest, length),
-                final_distance_m=float(np.hypot(*(t[-1] - goal))),
-                pose_rmse_m=float(np.sqrt(np.mean(np.sum((e - t) ** 2, axis=1)))),
-                n_plans=len(agent.plans),
-                n_recoveries=agent.recoveries,
-                plan_times_s=tuple(agent.plan_times_s),
-                trace=trace,
+                dt_s=dt,
+                timeout=ep.truncated and not ep.terminated,
+                keep_trace=keep_traces,
+                grid=grid,
             )
             log.info(
                 "episode %d seed %d: success=%s collision=%s len=%.2f/%.2f spl=%.3f",
                 i,
                 rec.seed,
-                success,
-                collision,
-                length,
-                shortest,
+                rec.success,
+                rec.collision,
+                rec.path_length_m,
+                rec.shortest_m,
                 rec.spl,
             )
             records.append(rec)
@@ -252,6 +323,27 @@ def navigation_table(records: Sequence[NavEpisodeRecord]) -> str:
     return "\n".join(rows)
 
 
+def draw_world_outline(ax: Any, world: Any, colour: str) -> None:
+    """The true obstacles of ``world`` (polygons and cylinders) as thin unfilled outlines on ``ax``."""
+    from matplotlib.patches import Circle, Polygon
+
+    for poly in world.polygons:
+        ax.add_patch(Polygon(poly, closed=True, fill=False, edgecolor=colour, lw=0.6, zorder=1))
+    for x, y, r in world.cylinders:
+        ax.add_patch(Circle((x, y), r, fill=False, edgecolor=colour, lw=0.6, zorder=1))
+
+
+def frame_world_axes(ax: Any, world: Any = None) -> None:
+    """Limits to ``world.bounds`` plus 0.1 m (when a world is given), equal aspect, axes labelled in m."""
+    if world is not None:
+        xmin, ymin, xmax, ymax = world.bounds
+        ax.set_xlim(xmin - 0.1, xmax + 0.1)
+        ax.set_ylim(ymin - 0.1, ymax + 0.1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+
+
 def navigation_plot(
     path: str | Path,
     traces: Sequence[NavTrace],
@@ -263,7 +355,6 @@ def navigation_plot(
     every planned path (thin, dashed), the driven SLAM path (blue) and true path (black), starts and goals."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from matplotlib.patches import Circle, Polygon
 
     fig = Figure(figsize=(8.0, 6.5), dpi=120, layout="constrained")
     FigureCanvasAgg(fig)
@@ -274,10 +365,7 @@ def navigation_plot(
         img = np.where(v < 0, 0.75, 1.0 - v / 100.0)  # unknown grey, free white, occupied black
         ax.imshow(img, origin="lower", extent=grid.extent_m, cmap="gray", vmin=0.0, vmax=1.0, zorder=0)
     if world is not None:
-        for poly in world.polygons:
-            ax.add_patch(Polygon(poly, closed=True, fill=False, edgecolor="#d08000", lw=0.6, zorder=1))
-        for x, y, r in world.cylinders:
-            ax.add_patch(Circle((x, y), r, fill=False, edgecolor="#d08000", lw=0.6, zorder=1))
+        draw_world_outline(ax, world, "#d08000")
     for k, tr in enumerate(traces):
         lab = k == 0
         for j, p in enumerate(tr.planned_paths):
@@ -288,13 +376,7 @@ def navigation_plot(
         ax.plot(tr.est_xy[:, 0], tr.est_xy[:, 1], "-", color="#1f77b4", lw=1.0, label="SLAM" if lab else None)
         ax.plot(*tr.start[:2], "o", color="#222222", ms=5, label="start" if lab else None)
         ax.plot(*tr.goal, "*", color="#d62728", ms=10, label="goal" if lab else None)
-    if world is not None:
-        xmin, ymin, xmax, ymax = world.bounds
-        ax.set_xlim(xmin - 0.1, xmax + 0.1)
-        ax.set_ylim(ymin - 0.1, ymax + 0.1)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    frame_world_axes(ax, world)
     ax.set_title(title or f"navigation: {len(traces)} goal(s)")
     ax.legend(loc="upper right", fontsize=7)
     out = Path(path)

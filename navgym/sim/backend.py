@@ -17,8 +17,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from navgym.constants import MAX_WHEEL_ACCEL_RADPS2, ROBOT_RADIUS_M
+from navgym.constants import MAX_WHEEL_ACCEL_RADPS2
 from navgym.envs.backend import SensorFrame, Twist
+from navgym.envs.backend_common import check_world, parse_reset_options, start_pose
 from navgym.envs.sensor_models import EncoderModel, LidarConfig, OdometryNoiseConfig
 from navgym.sim.client import PhysicsConfig, Stepper, connect, steps_per_period
 from navgym.sim.lidar import SCAN_ORIGIN_M, PyBulletLidar
@@ -57,8 +58,7 @@ class PyBulletBackend:
         scene: SceneConfig | None = None,
         merge_fixed_links: bool = True,
     ) -> None:
-        if not isinstance(world, World):
-            raise ValueError(f"world must be a navgym.sim.worlds.World, got {type(world).__name__}")
+        check_world(world)
         base = physics or PhysicsConfig()
         self.physics = PhysicsConfig(
             physics_hz=float(physics_hz),
@@ -75,20 +75,24 @@ class PyBulletBackend:
         self.gui = bool(gui)
         self._merge = merge_fixed_links
         self._client = connect(gui)
-        self._stepper = Stepper(self._client, self.physics)
-        self._lidar = PyBulletLidar(self._client, self.lidar_config)
-        self._encoders = EncoderModel(self.odometry)
+        self._closed = False
+        self._ready = False
         self._scene: Scene | None = None
         self._robot: TurtleBot3 | None = None
         self._saved_state = -1
-        self._build(world)
+        try:
+            self._stepper = Stepper(self._client, self.physics)
+            self._lidar = PyBulletLidar(self._client, self.lidar_config)
+            self._encoders = EncoderModel(self.odometry)
+            self._build(world)
+        except BaseException:
+            self.close()  # do not leave a physics server running behind a half-built backend
+            raise
         self._rng = np.random.default_rng()
         self._gt_enabled = True
         self._target = np.zeros(2)
         self._ticks = np.zeros(2, dtype=np.int64)
         self._stamp_s = 0.0
-        self._ready = False
-        self._closed = False
 
     def _build(self, world: World) -> None:
         """(Re)build the scene for ``world`` and park a settled robot outside it; the engine state is
@@ -133,28 +137,12 @@ class PyBulletBackend:
         ``options["world"]`` (a World) rebuilds the scene. Every reset restores the engine state saved
         after the build before teleporting, so the same seed replays the same rollout exactly."""
         self._require_open()
-        options = dict(options or {})
-        unknown = set(options) - {"start", "world"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: 'start', 'world'")
-        new_world = options.get("world")
-        if new_world is not None:
-            if not isinstance(new_world, World):
-                raise ValueError(f"options['world'] must be a World, got {type(new_world).__name__}")
-            if new_world is not self.world:
-                self._build(new_world)
+        new_world, start = parse_reset_options(options)
+        if new_world is not None and new_world is not self.world:
+            self._build(new_world)
         if seed is not None or not self._ready:
             self._rng = np.random.default_rng(seed)
-        start = options.get("start")
-        pose = np.asarray(self.world.default_start if start is None else start, dtype=np.float64).reshape(-1)
-        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
-            raise ValueError(f"start must be a finite (x, y, theta), got {start!r}")
-        clear = float(self.world.clearance(pose[None, :2])[0])
-        if clear < ROBOT_RADIUS_M:
-            raise ValueError(
-                f"start {tuple(pose)} is {clear:.3f} m from an obstacle in {self.world.name!r}; "
-                f"need >= ROBOT_RADIUS_M = {ROBOT_RADIUS_M}"
-            )
+        pose = start_pose(self.world, start)
         robot = self._require_robot()
         self._client.restoreState(self._saved_state)
         robot.teleport(pose[0], pose[1], pose[2])

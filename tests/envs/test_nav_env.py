@@ -3,7 +3,6 @@ episode ends (mostly on the fast kinematic backend; the env-level checks also on
 
 from __future__ import annotations
 
-import importlib
 import math
 import pickle
 from typing import Any
@@ -21,25 +20,7 @@ from navgym.envs.render import GOAL_RGB, ROBOT_RGB
 from navgym.envs.reward import RewardWeights
 from navgym.envs.sensor_models import OdometryNoiseConfig
 from navgym.sim.worlds import stage_world
-
-
-def _pybullet_skip_reason() -> str | None:
-    try:
-        importlib.import_module("navgym.sim.backend")
-    except ImportError as exc:
-        return f"navgym.sim.backend not importable yet: {exc}"
-    return None
-
-
-BACKENDS = [
-    "kinematic",
-    pytest.param(
-        "pybullet", marks=pytest.mark.skipif(_pybullet_skip_reason() is not None, reason=str(_pybullet_skip_reason()))
-    ),
-]
-
-# Gymnasium recommends a normalised action Box; ours is the robot's (v, omega) limits by design.
-NOT_NORMALISED = "ignore:.*symmetric and normalized.*:UserWarning"
+from tests.envs.helpers import BACKENDS, NOT_NORMALISED, NoWorldBackend, requires_pybullet
 
 
 def _rollout(env: gym.Env, seed: int, n: int) -> list[tuple[Any, ...]]:
@@ -79,7 +60,7 @@ def test_gymnasium_check_env_kinematic() -> None:
 @pytest.mark.filterwarnings(NOT_NORMALISED)
 # Built without gym.make so check_env does not open the "human" GUI window (no display in CI); it warns so.
 @pytest.mark.filterwarnings("ignore:.*Not able to test alternative render modes.*:UserWarning")
-@pytest.mark.skipif(_pybullet_skip_reason() is not None, reason=str(_pybullet_skip_reason()))
+@requires_pybullet
 def test_gymnasium_check_env_pybullet() -> None:
     env = NavEnv(backend="pybullet", render_mode="rgb_array")
     try:
@@ -297,30 +278,8 @@ def test_rgb_array_frame_shows_robot_and_goal() -> None:
     assert tuple(img[hr, hc]) == (220, 30, 30)
 
 
-class _RealLikeBackend:
-    """A robot without a world or ground truth (as the real TurtleBot3): the kinematic model inside."""
-
-    has_ground_truth = False
-    world = None
-
-    def __init__(self) -> None:
-        self.inner = KinematicBackend(stage_world(), odometry=OdometryNoiseConfig(enabled=False))
-        self.inner.set_ground_truth_enabled(False)
-        self.reset_options: list[Any] = []
-
-    def reset(self, *, seed: int | None = None, options: Any = None) -> Any:
-        self.reset_options.append(options)
-        return self.inner.reset(seed=seed, options={"start": (-1.5, 0.0, 0.0)})  # "where it stands"
-
-    def step(self, cmd: Any, duration_s: float) -> Any:
-        return self.inner.step(cmd, duration_s)
-
-    def close(self) -> None:
-        self.inner.close()
-
-
 def test_backend_without_world_needs_a_goal_and_judges_by_odometry() -> None:
-    backend = _RealLikeBackend()
+    backend = NoWorldBackend(stage_world(), (-1.5, 0.0, 0.0))
     env = NavEnv(backend=backend, render_mode="rgb_array")  # type: ignore[arg-type]
     assert env.world is None and env.metadata["render_modes"] == ["rgb_array"]
     with pytest.raises(ValueError, match="needs a goal"):

@@ -3,7 +3,6 @@ truth leak, the known-start frame, pose sources, observation geometry and the re
 
 from __future__ import annotations
 
-import importlib
 import pickle
 from collections.abc import Mapping
 from typing import Any
@@ -14,7 +13,6 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import navgym  # noqa: F401  (registers the ids)
-from navgym.envs.backend import SensorFrame, Twist
 from navgym.envs.kinematic import KinematicBackend
 from navgym.envs.nav_env import NavEnv
 from navgym.envs.sensor_models import OdometryNoiseConfig
@@ -23,24 +21,8 @@ from navgym.envs.slam_wrapper import EKFSLAMWrapper, make_ekf_nav
 from navgym.geometry import wrap_angle
 from navgym.sim.worlds import turtlebot3_world
 from navgym.slam.grid import OccupancyGrid
+from tests.envs.helpers import BACKENDS, NOT_NORMALISED, NoWorldBackend, pybullet_skip_reason
 
-
-def _pybullet_skip_reason() -> str | None:
-    try:
-        importlib.import_module("navgym.sim.backend")
-    except ImportError as exc:
-        return f"navgym.sim.backend not importable: {exc}"
-    return None
-
-
-BACKENDS = [
-    "kinematic",
-    pytest.param(
-        "pybullet", marks=pytest.mark.skipif(_pybullet_skip_reason() is not None, reason=str(_pybullet_skip_reason()))
-    ),
-]
-# the action Box is the robot's (v, omega) limits by design, not normalised
-NOT_NORMALISED = "ignore:.*symmetric and normalized.*:UserWarning"
 # check_env is given the wrapper itself: the SLAM wrapper *is* the env under test
 WRAPPED = "ignore:.*different from the unwrapped version.*:UserWarning"
 START, GOAL = (-2.0, -0.5, 0.0), (-2.5, 0.0)
@@ -103,8 +85,8 @@ def test_sb3_check_env(backend: str) -> None:
 
 @pytest.mark.parametrize(("env_id", "backend"), [("EKFNavFast-v0", "kinematic"), ("EKFNav-v0", "pybullet")])
 def test_registered_ids_build_the_wrapper(env_id: str, backend: str) -> None:
-    if backend == "pybullet" and _pybullet_skip_reason() is not None:
-        pytest.skip(str(_pybullet_skip_reason()))
+    if backend == "pybullet" and pybullet_skip_reason() is not None:
+        pytest.skip(str(pybullet_skip_reason()))
     env = gym.make(env_id)
     try:
         obs, _ = env.reset(seed=0)
@@ -340,29 +322,9 @@ def test_keep_map_reset_rejects_what_it_cannot_do() -> None:
 
 
 # ------------------------------------------------------------------------------ the real-robot path
-class _NoWorldBackend:
-    """A backend without world or ground truth, as the real robot (kinematic motion underneath)."""
-
-    has_ground_truth = False
-    world = None
-
-    def __init__(self) -> None:
-        self._sim = KinematicBackend(turtlebot3_world(), odometry=OdometryNoiseConfig(enabled=False))
-        self._sim.set_ground_truth_enabled(False)
-
-    def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None) -> SensorFrame:
-        return self._sim.reset(seed=seed, options={"start": START})
-
-    def step(self, cmd: Twist, duration_s: float) -> SensorFrame:
-        return self._sim.step(cmd, duration_s)
-
-    def close(self) -> None:
-        self._sim.close()
-
-
 def test_real_robot_path_default_grid_and_slam_judge() -> None:
     # the user gives no start: odometry (and the filter) start at the origin of the map frame
-    env = EKFSLAMWrapper(NavEnv(backend=_NoWorldBackend(), world=None, goal=(0.3, 0.0)))
+    env = EKFSLAMWrapper(NavEnv(backend=NoWorldBackend(turtlebot3_world(), START), world=None, goal=(0.3, 0.0)))
     try:
         obs, info = env.reset(seed=0)
         np.testing.assert_array_equal(obs["pose"], 0.0)

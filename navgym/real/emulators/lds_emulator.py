@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from navgym.constants import LIDAR_BEAMS
 from navgym.real.clock import Clock, MonotonicClock
-from navgym.real.emulators.pty_link import PtyLink
+from navgym.real.emulators.pty_link import PtyDevice
 from navgym.real.lds01 import INDEX_FIRST, PACKETS_PER_REV, READINGS_PER_PACKET, SYNC, packet_checksum
 
 ScanSource = Callable[[], tuple[NDArray[np.float32], NDArray[np.bool_]]]
@@ -52,7 +52,9 @@ def encode_revolution(ranges_m: NDArray[np.floating], valid: NDArray[np.bool_], 
     return encode_packets(ranges_m, valid, 0, PACKETS_PER_REV, rpm)
 
 
-class LDS01Emulator:
+class LDS01Emulator(PtyDevice):
+    thread_name = "lds01-emulator"
+
     def __init__(
         self,
         scan_source: ScanSource,
@@ -68,13 +70,10 @@ class LDS01Emulator:
         self.clock = clock or MonotonicClock()
         self.rpm = float(rpm)
         self.corrupt = corrupt
-        self._link = PtyLink()
-        self.port = self._link.port
+        super().__init__()
         self._spinning = threading.Event()
         if spin_on_power:
             self._spinning.set()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self.commands: list[bytes] = []
         self.sent: list[tuple[int, NDArray[np.float32], NDArray[np.bool_], bool]] = []  # (rev, scan, valid, touched)
         self.revolutions_sent = 0
@@ -82,27 +81,6 @@ class LDS01Emulator:
     @property
     def spinning(self) -> bool:
         return self._spinning.is_set()
-
-    def start(self) -> LDS01Emulator:
-        self._thread = threading.Thread(target=self._run, name="lds01-emulator", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        self._link.close()
-
-    def unplug(self) -> None:
-        self._link.close()
-
-    def __enter__(self) -> LDS01Emulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
 
     def _poll_commands(self, timeout_s: float) -> bool:
         try:

@@ -36,7 +36,7 @@ from navgym.real import control_table as ct
 from navgym.real.clock import Clock, MonotonicClock
 from navgym.real.emulators import protocol2 as p2
 from navgym.real.emulators.plant import Plant
-from navgym.real.emulators.pty_link import PtyLink
+from navgym.real.emulators.pty_link import PtyDevice
 
 log = logging.getLogger(__name__)
 
@@ -77,8 +77,10 @@ def _writable_mask() -> NDArray[np.bool_]:
     return m
 
 
-class OpenCREmulator:
+class OpenCREmulator(PtyDevice):
     """Start with :meth:`start` (or as a context manager); the driver opens :attr:`port`."""
+
+    thread_name = "opencr-emulator"
 
     def __init__(
         self,
@@ -92,14 +94,11 @@ class OpenCREmulator:
         self.clock = clock or MonotonicClock()
         self.plant = plant
         self._rng = np.random.default_rng(seed)
-        self._link = PtyLink()
-        self.port = self._link.port
+        super().__init__()
         self._parser = p2.PacketParser()
         self._writable = _writable_mask()
         self._table = bytearray(ct.TABLE_SIZE)
         self._lock = threading.RLock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self._faults: deque[tuple[ReplyFault, int | None]] = deque()
         # firmware state
         self._t_fw = self.clock.now()
@@ -125,28 +124,10 @@ class OpenCREmulator:
         self._init_table()
 
     # ------------------------------------------------------------------ lifecycle
-    def start(self) -> OpenCREmulator:
-        self._thread = threading.Thread(target=self._run, name="opencr-emulator", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        self._link.close()
-
     def unplug(self) -> None:
         """Close the pty as a pulled USB cable would; the firmware keeps running (watchdog included)."""
         with self._lock:
             self._link.close()
-
-    def __enter__(self) -> OpenCREmulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
 
     # ------------------------------------------------------------------ test hooks
     def inject_reply_fault(self, kind: ReplyFault, count: int = 1, *, instruction: int | None = p2.INST_READ) -> None:

@@ -1,11 +1,14 @@
 """A pseudo-terminal pair standing in for a USB serial device: the emulator owns the master end, the
-driver opens :attr:`PtyLink.port` (the slave's device path) exactly as it would open /dev/ttyACM0."""
+driver opens :attr:`PtyLink.port` (the slave's device path) exactly as it would open /dev/ttyACM0.
+:class:`PtyDevice` is the start / stop / unplug lifecycle the emulators share."""
 
 from __future__ import annotations
 
 import os
 import select
+import threading
 import tty
+from typing import TypeVar
 
 
 class PtyLink:
@@ -42,3 +45,45 @@ class PtyLink:
                 os.close(fd)
             except OSError:
                 pass
+
+
+_D = TypeVar("_D", bound="PtyDevice")
+
+
+class PtyDevice:
+    """The lifecycle shared by the device emulators: a :class:`PtyLink` (the driver opens :attr:`port`) and
+    a daemon thread running :meth:`_run` from :meth:`start` until :meth:`stop` (or as a context manager).
+    ``_run`` should return soon after ``self._stop`` is set."""
+
+    thread_name = "pty-device"
+
+    def __init__(self) -> None:
+        self._link = PtyLink()
+        self.port = self._link.port
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self: _D) -> _D:
+        self._thread = threading.Thread(target=self._run, name=self.thread_name, daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        self._link.close()
+
+    def unplug(self) -> None:
+        """Close the pty as a pulled USB cable would."""
+        self._link.close()
+
+    def __enter__(self: _D) -> _D:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _run(self) -> None:
+        raise NotImplementedError
