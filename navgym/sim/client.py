@@ -8,6 +8,10 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import pybullet as pb
@@ -58,9 +62,30 @@ def steps_per_period(period_s: float, physics_hz: float, *, name: str = "duratio
     return int(k)
 
 
+@contextmanager
+def quiet_c_stdout() -> Iterator[None]:
+    """Silence C-level stdout (PyBullet prints 'argv[0]=' on connect and every merged link while loading a URDF)."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stdout (pytest capture, notebooks)
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(devnull)
+        os.close(saved)
+
+
 def connect(gui: bool = False) -> BulletClient:
     """A new physics server: DIRECT (headless) or GUI."""
-    client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
+    with quiet_c_stdout():
+        client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
     if gui:
         client.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0)
     logger.debug("connected pybullet client %d (gui=%s)", client._client, gui)

@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import importlib.resources
 import math
-import os
-import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -40,6 +38,7 @@ from navgym.constants import (
     WHEEL_RADIUS_M,
     XL430_STALL_TORQUE_NM,
 )
+from navgym.sim.client import quiet_c_stdout
 from navgym.sim.scene import ALL_GROUPS, GROUND_GROUP, ROBOT_GROUP
 
 FloatArray = NDArray[np.float64]
@@ -102,26 +101,6 @@ def _matrix_to_quat(r: FloatArray) -> list[float]:
     return [float(v) for v in q]
 
 
-@contextmanager
-def _quiet_c_stdout() -> Iterator[None]:
-    """Silence C-level stdout (PyBullet prints every merged link while loading a URDF)."""
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # no real stdout (pytest capture, notebooks)
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(fd)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, fd)
-        yield
-    finally:
-        os.dup2(saved, fd)
-        os.close(devnull)
-        os.close(saved)
-
-
 class TurtleBot3:
     """One Burger in one client. ``body_id``; ``wheel_joint_ids`` (left, right)."""
 
@@ -139,7 +118,7 @@ class TurtleBot3:
         if merge_fixed_links:
             flags |= pb.URDF_MERGE_FIXED_LINKS
         x, y, theta = pose
-        with urdf_path() as p, _quiet_c_stdout():
+        with urdf_path() as p, quiet_c_stdout():
             self.body_id = client.loadURDF(
                 str(p), [x, y, 0.0], client.getQuaternionFromEuler([0.0, 0.0, theta]), flags=flags
             )

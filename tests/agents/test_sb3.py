@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -88,5 +90,127 @@ def test_short_training_saves_a_model_that_reloads_and_acts(tmp_path) -> None:
         again = SB3Agent.load(tmp_path)
         again.reset(env, obs, info)
         assert np.array_equal(agent.act(obs), again.act(obs))
+    finally:
+        env.close()
+
+
+def _hyperparams_with(tmp_path: Path, key: str, value: str) -> Path:
+    """The shipped PPO entry for EKFNavFast-v0 with one key replaced, as a temporary YAML."""
+    import yaml
+
+    from navgym.agents.sb3 import HYPERPARAMS_DIR
+
+    table = yaml.safe_load((HYPERPARAMS_DIR / "ppo.yml").read_text(encoding="utf-8"))
+    entry = {**table["EKFNavFast-v0"], key: value}
+    path = tmp_path / "ppo.yml"
+    path.write_text(yaml.safe_dump({"EKFNavFast-v0": entry}), encoding="utf-8")
+    return path
+
+
+@pytest.fixture
+def vec_env_spy(monkeypatch: pytest.MonkeyPatch) -> tuple[list[object], list[object]]:
+    """(created, closed): every VecEnv train() builds, and every DummyVecEnv closed."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from navgym.agents import sb3 as mod
+
+    created: list[object] = []
+    closed: list[object] = []
+    real_make, real_close = mod.make_rl_vec_env, DummyVecEnv.close
+
+    def make(*args: object, **kwargs: object) -> object:
+        venv = real_make(*args, **kwargs)
+        created.append(venv)
+        return venv
+
+    def close(self: DummyVecEnv) -> None:
+        closed.append(self)
+        real_close(self)
+
+    monkeypatch.setattr(mod, "make_rl_vec_env", make)
+    monkeypatch.setattr(DummyVecEnv, "close", close)
+    return created, closed
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("policy_kwargs", "dict(no_such_option=1)"),  # the algorithm's constructor raises
+        ("normalize", "{'no_such_option': True}"),  # VecNormalize raises, after both envs exist
+    ],
+)
+def test_failed_setup_closes_every_env(
+    tmp_path: Path, vec_env_spy: tuple[list[object], list[object]], key: str, value: str
+) -> None:
+    from navgym.agents.sb3 import train
+
+    created, closed = vec_env_spy
+    with pytest.raises(TypeError, match="no_such_option"):
+        train(
+            "EKFNavFast-v0",
+            "ppo",
+            timesteps=64,
+            n_envs=2,
+            out_dir=tmp_path / "run",
+            hyperparams=_hyperparams_with(tmp_path, key, value),
+            subproc=False,
+            progress=False,
+        )
+    assert len(created) == 2  # the training and the evaluation VecEnv
+    assert all(any(c is v for c in closed) for v in created)
+    assert not (tmp_path / "run" / "model.zip").exists()
+
+
+def test_failure_during_learn_closes_envs_and_progress_bar(
+    tmp_path: Path, vec_env_spy: tuple[list[object], list[object]], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import tqdm.auto
+
+    from navgym.agents import sb3 as mod
+
+    created, closed = vec_env_spy
+    bars: list[object] = []
+    bars_closed: list[object] = []
+
+    class SpyBar(tqdm.auto.tqdm):
+        def __init__(self, *args: object, **kwargs: object) -> None:
+            super().__init__(*args, **kwargs)
+            bars.append(self)
+
+        def close(self) -> None:
+            bars_closed.append(self)
+            super().close()
+
+    def failing_step(self: object) -> bool:
+        raise RuntimeError("simulated failure inside learn")
+
+    monkeypatch.setattr(tqdm.auto, "tqdm", SpyBar)
+    monkeypatch.setattr(mod._TqdmCallback, "_on_step", failing_step)
+    with pytest.raises(RuntimeError, match="simulated failure inside learn"):
+        mod.train("EKFNavFast-v0", "ppo", timesteps=64, n_envs=1, out_dir=tmp_path, subproc=False, progress=True)
+    assert len(created) == 2 and all(any(c is v for c in closed) for v in created)
+    assert len(bars) == 1 and bars[0] in bars_closed
+
+
+def test_committed_pretrained_policy_loads_and_acts() -> None:
+    """models/ppo_tb3 (PPO, 300k steps on EKFNavFast-v0, seed 0; see README) loads and acts in bounds."""
+    from pathlib import Path
+
+    from navgym.agents.sb3 import SB3Agent
+
+    model_dir = Path(__file__).resolve().parents[2] / "models" / "ppo_tb3"
+    if not (model_dir / "model.zip").exists():
+        pytest.skip("no committed model in this checkout")
+    agent = SB3Agent.load(model_dir)
+    env = gym.make("EKFNavFast-v0", max_episode_steps=5)
+    try:
+        obs, info = env.reset(seed=11)
+        agent.reset(env, obs, info)
+        for _ in range(5):
+            a = agent.act(obs)
+            assert env.action_space.contains(a)
+            obs, _r, term, trunc, info = env.step(a)
+            if term or trunc:
+                break
     finally:
         env.close()
