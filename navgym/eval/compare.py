@@ -219,16 +219,31 @@ def _run_ray(jobs: list[tuple[EpisodeSpec, str, str]], address: str, progress: b
             ray.shutdown()
 
 
-def _mean_ci(x: np.ndarray) -> tuple[float, float]:
-    """Mean and the half-width of its 95 % confidence interval (Student t)."""
+BINARY_METRICS = ("success", "collision", "timeout")
+METRICS = (*BINARY_METRICS, "spl", "sct", "path_length_m", "time_s", "min_clearance_m", "ate_m")
+
+
+def _mean_ci(x: np.ndarray) -> tuple[float, float, float]:
+    """Mean and its 95 % confidence interval (Student t): (mean, low, high)."""
     from scipy import stats
 
     x = x[np.isfinite(x)]
     if len(x) == 0:
-        return float("nan"), float("nan")
+        return float("nan"), float("nan"), float("nan")
     if len(x) == 1:
-        return float(x[0]), float("nan")
-    return float(x.mean()), float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x)))
+        return float(x[0]), float("nan"), float("nan")
+    h = float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x)))
+    return float(x.mean()), float(x.mean()) - h, float(x.mean()) + h
+
+
+def _wilson_ci(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float, float]:
+    """A proportion and its 95 % Wilson score interval (sensible at 0 % and 100 %, unlike mean +- t)."""
+    if n == 0:
+        return float("nan"), float("nan"), float("nan")
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return p, max(0.0, centre - half), min(1.0, centre + half)
 
 
 def summarize(results: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
@@ -236,17 +251,10 @@ def summarize(results: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
     for agent in dict.fromkeys(r.agent for r in results):
         rs = [r for r in results if r.agent == agent]
         row: dict[str, Any] = {"agent": agent, "episodes": len(rs)}
-        for key in (
-            "success",
-            "collision",
-            "timeout",
-            "spl",
-            "sct",
-            "path_length_m",
-            "time_s",
-            "min_clearance_m",
-            "ate_m",
-        ):
+        for key in METRICS:
+            if key in BINARY_METRICS:
+                row[key] = _wilson_ci(sum(bool(getattr(r, key)) for r in rs), len(rs))
+                continue
             vals = np.array([float(getattr(r, key)) for r in rs])
             if key in ("path_length_m", "time_s"):  # over successful episodes only
                 vals = np.array([float(getattr(r, key)) for r in rs if r.success])
@@ -255,15 +263,36 @@ def summarize(results: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
     return rows
 
 
+def world_family(world: str) -> str:
+    """'turtlebot3_world' (the training world) or 'held-out' (random worlds from HELD_OUT_SEED0 on)."""
+    return TRAIN_WORLD if world == TRAIN_WORLD else "held-out"
+
+
+def summarize_by_world(results: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
+    """:func:`summarize` per (agent, world family); the agent column reads 'agent @ family'."""
+    rows: list[dict[str, Any]] = []
+    for family in dict.fromkeys(world_family(r.world) for r in results):
+        for row in summarize([r for r in results if world_family(r.world) == family]):
+            rows.append({**row, "agent": f"{row['agent']} @ {family}"})
+    return rows
+
+
 def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
-    cols = ["success", "collision", "timeout", "spl", "sct", "path_length_m", "time_s", "min_clearance_m", "ate_m"]
+    cols = list(METRICS)
     head = "| agent | n | " + " | ".join(cols) + " |\n|---|---|" + "---|" * len(cols) + "\n"
     body = ""
     for r in rows:
         cells = []
         for c in cols:
-            m, h = r[c]
-            cells.append("n/a" if not math.isfinite(m) else (f"{m:.3f} ± {h:.3f}" if math.isfinite(h) else f"{m:.3f}"))
+            m, lo, hi = r[c]
+            if not math.isfinite(m):
+                cells.append("n/a")
+            elif not math.isfinite(lo):
+                cells.append(f"{m:.3f}")
+            elif c in BINARY_METRICS:
+                cells.append(f"{m:.2f} [{lo:.2f}, {hi:.2f}]")
+            else:
+                cells.append(f"{m:.3f} ± {(hi - lo) / 2:.3f}")
         body += f"| {r['agent']} | {r['episodes']} | " + " | ".join(cells) + " |\n"
     return head + body
 
@@ -279,8 +308,11 @@ def write_outputs(results: Sequence[EpisodeResult], out: Path) -> dict[str, Path
     rows = summarize(results)
     md = out / "compare.md"
     md.write_text(
-        "Means with 95 % confidence intervals (path length and time over successful episodes).\n\n"
-        + markdown_table(rows),
+        "Rates with 95 % Wilson intervals [low, high]; other metrics as mean ± the 95 % Student-t half-width "
+        "(path length and time over successful episodes).\n\n"
+        + markdown_table(rows)
+        + "\nBy world family (the training world vs random worlds never used in training):\n\n"
+        + markdown_table(summarize_by_world(results)),
         encoding="utf-8",
     )
     png = out / "compare.png"
@@ -300,9 +332,16 @@ def _plot(rows: Sequence[dict[str, Any]], png: Path) -> None:
     axes = fig.subplots(1, len(metrics))
     names = [r["agent"] for r in rows]
     for ax, (key, label) in zip(axes, metrics, strict=True):
-        m = [r[key][0] for r in rows]
-        h = [r[key][1] if math.isfinite(r[key][1]) else 0.0 for r in rows]
-        ax.bar(names, m, yerr=h, capsize=4, color=colormaps["tab10"](np.arange(len(names)) % 10))
+        m = np.array([r[key][0] for r in rows])
+        lo = np.array([r[key][1] if math.isfinite(r[key][1]) else r[key][0] for r in rows])
+        hi = np.array([r[key][2] if math.isfinite(r[key][2]) else r[key][0] for r in rows])
+        ax.bar(
+            names,
+            m,
+            yerr=np.clip(np.vstack([m - lo, hi - m]), 0.0, None),
+            capsize=4,
+            color=colormaps["tab10"](np.arange(len(names)) % 10),
+        )
         ax.set_ylim(0, 1.05)
         ax.set_title(label)
         ax.tick_params(axis="x", rotation=30)

@@ -36,12 +36,21 @@ def _fake(agent: str, i: int, success: bool, spl: float) -> EpisodeResult:
 def test_summary_means_and_confidence_intervals() -> None:
     res = [_fake("a", i, i % 2 == 0, 0.8 if i % 2 == 0 else 0.0) for i in range(10)]
     (row,) = summarize(res)
-    m, h = row["success"]
+    m, lo, hi = row["success"]
     assert m == pytest.approx(0.5)
-    # Student-t 95 % half width for 10 Bernoulli(0.5) samples: t(0.975, 9) * s / sqrt(10)
-    s = np.std([1, 0] * 5, ddof=1)
-    assert h == pytest.approx(2.2621571627 * s / math.sqrt(10), rel=1e-6)
-    assert row["spl"][0] == pytest.approx(0.4)
+    # Wilson score interval for 5 of 10 at 95 %: centre 0.5, half width z sqrt(pq/n + z^2/4n^2) / (1 + z^2/n)
+    z = 1.959963984540054
+    half = z * math.sqrt(0.25 / 10 + z * z / 400) / (1 + z * z / 10)
+    assert (lo, hi) == pytest.approx((0.5 - half, 0.5 + half), rel=1e-9)
+    # all successes: the interval still has width (mean +- t would claim certainty)
+    (all_ok,) = summarize([_fake("b", i, True, 0.9) for i in range(10)])
+    assert all_ok["success"][0] == 1.0 and all_ok["success"][1] < 0.75
+    assert all_ok["success"][2] == pytest.approx(1.0)
+    # continuous metrics: Student-t 95 % interval, t(0.975, 9) * s / sqrt(10)
+    spl_m, spl_lo, spl_hi = row["spl"]
+    s = np.std([0.8, 0.0] * 5, ddof=1)
+    assert spl_m == pytest.approx(0.4)
+    assert (spl_hi - spl_lo) / 2 == pytest.approx(2.2621571627 * s / math.sqrt(10), rel=1e-6)
     assert "| a | 10 |" in markdown_table([row])
 
 
@@ -72,3 +81,26 @@ def test_local_ray_gives_the_same_table_as_the_pool() -> None:
     rayed = run_suite(specs, ["astar"], ray_address="local", progress=False)
     assert markdown_table(summarize(pooled)) == markdown_table(summarize(rayed))
     assert pooled == rayed
+
+
+def test_unknown_backend_raises_before_any_env_is_built(monkeypatch: pytest.MonkeyPatch) -> None:
+    import gymnasium as gym
+
+    def no_make(*args: object, **kwargs: object) -> None:
+        raise AssertionError("gym.make must not be reached with an unknown backend")
+
+    monkeypatch.setattr(gym, "make", no_make)
+    spec = make_suite(1, seed=0)[0]
+    with pytest.raises(ValueError, match=r"unknown backend 'mujoco'; choose one of \['kinematic', 'pybullet'\]"):
+        run_episode(spec, "astar", backend="mujoco")
+    with pytest.raises(ValueError, match="unknown backend 'mujoco'"):
+        run_suite([spec], ["astar"], backend="mujoco", workers=1, progress=False)
+
+
+@pytest.mark.parametrize(("n_specs", "agents"), [(0, ["astar"]), (1, []), (0, [])])
+def test_run_suite_needs_specs_and_agents(n_specs: int, agents: list[str]) -> None:
+    specs = make_suite(1, seed=0)[:n_specs]
+    with pytest.raises(
+        ValueError, match=f"need at least one episode spec and one agent, got {n_specs} and {len(agents)}"
+    ):
+        run_suite(specs, agents, workers=1, progress=False)
