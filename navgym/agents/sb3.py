@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Callable, Mapping
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -105,7 +106,13 @@ class _TqdmCallback(BaseCallback):
         return True
 
     def _on_training_end(self) -> None:
-        self.bar.close()
+        self.close()
+
+    def close(self) -> None:
+        """Close the bar (idempotent); ``train`` calls it also when ``learn`` raises."""
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 @dataclass(frozen=True)
@@ -148,29 +155,33 @@ def train(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
 
-    venv: VecEnv = make_rl_vec_env(env_id, n_envs, seed, subproc=subproc, env_kwargs=env_kwargs, **wkw)
-    eval_env: VecEnv = make_rl_vec_env(env_id, 1, seed + 10_000, subproc=False, env_kwargs=env_kwargs, **wkw)
-    if norm:
-        venv = VecNormalize(venv, **norm)
-        eval_env = VecNormalize(eval_env, training=False, **{**norm, "norm_reward": False})
-    model = ALGOS[algo](policy, venv, seed=seed, verbose=0, device=device, **hp)
-    callbacks: list[BaseCallback] = [
-        CheckpointCallback(
-            save_freq=max(eval_freq // n_envs, 1), save_path=str(out / "checkpoints"), save_vecnormalize=bool(norm)
-        ),
-        EvalCallback(
-            eval_env,
-            n_eval_episodes=eval_episodes,
-            eval_freq=max(eval_freq // n_envs, 1),
-            log_path=str(out),
-            best_model_save_path=None,
-            deterministic=True,
-            verbose=0,
-        ),
-    ]
-    if progress:
-        callbacks.append(_TqdmCallback(total))
-    try:
+    with ExitStack() as stack:  # whatever was created is closed on every path (SubprocVecEnv: its workers)
+        venv: VecEnv = make_rl_vec_env(env_id, n_envs, seed, subproc=subproc, env_kwargs=env_kwargs, **wkw)
+        stack.callback(venv.close)
+        eval_env: VecEnv = make_rl_vec_env(env_id, 1, seed + 10_000, subproc=False, env_kwargs=env_kwargs, **wkw)
+        stack.callback(eval_env.close)
+        if norm:  # VecNormalize holds no resource of its own: closing the inner VecEnvs is enough
+            venv = VecNormalize(venv, **norm)
+            eval_env = VecNormalize(eval_env, training=False, **{**norm, "norm_reward": False})
+        model = ALGOS[algo](policy, venv, seed=seed, verbose=0, device=device, **hp)
+        callbacks: list[BaseCallback] = [
+            CheckpointCallback(
+                save_freq=max(eval_freq // n_envs, 1), save_path=str(out / "checkpoints"), save_vecnormalize=bool(norm)
+            ),
+            EvalCallback(
+                eval_env,
+                n_eval_episodes=eval_episodes,
+                eval_freq=max(eval_freq // n_envs, 1),
+                log_path=str(out),
+                best_model_save_path=None,
+                deterministic=True,
+                verbose=0,
+            ),
+        ]
+        if progress:
+            bar = _TqdmCallback(total)
+            stack.callback(bar.close)  # SB3 skips _on_training_end when learn raises
+            callbacks.append(bar)
         model.learn(total_timesteps=total, callback=CallbackList(callbacks))
         model.save(out / "model.zip")
         if isinstance(venv, VecNormalize):
@@ -185,9 +196,6 @@ def train(
             "env_kwargs": dict(env_kwargs or {}),
         }
         (out / "meta.json").write_text(json.dumps(meta, indent=2), encoding="utf-8")
-    finally:
-        venv.close()
-        eval_env.close()
     ev = out / "evaluations.npz"
     return TrainResult(out / "model.zip", ev if ev.exists() else None, total, seed)
 

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
+from contextlib import ExitStack, closing
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +28,9 @@ from navgym.eval.metrics import (
 )
 from navgym.eval.tour import TOUR_GOALS, WaypointFollower, tour_waypoints
 from navgym.geometry import FloatArray
+
+if TYPE_CHECKING:
+    from navgym.envs.backend import RobotBackend
 
 log = logging.getLogger(__name__)
 
@@ -56,19 +60,31 @@ def run_tour(
     seed: int,
     minutes: float = 5.0,
     *,
-    backend: str = "kinematic",
+    backend: str | RobotBackend = "kinematic",
     world: str = "turtlebot3_world",
     progress: Callable[[int], None] | None = None,
     close: bool = True,
     **env_kwargs: Any,
 ) -> TourLog:
     """Drive the waypoint tour of ``world`` for ``minutes`` of simulated time from the world's default
-    start; the follower sees only ``obs["pose"]`` (the estimate). ``env_kwargs`` go to ``make_ekf_nav``."""
+    start; the follower sees only ``obs["pose"]`` (the estimate). ``backend`` and ``env_kwargs`` go to
+    ``make_ekf_nav``. The env is closed on any error; on success only when ``close``."""
     from navgym.envs.slam_wrapper import make_ekf_nav  # the env stack is imported only when a tour runs
 
     if not (np.isfinite(minutes) and minutes > 0):
         raise ValueError(f"minutes must be finite and > 0, got {minutes}")
     env = make_ekf_nav(backend=backend, world=world, **env_kwargs)
+    try:
+        out = _drive_tour(env, seed, minutes, world, progress)
+    except BaseException:
+        env.close()  # an error anywhere in the tour must not leak the env (and its PyBullet client)
+        raise
+    if close:
+        env.close()
+    return out
+
+
+def _drive_tour(env: Any, seed: int, minutes: float, world: str, progress: Callable[[int], None] | None) -> TourLog:
     w = env.get_wrapper_attr("world")
     start = tuple(w.default_start)
     obs, info = env.reset(seed=seed, options={"start": start, "goal": TOUR_GOALS[world]})
@@ -99,7 +115,7 @@ def run_tour(
             log.warning("tour seed %d ended early at t=%.1f s (collision=%s)", seed, info["stamp_s"], collided)
             break
     gt = np.array(rec["gt"])
-    out = TourLog(
+    return TourLog(
         world=w,
         stamps_s=np.array(rec["t"]) - rec["t"][0],
         gt=gt,
@@ -114,9 +130,6 @@ def run_tour(
         distance_m=float(np.sum(np.linalg.norm(np.diff(gt[:, :2], axis=0), axis=1))),
         env=env,
     )
-    if close:
-        env.close()
-    return out
 
 
 @dataclass(frozen=True)
@@ -219,7 +232,7 @@ class SlamEvaluation:
 def evaluate_slam(
     seeds: Sequence[int] = tuple(range(10)),
     minutes: float = 5.0,
-    backend: str = "pybullet",
+    backend: str | RobotBackend = "pybullet",
     *,
     world: str = "turtlebot3_world",
     progress: bool = False,
@@ -231,28 +244,28 @@ def evaluate_slam(
     seeds = tuple(int(s) for s in seeds)
     if not seeds:
         raise ValueError("seeds must not be empty")
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(seeds) * round(minutes * 60 / LIDAR_SCAN_PERIOD_S), unit="step", desc="SLAM eval")
     scores, nees_runs = [], []
-    for seed in seeds:
-        tour = run_tour(
-            seed,
-            minutes,
-            backend=backend,
-            world=world,
-            close=False,
-            progress=bar.update if bar is not None else None,
-            **env_kwargs,
-        )
-        scores.append(score_tour(tour))
-        tour.env.close()
-        nees_runs.append(tour.nees)
-        log.info("seed %d: %s", seed, scores[-1])
-    if bar is not None:
-        bar.close()
+    with ExitStack() as stack:  # the progress bar and each tour's env are closed on every path
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            total = len(seeds) * round(minutes * 60 / LIDAR_SCAN_PERIOD_S)
+            bar = stack.enter_context(tqdm(total=total, unit="step", desc="SLAM eval"))
+        for seed in seeds:
+            tour = run_tour(
+                seed,
+                minutes,
+                backend=backend,
+                world=world,
+                close=False,
+                progress=bar.update if bar is not None else None,
+                **env_kwargs,
+            )
+            with closing(tour.env):
+                scores.append(score_tour(tour))
+            nees_runs.append(tour.nees)
+            log.info("seed %d: %s", seed, scores[-1])
     n = min(len(v) for v in nees_runs)
     mat = np.array([v[:n] for v in nees_runs])  # (runs, steps)
     full = np.all(np.isfinite(mat), axis=0)  # steps where every run has a defined NEES

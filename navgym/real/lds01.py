@@ -200,8 +200,9 @@ class LDSDecoder:
 
 
 class LDS01:
-    """``start()`` opens the port, sends 'b' and starts the reader; ``latest()`` / ``wait_scan()``;
-    ``close()`` sends 'e' and closes (idempotent)."""
+    """``start()`` opens the port, sends 'b' and starts the reader (if anything fails after the port opened,
+    the port is closed and DeviceDisconnectedError raised); ``latest()`` / ``wait_scan()``; ``close()`` sends
+    'e' and closes (idempotent)."""
 
     def __init__(self, config: LDS01Config | None = None, *, clock: Clock | None = None) -> None:
         self.config = config or LDS01Config()
@@ -226,14 +227,28 @@ class LDS01:
         c = self.config
         check_port(c.port, "LDS-01")
         try:
-            self._ser = serial.Serial(c.port, c.baudrate, timeout=c.read_timeout_s)
-            self._ser.reset_input_buffer()
-            if c.send_start:
-                self._ser.write(CMD_START)
+            ser = serial.Serial(c.port, c.baudrate, timeout=c.read_timeout_s)
         except serial.SerialException as e:
             raise port_error(c.port, "LDS-01", e) from e
-        self._thread = threading.Thread(target=self._read_loop, name="lds01-reader", daemon=True)
-        self._thread.start()
+        try:
+            ser.reset_input_buffer()
+            if c.send_start:
+                ser.write(CMD_START)
+            self._ser = ser
+            self._thread = threading.Thread(target=self._read_loop, name="lds01-reader", daemon=True)
+            self._thread.start()
+        except BaseException as e:
+            self._ser, self._thread = None, None  # a failed start leaves nothing open: the port is released
+            try:
+                ser.close()
+            except Exception as close_error:
+                log.debug("LDS-01 close after a failed start: %s", close_error)
+            if not isinstance(e, Exception):  # KeyboardInterrupt, SystemExit: as they are
+                raise
+            raise DeviceDisconnectedError(
+                f"LDS-01 on {c.port}: the port opened but starting the lidar failed ({type(e).__name__}: {e}); "
+                "the port was closed (is the lidar unplugged or the USB link faulty?)"
+            ) from e
 
     def _read_loop(self) -> None:
         ser = self._ser

@@ -18,14 +18,7 @@ from navgym.envs.backend import RobotBackend, SensorFrame, Twist
 from navgym.envs.backends import make_backend
 from navgym.envs.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.sim.worlds import World, turtlebot3_world
-
-
-def _pybullet_skip_reason() -> str | None:
-    try:
-        importlib.import_module("navgym.sim.backend")
-    except ImportError as exc:  # the PyBullet backend is not written or pybullet is missing
-        return f"navgym.sim.backend not importable yet: {exc}"
-    return None
+from tests.envs.helpers import pybullet_skip_reason, requires_pybullet
 
 
 @dataclass(frozen=True)
@@ -42,7 +35,7 @@ def _named(name: str) -> Callable[[World, LidarConfig, OdometryNoiseConfig], Rob
 
 SPECS = [
     BackendSpec("kinematic", _named("kinematic")),
-    BackendSpec("pybullet", _named("pybullet"), skip_reason=_pybullet_skip_reason()),
+    BackendSpec("pybullet", _named("pybullet"), skip_reason=pybullet_skip_reason()),
     # the real TurtleBot3Backend (dynamixel-sdk + pyserial) on wire-level emulators of the OpenCR and LDS-01
     BackendSpec(
         "real-emulated",
@@ -163,7 +156,7 @@ def test_start_pose_is_honoured(spec: BackendSpec, backend: RobotBackend) -> Non
 
 
 # ------------------------------------------------------------------------------ across backends
-@pytest.mark.skipif(_pybullet_skip_reason() is not None, reason=str(_pybullet_skip_reason()))
+@requires_pybullet
 @pytest.mark.parametrize("pose", [(-2.0, -0.5, 0.0), (0.55, 0.55, 2.0), (1.6, -0.4, -2.5)])
 def test_kinematic_and_pybullet_see_the_same_scan(pose: tuple[float, float, float]) -> None:
     # Noise-free sensors from the same pose: every beam agrees within the LDS-01's own 1-sigma noise.

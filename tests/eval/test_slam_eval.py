@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from navgym.envs.backend import SensorFrame, Twist
+from navgym.envs.kinematic import KinematicBackend
+from navgym.eval import slam_eval
 from navgym.eval.metrics import chi2_band
 from navgym.eval.slam_eval import evaluate_slam, run_tour, score_tour
 from navgym.eval.tour import TOUR_GOALS, tour_waypoints
@@ -45,3 +49,61 @@ def test_evaluate_slam_reports_checks() -> None:
     assert ev.anees_band == chi2_band(3, 1)
     assert "| 1 |" in ev.table()
     assert not ev.checks["iou_occupied>=0.7"] or ev.scores[0].map.iou_occupied >= 0.7
+
+
+class _SpyBackend(KinematicBackend):
+    """The kinematic backend, counting steps and closes; its step raises from step ``fail_at_step`` on."""
+
+    def __init__(self, fail_at_step: int | None = None) -> None:
+        super().__init__(make_world("turtlebot3_world"))
+        self.fail_at_step = fail_at_step
+        self.steps = 0
+        self.closes = 0
+
+    def step(self, cmd: Twist, duration_s: float | None = None) -> SensorFrame:
+        self.steps += 1
+        if self.fail_at_step is not None and self.steps >= self.fail_at_step:
+            raise RuntimeError("simulated backend failure")
+        return super().step(cmd, duration_s)
+
+    def close(self) -> None:
+        self.closes += 1
+        super().close()
+
+
+@pytest.mark.parametrize("close", [True, False])
+def test_run_tour_closes_the_env_when_a_step_fails(close: bool) -> None:
+    spy = _SpyBackend(fail_at_step=4)
+    with pytest.raises(RuntimeError, match="simulated backend failure"):
+        run_tour(0, 1.0, backend=spy, close=close)
+    assert spy.steps == 4 and spy.closes >= 1  # even with close=False: nobody else holds the env
+
+
+@pytest.mark.parametrize("fail_in", ["step", "score"])
+def test_evaluate_slam_closes_env_and_progress_bar_on_error(fail_in: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    import tqdm
+
+    bars: list[tqdm.tqdm] = []
+    closed: list[tqdm.tqdm] = []
+
+    class SpyBar(tqdm.tqdm):
+        def __init__(self, *args: object, **kwargs: object) -> None:
+            super().__init__(*args, **kwargs)
+            bars.append(self)
+
+        def close(self) -> None:
+            closed.append(self)
+            super().close()
+
+    monkeypatch.setattr(tqdm, "tqdm", SpyBar)
+    spy = _SpyBackend(fail_at_step=3 if fail_in == "step" else None)
+    if fail_in == "score":
+
+        def failing_score(tour: object) -> None:
+            raise RuntimeError("simulated scoring failure")
+
+        monkeypatch.setattr(slam_eval, "score_tour", failing_score)
+    with pytest.raises(RuntimeError, match=f"simulated {'backend' if fail_in == 'step' else 'scoring'} failure"):
+        evaluate_slam([0, 1], minutes=0.1, backend=spy, progress=True)
+    assert spy.closes >= 1
+    assert len(bars) == 1 and bars[0] in closed

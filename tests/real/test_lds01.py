@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import struct
+import termios
+import threading
 import time
 
 import numpy as np
 import pytest
+import serial
 
 from navgym.real.clock import ScaledClock
 from navgym.real.emulators.lds_emulator import LDS01Emulator, encode_revolution
-from navgym.real.errors import DeviceDisconnectedError
+from navgym.real.errors import DeviceDisconnectedError, LidarError
 from navgym.real.lds01 import LDS01, LDS01Config, LDSDecoder, packet_checksum
 
 REV = 2520
@@ -156,3 +159,31 @@ def test_unplugged_lidar_raises_a_clear_error(lds_emu: LDS01Emulator, clock: Sca
                 drv.wait_scan(10**9, timeout_s=0.1)
     finally:
         drv.close()
+
+
+@pytest.mark.parametrize("failing", ["write", "reset_input_buffer"])
+def test_failed_start_closes_the_port(
+    failing: str, lds_emu: LDS01Emulator, clock: ScaledClock, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    opened: list[serial.Serial] = []
+
+    def fail(self: serial.Serial, *args: object) -> None:
+        opened.append(self)
+        if failing == "write":
+            raise serial.SerialException("write failed: [Errno 5] Input/output error")
+        raise termios.error(5, "Input/output error")  # tcflush fails with termios.error, not OSError
+
+    def readers() -> int:
+        return sum(t.name == "lds01-reader" for t in threading.enumerate())
+
+    before = readers()
+    monkeypatch.setattr(serial.Serial, failing, fail)
+    drv = LDS01(LDS01Config(port=lds_emu.port), clock=clock)
+    with pytest.raises(DeviceDisconnectedError, match=r"LDS-01 on /dev/pts/\d+: the port opened but starting"):
+        drv.start()
+    (ser,) = opened
+    assert not ser.is_open and ser.fd is None  # pyserial's close() releases the file descriptor
+    assert readers() == before  # no reader thread was left running
+    with pytest.raises(LidarError, match="not started"):
+        drv.latest()
+    drv.close()  # still safe after the failed start

@@ -234,3 +234,29 @@ def test_reset_rejects_bad_options(exact_backend: PyBulletBackend) -> None:
             fresh.step(Twist(0.0, 0.0))
     finally:
         fresh.close()
+
+
+def test_failed_construction_disconnects_the_client(monkeypatch: pytest.MonkeyPatch) -> None:
+    import pybullet as pb
+
+    from navgym.sim import backend as backend_module
+
+    clients: list[int] = []
+    real_connect = backend_module.connect
+
+    def spy_connect(gui: bool = False) -> object:
+        client = real_connect(gui)
+        clients.append(client._client)
+        return client
+
+    def failing_build_scene(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("simulated scene failure")
+
+    monkeypatch.setattr(backend_module, "connect", spy_connect)
+    monkeypatch.setattr(backend_module, "build_scene", failing_build_scene)
+    with pytest.raises(RuntimeError, match="simulated scene failure") as excinfo:
+        PyBulletBackend(stage_world())
+    (cid,) = clients
+    # excinfo's traceback keeps the half-built backend alive, so its __del__ has not run: __init__ disconnected
+    assert excinfo.traceback and not pb.isConnected(physicsClientId=cid)
+    assert pb.getConnectionInfo(physicsClientId=cid)["isConnected"] == 0

@@ -64,6 +64,12 @@ class PtyDevice:
         self._thread: threading.Thread | None = None
 
     def start(self: _D) -> _D:
+        """Start the device thread. RuntimeError if it is already running (two threads on one pty would
+        split the host's bytes between them) or the pty is closed (stopped or unplugged: build a new one)."""
+        if self._thread is not None:
+            raise RuntimeError(f"{type(self).__name__} on {self.port} is already started")
+        if self._link.closed:
+            raise RuntimeError(f"{type(self).__name__} on {self.port} is stopped or unplugged; create a new one")
         self._thread = threading.Thread(target=self._run, name=self.thread_name, daemon=True)
         self._thread.start()
         return self
