@@ -217,11 +217,15 @@ def test_killed_host_stops_the_wheels_by_watchdog() -> None:
         t_kill = emu.clock.now()
         time.sleep(0.8)
         assert not opencr_moving(emu)
+        # heartbeats end with the host: at most one written before the kill may still be drained from the pty
+        # after t_kill (a live host would have sent ~8 in these 0.8 s)
+        late = [entry[0] for entry in emu.heartbeat_log if entry[0] > t_kill]
+        assert len(late) <= 1, late
         last_hb = emu.heartbeat_log[-1][0]
-        assert last_hb <= t_kill
         (trip,) = emu.watchdog_trips
         assert emu.wheel_stop_times[-1] == trip
         assert trip - last_hb <= 0.6  # stopped within 0.6 s of the last sign of life (watchdog 0.5 s + a tick)
+        assert trip - t_kill <= 0.6  # ... and within 0.6 s of the host's death (the check)
         assert emu.last_command is not None and emu.last_command.linear_raw == 10  # no zero was ever sent
     finally:
         proc.kill()
