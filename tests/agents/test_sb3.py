@@ -214,3 +214,29 @@ def test_committed_pretrained_policy_loads_and_acts() -> None:
                 break
     finally:
         env.close()
+
+
+def test_evaluate_cli_runs_a_saved_model(tmp_path, caplog) -> None:
+    """`navgym evaluate MODEL` loads a training output folder and reports a success rate."""
+    import logging
+
+    from navgym.agents.sb3 import train
+    from navgym.cli import main
+
+    train(
+        "EKFNavFast-v0",
+        "ppo",
+        timesteps=512,
+        n_envs=1,
+        seed=1,
+        out_dir=tmp_path,
+        eval_freq=10_000,
+        eval_episodes=1,
+        subproc=False,
+        progress=False,
+    )
+    with caplog.at_level(logging.INFO, logger="navgym.agents.train"):
+        assert main(["evaluate", str(tmp_path), "--env", "EKFNavFast-v0", "--episodes", "1", "--seed", "3"]) == 0
+    assert any("success" in r.getMessage() and "over 1 episodes" in r.getMessage() for r in caplog.records)
+    with pytest.raises(FileNotFoundError, match="meta.json"):
+        main(["evaluate", str(tmp_path / "nowhere")])
