@@ -1,6 +1,15 @@
 """Planner speed on a 384 x 384 grid (the TurtleBot3 reference map size at 0.05 m): the numba A* and
 Dijkstra against a plain pure-Python heapq A* on the same costmap (same costs, same corner rule),
-costmap inflation time, RRT time, numba compile time, and a short planner comparison."""
+costmap inflation time, RRT time, numba compile time, and a short planner comparison.
+
+What each timed call contains (all on the same prebuilt, inflated Costmap and the same start/goal):
+- baseline: ``python_astar`` on the costmap's free cells as nested lists (converted once, outside the timing,
+  which only makes the baseline faster), returning the cost;
+- numba A* / Dijkstra: ``planner.plan(cm, start, goal)`` on a planner built once and warmed (its workspace
+  arrays allocated), the way an agent replans: endpoint checks, the search (padding the grid into the
+  workspace, the search loop, path reconstruction), conversion to world coordinates and the PlanResult. The
+  same call on a fresh planner each time (workspace allocated and first touched inside the call) is reported
+  as well. Each figure is the best of the same number of runs, with the median beside it."""
 
 from __future__ import annotations
 
@@ -37,11 +46,9 @@ SIZE = 384
 RES_M = 0.05
 
 
-def python_astar(cm: Costmap, s_rc: tuple[int, int], g_rc: tuple[int, int]) -> tuple[float, int]:
+def python_astar(free: list[list[bool]], res: float, s_rc: tuple[int, int], g_rc: tuple[int, int]) -> tuple[float, int]:
     """The baseline: textbook A* (Algorithm 2) with heapq over cells, 8-connected, no corner cutting."""
-    free = cm.free.tolist()
-    h, w = cm.shape
-    res = cm.resolution_m
+    h, w = len(free), len(free[0])
     gr, gc = g_rc
     g = {s_rc: 0.0}
     closed: set[tuple[int, int]] = set()
@@ -70,12 +77,18 @@ def python_astar(cm: Costmap, s_rc: tuple[int, int], g_rc: tuple[int, int]) -> t
 
 def _best_time(fn, n: int) -> tuple[float, object]:
     """Best of ``n`` runs (timeit's rule: the minimum is the least disturbed by other load on the machine)."""
+    t, _, out = _best_median(fn, n)
+    return t, out
+
+
+def _best_median(fn, n: int) -> tuple[float, float, object]:
+    """(best, median) of ``n`` runs and the last output."""
     ts, out = [], None
     for _ in range(n):
         t0 = time.perf_counter()
         out = fn()
         ts.append(time.perf_counter() - t0)
-    return float(np.min(ts)), out
+    return float(np.min(ts)), float(np.median(ts)), out
 
 
 def _cold_compile_s() -> float:
@@ -109,9 +122,17 @@ def main() -> None:
     t_edt, _ = _best_time(lambda: build_costmap(values, RES_M, config=CostmapConfig(gradient_radius_m=0.3)), 11)
     s_rc, g_rc = (tuple(int(v) for v in cm.world_to_cell(p)) for p in (s, g))
 
-    t_a, ra = _best_time(lambda: AStarPlanner().plan(cm, s, g), 15)
-    t_d, rd = _best_time(lambda: DijkstraPlanner().plan(cm, s, g), 15)
-    t_py, (py_cost, py_expanded) = _best_time(lambda: python_astar(cm, s_rc, g_rc), 3)  # type: ignore[misc]
+    astar, dijkstra = AStarPlanner(), DijkstraPlanner()
+    astar.plan(cm, s, g), dijkstra.plan(cm, s, g)  # allocate the workspaces once, as a replanning agent does
+    free_lists = cm.free.tolist()
+    n_runs = 15
+    t_a, m_a, ra = _best_median(lambda: astar.plan(cm, s, g), n_runs)
+    t_d, m_d, rd = _best_median(lambda: dijkstra.plan(cm, s, g), n_runs)
+    t_py, m_py, (py_cost, py_expanded) = _best_median(  # type: ignore[misc]
+        lambda: python_astar(free_lists, cm.resolution_m, s_rc, g_rc), n_runs
+    )
+    t_a_cold, _ = _best_time(lambda: AStarPlanner().plan(cm, s, g), n_runs)
+    t_d_cold, _ = _best_time(lambda: DijkstraPlanner().plan(cm, s, g), n_runs)
     rrt_times, rrt_ok = [], 0
     for seed in range(5):
         t1 = time.perf_counter()
@@ -132,13 +153,19 @@ def main() -> None:
     print(f"| inflation by the robot radius (build_costmap, best of 21) | {1e3 * t_infl:.2f} ms | < 5 ms |")
     print(f"| costmap with the cost gradient (full EDT, best of 11) | {1e3 * t_edt:.2f} ms | |")
     print(
-        f"| pure-Python heapq A* (best of 3) | {1e3 * t_py:.0f} ms, cost {py_cost:.6f} m, "
-        f"{py_expanded} expanded | baseline |"
+        f"| pure-Python heapq A* (best / median of {n_runs}) | {1e3 * t_py:.0f} / {1e3 * m_py:.0f} ms, "
+        f"cost {py_cost:.6f} m, {py_expanded} expanded | baseline |"
     )
-    print(f"| numba A* (best of 15) | {1e3 * t_a:.2f} ms, cost {ra.cost_m:.6f} m, {ra.expanded} expanded | |")  # type: ignore[union-attr]
-    print(f"| numba Dijkstra (best of 15) | {1e3 * t_d:.2f} ms, cost {rd.cost_m:.6f} m, {rd.expanded} expanded | |")  # type: ignore[union-attr]
-    print(f"| speedup A* vs pure Python | {t_py / t_a:.1f}x | >= 20x |")
-    print(f"| speedup Dijkstra vs pure Python | {t_py / t_d:.1f}x | >= 20x |")
+    for name, t, m, r, cold in (("A*", t_a, m_a, ra, t_a_cold), ("Dijkstra", t_d, m_d, rd, t_d_cold)):
+        print(
+            f"| numba {name}: plan() on a reused planner (best / median of {n_runs}) | {1e3 * t:.2f} / "
+            f"{1e3 * m:.2f} ms, cost {r.cost_m:.6f} m, {r.expanded} expanded | |"  # type: ignore[union-attr]
+        )
+        print(
+            f"| numba {name}: plan() on a new planner each call (workspace allocated inside) | {1e3 * cold:.2f} ms | |"
+        )
+    print(f"| speedup A* vs pure Python (best / median) | {t_py / t_a:.1f}x / {m_py / m_a:.1f}x | >= 20x |")
+    print(f"| speedup Dijkstra vs pure Python (best / median) | {t_py / t_d:.1f}x / {m_py / m_d:.1f}x | >= 20x |")
     print(f"| cost equal (A* / Dijkstra vs pure Python) | {equal_a} / {equal_d} | True / True |")
     print(f"| RRT (5 seeds) | median {1e3 * float(np.median(rrt_times)):.0f} ms, {rrt_ok}/5 solved | |")
     print(

@@ -220,3 +220,60 @@ def test_comparison_harness_smoke(tmp_path) -> None:
         assert r["pairs"] == 3 and 0.0 <= r["success_rate"] <= 1.0
         if r["planner"] == "A*":
             assert r["length_ratio_to_astar"] == 1.0
+
+
+def _same_plan(a, b) -> None:
+    assert a.cost_m == b.cost_m and a.expanded == b.expanded
+    np.testing.assert_array_equal(a.path, b.path)
+
+
+def test_reused_workspace_matches_fresh_planners() -> None:
+    """One planner across grids of different shapes, a busy workspace (another thread holding it), the
+    overflow rerun and a pickled copy all give the plan of a fresh planner."""
+    import pickle
+
+    grids = [random_problem(seed, 0.2, 0.0)[1] for seed in (3, 4, 3)]
+    for cls in (AStarPlanner, DijkstraPlanner):
+        reused = cls(inflation_radius_m=0.0)
+        for grid in grids + grids[::-1]:
+            cm = reused.costmap(grid)
+            free = np.argwhere(cm.free)
+            s, g = cm.cell_to_world(free[0]), cm.cell_to_world(free[-1])
+            try:
+                want = cls(inflation_radius_m=0.0).plan(grid, s, g)
+            except NoPathError:
+                with pytest.raises(NoPathError):
+                    reused.plan(grid, s, g)
+                continue
+            _same_plan(reused.plan(grid, s, g), want)
+            assert reused._ws is not None and reused._ws.shape == cm.shape
+            with reused._ws_lock:  # as if another thread were searching with the workspace
+                _same_plan(reused.plan(grid, s, g), want)
+            tight = cls(inflation_radius_m=0.0)
+            tight.queue_factor = 0  # every first attempt overflows: the rerun with the safe bound answers
+            _same_plan(tight.plan(grid, s, g), want)
+            assert tight._ws is not None and tight._ws.queue_factor == 8
+            _same_plan(pickle.loads(pickle.dumps(reused)).plan(grid, s, g), want)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), weight=st.sampled_from([20.0, 300.0]))
+def test_steep_gradient_widens_buckets_and_stays_optimal(seed: int, weight: float) -> None:
+    """Large gradient weights make a step span more buckets than the ring holds at the default width, so the
+    bucket width grows: costs still match csgraph and A* still expands no more than Dijkstra."""
+    rng, grid = random_problem(seed, 0.15, 0.0)
+    kw = {"inflation_radius_m": 0.05, "gradient_radius_m": 0.25, "gradient_weight": weight}
+    astar, dijk = AStarPlanner(**kw), DijkstraPlanner(**kw)
+    cm = astar.costmap(grid)
+    free_cells = np.argwhere(cm.free)
+    assume(len(free_cells) >= 2 and cm.penalty is not None and cm.penalty.max() > 0)
+    s_rc, g_rc = (tuple(free_cells[rng.integers(len(free_cells))]) for _ in range(2))
+    ref = reference_cost(cm.free, cm.penalty, weight, cm.resolution_m, s_rc, g_rc)
+    assume(np.isfinite(ref))
+    s, g = cm.cell_to_world(np.array(s_rc)), cm.cell_to_world(np.array(g_rc))
+    a, d = astar.plan(grid, s, g), dijk.plan(grid, s, g)
+    assert a.cost_m == pytest.approx(ref, rel=1e-9, abs=1e-12)
+    assert d.cost_m == pytest.approx(ref, rel=1e-9, abs=1e-12)
+    assert a.expanded <= d.expanded
+    for res in (a, d):
+        assert path_graph_cost(cm, res.path) == pytest.approx(res.cost_m, rel=1e-9, abs=1e-12)

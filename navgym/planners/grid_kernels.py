@@ -1,0 +1,430 @@
+"""The compiled search behind A* and Dijkstra (``navgym.planners.grid_search``): one numba kernel, two
+heuristics (Algorithm 2 / eq. 5.1 and Algorithm 4 / eq. 5.3).
+
+8-connected grid, step cost ``res`` (orthogonal) or ``sqrt(2) res`` (diagonal), times
+``1 + w (p_a + p_b) / 2`` when the costmap's cost gradient is on; a diagonal step is allowed only if
+both orthogonal cells beside it are free (no corner cutting). A* uses the Euclidean heuristic
+h(n) = res ||n - goal|| (admissible and consistent, since every step costs at least its length);
+Dijkstra is the same search with h = 0. The inner loop is compiled with numba and works on flat arrays over
+the grid padded with one blocked cell per side (no bounds test per neighbour), int32 node ids and
+parents, and one g array that also encodes the cell state (BLOCKED = -2 on blocked cells, CLOSED = -1 once
+expanded), so ``ng < g[m]`` alone rejects a neighbour that is blocked, closed or not improved, and the
+corner rule reads ``g >= CLOSED`` (free) of the two side cells. The arrays live in a ``Workspace`` that a
+planner reuses across calls.
+
+The open set pops the exact minimum of (f, -g) (ties on f broken toward larger g), with lazy deletion:
+- h = 0 and no gradient (Dijkstra on two step lengths): two FIFO queues, one per step length. Nodes leave
+  in nondecreasing g, so each queue receives nondecreasing keys g + step and the smaller head is the
+  exact minimum.
+- otherwise: a bucket queue over f with a binary heap for the current bucket. Bucket b holds the entries
+  with floor(f / delta) = b; a push whose bucket is at most the current one goes into the heap, later ones
+  into their bucket's list, moved into the heap when the heap runs dry. Every heap entry then has
+  f < (cur + 1) delta <= every bucketed f, so the heap top is the global minimum whatever delta is (delta
+  only sets the speed). A push lands at most (max step + sqrt(2) res) / delta buckets ahead (h is
+  consistent: h(m) <= h(n) + ||m - n|| res), so a ring of a few thousand buckets suffices.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+_SQRT2 = math.sqrt(2.0)
+FOUND, EXHAUSTED, BUDGET, OVERFLOW = 0, 1, 2, 3
+CLOSED, BLOCKED = -1.0, -2.0  # g of closed / blocked cells: below every g, so `ng < g[m]` rejects both
+RING_BUCKETS = 1 << 14  # largest bucket ring; delta grows past it for very large step costs
+BUCKETS_PER_CELL_H = 1024.0  # delta = res / this with the heuristic (A*): ~1 entry per bucket
+BUCKETS_PER_CELL_G = 64.0  # delta = res / this with h = 0 and the gradient: a wider g front per unit of cost
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _heap_push(hf: NDArray, hg: NDArray, hn: NDArray, size: int, f: float, g: float, n: int) -> int:
+    """Insert (f, g, n) into the heap of ``size`` rows ordered by (f, -g); returns the new size."""
+    j = size
+    while j > 0:
+        p = (j - 1) >> 1
+        if f < hf[p] or (f == hf[p] and g > hg[p]):
+            hf[j], hg[j], hn[j] = hf[p], hg[p], hn[p]
+            j = p
+        else:
+            break
+    hf[j], hg[j], hn[j] = f, g, n
+    return size + 1
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _two_fifo(
+    gs: NDArray[np.float64],
+    parent: NDArray[np.int32],
+    qg: NDArray[np.float64],
+    qn: NDArray[np.int32],
+    sg: NDArray[np.float64],
+    sn: NDArray[np.int32],
+    wp: int,
+    start: int,
+    goal: int,
+    res: float,
+    max_expansions: int,
+) -> tuple[int, float, int]:
+    """Dijkstra on two step lengths (h = 0, no gradient): FIFO (qg, qn) for orthogonal arrivals, (sg, sn)
+    for diagonal ones; the smaller head is the exact minimum of g. Returns (status, cost, expanded)."""
+    off = np.array((wp, -wp, 1, -1, wp + 1, wp - 1, -wp + 1, -wp - 1))  # 8 neighbours; 4..7 are diagonal
+    d_c = np.array((0, 0, 1, -1, 1, -1, 1, -1))  # a diagonal n -> m passes the side cells n + d_c, m - d_c
+    step_d = _SQRT2 * res
+    cap, scap = qg.shape[0], sg.shape[0]
+    qg[0], qn[0] = 0.0, start
+    a_head, a_tail, b_head, b_tail = 0, 1, 0, 0
+    expanded = 0
+    while a_head < a_tail or b_head < b_tail:
+        if b_head == b_tail or (a_head < a_tail and qg[a_head] <= sg[b_head]):
+            gn, n = qg[a_head], qn[a_head]
+            a_head += 1
+        else:
+            gn, n = sg[b_head], sn[b_head]
+            b_head += 1
+        if gn != gs[n]:
+            continue  # stale or closed entry (lazy deletion)
+        expanded += 1
+        if n == goal:
+            return FOUND, gn, expanded
+        if max_expansions > 0 and expanded >= max_expansions:
+            return BUDGET, np.inf, expanded
+        gs[n] = CLOSED
+        if a_tail + 4 > cap or b_tail + 4 > scap:
+            return OVERFLOW, np.inf, expanded
+        ng = gn + res  # tentative g = g(n) + step (Algorithm 4), orthogonal steps
+        for k in range(4):
+            m = n + off[k]
+            if ng < gs[m]:
+                gs[m], parent[m] = ng, n
+                qg[a_tail], qn[a_tail] = ng, m
+                a_tail += 1
+        ng = gn + step_d
+        for k in range(4, 8):
+            m = n + off[k]
+            if ng < gs[m] and gs[m - d_c[k]] >= CLOSED and gs[n + d_c[k]] >= CLOSED:  # no corner cutting
+                gs[m], parent[m] = ng, n
+                sg[b_tail], sn[b_tail] = ng, m
+                b_tail += 1
+    return EXHAUSTED, np.inf, expanded
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _best_first(
+    gs: NDArray[np.float64],
+    pp: NDArray[np.float64] | None,
+    parent: NDArray[np.int32],
+    qf: NDArray[np.float64],
+    qg: NDArray[np.float64],
+    qn: NDArray[np.int32],
+    sf: NDArray[np.float64],
+    sg: NDArray[np.float64],
+    sn: NDArray[np.int32],
+    snext: NDArray[np.int32],
+    head: NDArray[np.int32],
+    wp: int,
+    start: int,
+    goal: int,
+    res: float,
+    use_heuristic: bool,
+    weight: float,
+    pmax: float,
+    max_expansions: int,
+) -> tuple[int, float, int]:
+    """A* (Euclidean h) or Dijkstra with the gradient (h = 0; ``pp`` None compiles the plain-step version):
+    bucket queue over f, heap (qf, qg, qn) for the current bucket, list slots (sf, sg, sn, snext) for
+    later buckets, ring heads ``head``. Returns (status, cost, expanded)."""
+    off = np.array((wp, -wp, 1, -1, wp + 1, wp - 1, -wp + 1, -wp - 1))  # 8 neighbours; 4..7 are diagonal
+    d_r = np.array((1, -1, 0, 0, 1, 1, -1, -1))
+    d_c = np.array((0, 0, 1, -1, 1, -1, 1, -1))  # a diagonal n -> m passes the side cells n + d_c, m - d_c
+    step_d = _SQRT2 * res
+    cap, scap = qg.shape[0], sg.shape[0]
+    span = step_d * (1.0 + weight * pmax) + (step_d if use_heuristic else 0.0)  # largest bucket lead of a push
+    delta = max(res / (BUCKETS_PER_CELL_H if use_heuristic else BUCKETS_PER_CELL_G), span / (head.shape[0] - 4))
+    n_ring = 16
+    while n_ring < span / delta + 4:
+        n_ring *= 2
+    mask, inv_delta = n_ring - 1, 1.0 / delta
+    for i in range(n_ring):
+        head[i] = -1
+    gr, gc = goal // wp, goal % wp
+    sr, sc = start // wp, start % wp
+    f0 = res * math.sqrt((sr - gr) ** 2 + (sc - gc) ** 2) if use_heuristic else 0.0  # f = g + h (5.1)
+    cur = int(f0 * inv_delta)
+    size = _heap_push(qf, qg, qn, 0, f0, 0.0, start)
+    pending, n_slots = 0, 0
+    expanded = 0
+    while True:
+        if size == 0:  # move the next nonempty bucket into the heap
+            if pending == 0:
+                return EXHAUSTED, np.inf, expanded
+            cur += 1
+            while head[cur & mask] < 0:
+                cur += 1
+            e = head[cur & mask]
+            head[cur & mask] = -1
+            while e >= 0:
+                if size == cap:
+                    return OVERFLOW, np.inf, expanded
+                size = _heap_push(qf, qg, qn, size, sf[e], sg[e], sn[e])
+                pending -= 1
+                e = snext[e]
+        gn, n = qg[0], qn[0]  # pop the lowest f (Algorithm 2 line 10), sift the last row down (inline: faster)
+        size -= 1
+        if size > 0:
+            lf, lg, ln = qf[size], qg[size], qn[size]
+            i = 0
+            while True:
+                a = 2 * i + 1
+                if a >= size:
+                    break
+                b = a + 1
+                if b < size and (qf[b] < qf[a] or (qf[b] == qf[a] and qg[b] > qg[a])):
+                    a = b
+                if qf[a] < lf or (qf[a] == lf and qg[a] > lg):
+                    qf[i], qg[i], qn[i] = qf[a], qg[a], qn[a]
+                    i = a
+                else:
+                    break
+            qf[i], qg[i], qn[i] = lf, lg, ln
+        if gn != gs[n]:
+            continue  # stale or closed entry (lazy deletion)
+        expanded += 1
+        if n == goal:
+            return FOUND, gn, expanded
+        if max_expansions > 0 and expanded >= max_expansions:
+            return BUDGET, np.inf, expanded
+        gs[n] = CLOSED
+        r, c = n // wp, n % wp
+        for k in range(8):  # Algorithm 2 line 14: each 8-connected neighbour
+            m = n + off[k]
+            step = res if k < 4 else step_d
+            if pp is not None:  # resolved at compile time
+                step *= 1.0 + weight * 0.5 * (pp[n] + pp[m])
+            ng = gn + step  # tentative g (line 15)
+            if not ng < gs[m]:
+                continue  # blocked, closed, or no better
+            if k >= 4 and not (gs[m - d_c[k]] >= CLOSED and gs[n + d_c[k]] >= CLOSED):
+                continue  # no corner cutting: both orthogonal cells beside a diagonal step must be free
+            gs[m], parent[m] = ng, n
+            f = ng
+            if use_heuristic:
+                dr, dc = r + d_r[k] - gr, c + d_c[k] - gc
+                f += res * math.sqrt(dr * dr + dc * dc)  # f = g + h (5.1)
+            bucket = int(f * inv_delta)
+            if bucket > cur:
+                if n_slots == scap or bucket - cur >= n_ring:
+                    return OVERFLOW, np.inf, expanded
+                sf[n_slots], sg[n_slots], sn[n_slots] = f, ng, m
+                snext[n_slots] = head[bucket & mask]
+                head[bucket & mask] = n_slots
+                n_slots += 1
+                pending += 1
+            else:
+                if size == cap:
+                    return OVERFLOW, np.inf, expanded
+                size = _heap_push(qf, qg, qn, size, f, ng, m)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _search(
+    free: NDArray[np.bool_],
+    penalty: NDArray[np.float64] | None,
+    weight: float,
+    sr: int,
+    sc: int,
+    gr: int,
+    gc: int,
+    res: float,
+    use_heuristic: bool,
+    max_expansions: int,
+    gs: NDArray[np.float64],
+    pp: NDArray[np.float64],
+    parent: NDArray[np.int32],
+    qf: NDArray[np.float64],
+    qg: NDArray[np.float64],
+    qn: NDArray[np.int32],
+    sf: NDArray[np.float64],
+    sg: NDArray[np.float64],
+    sn: NDArray[np.int32],
+    snext: NDArray[np.int32],
+    head: NDArray[np.int32],
+) -> tuple[int, float, int, NDArray[np.int64]]:
+    """Pad the grid into the workspace, run the search with its open set, reconstruct the cells."""
+    h_, w_ = free.shape
+    wp = w_ + 2
+    n_cells = (h_ + 2) * wp
+    for i in range(wp):  # g: BLOCKED on the padded border and blocked cells, inf on free cells
+        gs[i] = gs[n_cells - 1 - i] = BLOCKED
+    for r in range(h_):
+        base = (r + 1) * wp
+        gs[base] = gs[base + wp - 1] = BLOCKED
+        for c in range(w_):
+            gs[base + 1 + c] = np.inf if free[r, c] else BLOCKED
+    start, goal = (sr + 1) * wp + sc + 1, (gr + 1) * wp + gc + 1
+    gs[start] = 0.0
+    if penalty is not None:  # resolved at compile time
+        pmax = 0.0
+        for i in range(n_cells):
+            pp[i] = 0.0
+        for r in range(h_):
+            base = (r + 1) * wp + 1
+            for c in range(w_):
+                pp[base + c] = penalty[r, c]
+                pmax = max(pmax, penalty[r, c])
+        status, cost, expanded = _best_first(
+            gs,
+            pp,
+            parent,
+            qf,
+            qg,
+            qn,
+            sf,
+            sg,
+            sn,
+            snext,
+            head,
+            wp,
+            start,
+            goal,
+            res,
+            use_heuristic,
+            weight,
+            pmax,
+            max_expansions,
+        )
+    elif use_heuristic:
+        status, cost, expanded = _best_first(
+            gs,
+            None,
+            parent,
+            qf,
+            qg,
+            qn,
+            sf,
+            sg,
+            sn,
+            snext,
+            head,
+            wp,
+            start,
+            goal,
+            res,
+            True,
+            0.0,
+            0.0,
+            max_expansions,
+        )
+    else:
+        status, cost, expanded = _two_fifo(gs, parent, qg, qn, sg, sn, wp, start, goal, res, max_expansions)
+    if status != FOUND:
+        return status, np.inf, expanded, np.zeros((0, 2), dtype=np.int64)
+    k = 1
+    n = goal
+    while n != start:
+        n = parent[n]
+        k += 1
+    cells = np.empty((k, 2), dtype=np.int64)
+    n = goal
+    for i in range(k - 1, -1, -1):  # reconstruct path (line 12)
+        cells[i, 0], cells[i, 1] = n // wp - 1, n % wp - 1
+        n = parent[n]
+    return FOUND, cost, expanded, cells
+
+
+class Workspace:
+    """Flat work arrays for one grid shape and queue bound, reused across calls (allocating and first
+    touching ~10 MB per call was a visible share of a 384 x 384 search). Queues hold ``queue_factor`` entries
+    per padded cell; 8 cannot overflow, since a node is pushed at most once per neighbour."""
+
+    def __init__(self, shape: tuple[int, int], queue_factor: int) -> None:
+        n = (shape[0] + 2) * (shape[1] + 2)
+        cap = max(queue_factor, 0) * n + 1
+        self.shape, self.queue_factor = (int(shape[0]), int(shape[1])), queue_factor
+        self.arrays = (
+            np.empty(n),  # g (CLOSED / BLOCKED on closed / blocked cells)
+            np.empty(n),  # padded penalty
+            np.empty(n, dtype=np.int32),  # parent
+            np.empty(cap),  # heap f
+            np.empty(cap),  # heap g / orthogonal FIFO g
+            np.empty(cap, dtype=np.int32),  # heap node / orthogonal FIFO node
+            np.empty(cap),  # bucket slot f
+            np.empty(cap),  # bucket slot g / diagonal FIFO g
+            np.empty(cap, dtype=np.int32),  # bucket slot node / diagonal FIFO node
+            np.empty(cap, dtype=np.int32),  # bucket slot next
+            np.empty(RING_BUCKETS, dtype=np.int32),  # bucket ring heads
+        )
+
+    def run(self, free: NDArray[np.bool_], penalty: NDArray[np.float64] | None, scalars: tuple) -> tuple:
+        """``_search`` on these arrays; ``free``/``penalty``/``scalars`` as ``search_inputs`` returns them."""
+        if free.shape != self.shape:
+            raise ValueError(f"free has shape {free.shape}, this workspace is for {self.shape}")
+        weight, sr, sc, gr, gc, res, use_h, max_exp = scalars
+        g, pp, parent, qf, qg, qn, sf, sg, sn, snext, head = self.arrays
+        out = _search(
+            free,
+            penalty,
+            weight,
+            sr,
+            sc,
+            gr,
+            gc,
+            res,
+            use_h,
+            max_exp,
+            g,
+            pp,
+            parent,
+            qf,
+            qg,
+            qn,
+            sf,
+            sg,
+            sn,
+            snext,
+            head,
+        )
+        return out  # type: ignore[no-any-return]
+
+
+def search_inputs(
+    free: NDArray,
+    penalty: NDArray | None,
+    weight: float,
+    cells: tuple[int, int, int, int],
+    res: float,
+    use_h: bool,
+    max_exp: int,
+) -> tuple[NDArray[np.bool_], NDArray[np.float64] | None, tuple]:
+    """Arguments with one compiled signature per penalty mode (None: no gradient)."""
+    free = free if free.dtype == np.bool_ and free.flags.c_contiguous else np.ascontiguousarray(free, dtype=np.bool_)
+    if penalty is None or penalty.shape != free.shape or not weight > 0:
+        penalty = None
+    elif not (penalty.dtype == np.float64 and penalty.flags.c_contiguous):
+        penalty = np.ascontiguousarray(penalty, dtype=np.float64)
+    sr, sc, gr, gc = (int(v) for v in cells)
+    return free, penalty, (float(weight), sr, sc, gr, gc, float(res), bool(use_h), int(max_exp))
+
+
+def grid_search(
+    free: NDArray[np.bool_],
+    penalty: NDArray[np.float64] | None,
+    weight: float,
+    sr: int,
+    sc: int,
+    gr: int,
+    gc: int,
+    res: float,
+    use_heuristic: bool,
+    max_expansions: int,
+    queue_factor: int = 2,
+) -> tuple[int, float, int, NDArray[np.int64]]:
+    """(status, cost, expanded, cells (K, 2) start..goal) on a fresh workspace. status: 0 found, 1 open set
+    empty, 2 budget, 3 queue overflow (call again with ``queue_factor=8``, a bound that cannot overflow).
+    ``penalty`` (H, W) >= 0 (the costmap's p in [0, 1]), or None / (0, 0) for none; ``max_expansions`` 0 for
+    no budget."""
+    f, p, scalars = search_inputs(free, penalty, weight, (sr, sc, gr, gc), res, use_heuristic, max_expansions)
+    return Workspace(f.shape, queue_factor).run(f, p, scalars)  # type: ignore[arg-type]
