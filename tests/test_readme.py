@@ -14,7 +14,7 @@ def test_readme_python_blocks_run_in_order() -> None:
     ns: dict[str, object] = {}
     try:
         for code in blocks:
-            exec(compile(code, str(README), "exec"), ns)  # noqa: S102 - our own documentation
+            exec(compile(code, str(README), "exec"), ns)  # our own documentation
         # the tour's planner-following loop ended an episode: success, without collision
         info = ns["info"]
         assert isinstance(info, dict) and info["is_success"] and not info["collision"]

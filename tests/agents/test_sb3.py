@@ -238,5 +238,5 @@ def test_evaluate_cli_runs_a_saved_model(tmp_path, caplog) -> None:
     with caplog.at_level(logging.INFO, logger="navgym.agents.train"):
         assert main(["evaluate", str(tmp_path), "--env", "EKFNavFast-v0", "--episodes", "1", "--seed", "3"]) == 0
     assert any("success" in r.getMessage() and "over 1 episodes" in r.getMessage() for r in caplog.records)
-    with pytest.raises(FileNotFoundError, match="meta.json"):
+    with pytest.raises(FileNotFoundError, match=r"meta\.json"):
         main(["evaluate", str(tmp_path / "nowhere")])
