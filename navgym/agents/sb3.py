@@ -27,7 +27,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
 import navgym  # noqa: F401  (registers the env ids in worker processes)
-from navgym.agents.rl_obs import RLObservation, transform_observation, unit_to_action
+from navgym.agents.rl_obs import RLObservation, WorldCurriculum, transform_observation, unit_to_action
 
 log = logging.getLogger(__name__)
 ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
@@ -51,15 +51,30 @@ def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> 
     return hp
 
 
+_WRAPPERS = ("RLObservation", "WorldCurriculum")
+
+
 def _wrapper_kwargs(hp: Mapping[str, Any]) -> dict[str, Any]:
+    """``env_wrapper`` entries of the YAML -> keyword arguments of :func:`wrap_for_rl`."""
+    out: dict[str, Any] = {}
     for item in hp.get("env_wrapper", []) or []:
-        if isinstance(item, dict) and "navgym.agents.sb3.RLObservation" in item:
-            return dict(item["navgym.agents.sb3.RLObservation"] or {})
-    return {}
+        if not isinstance(item, dict):
+            raise ValueError(f"env_wrapper entries must be mappings, got {item!r}")
+        for name, kwargs in item.items():
+            short = str(name).rsplit(".", 1)[-1]
+            if short not in _WRAPPERS:
+                raise ValueError(f"unknown env_wrapper {name!r}; known: {_WRAPPERS}")
+            if short == "RLObservation":
+                out.update(kwargs or {})
+            else:
+                out["curriculum"] = dict(kwargs or {})
+    return out
 
 
-def wrap_for_rl(env: gym.Env, n_sectors: int = 36) -> gym.Env:
-    """EKFNav env -> RLObservation + actions in [-1, 1]."""
+def wrap_for_rl(env: gym.Env, n_sectors: int = 36, curriculum: Mapping[str, Any] | None = None) -> gym.Env:
+    """EKFNav env -> (optional WorldCurriculum) -> RLObservation -> actions in [-1, 1]."""
+    if curriculum is not None:
+        env = WorldCurriculum(env, **curriculum)
     ones = np.ones(2, dtype=np.float32)  # float32 bounds: a float64 Box would warn about precision
     return RescaleAction(RLObservation(env, n_sectors=n_sectors), -ones, ones)
 
@@ -70,6 +85,7 @@ def make_rl_vec_env(
     seed: int,
     *,
     n_sectors: int = 36,
+    curriculum: Mapping[str, Any] | None = None,
     subproc: bool = True,
     env_kwargs: Mapping[str, Any] | None = None,
 ) -> VecEnv:
@@ -84,7 +100,7 @@ def make_rl_vec_env(
         seed=seed,
         env_kwargs=dict(env_kwargs or {}),
         wrapper_class=wrap_for_rl,
-        wrapper_kwargs={"n_sectors": n_sectors},
+        wrapper_kwargs={"n_sectors": n_sectors, "curriculum": curriculum},
         vec_env_cls=vec_cls,
         vec_env_kwargs=vec_kwargs,
     )
@@ -158,7 +174,9 @@ def train(
     with ExitStack() as stack:  # whatever was created is closed on every path (SubprocVecEnv: its workers)
         venv: VecEnv = make_rl_vec_env(env_id, n_envs, seed, subproc=subproc, env_kwargs=env_kwargs, **wkw)
         stack.callback(venv.close)
-        eval_env: VecEnv = make_rl_vec_env(env_id, 1, seed + 10_000, subproc=False, env_kwargs=env_kwargs, **wkw)
+        # evaluation always in the base world, so the learning curve is comparable across curricula
+        eval_kw = {**wkw, "curriculum": None}
+        eval_env: VecEnv = make_rl_vec_env(env_id, 1, seed + 10_000, subproc=False, env_kwargs=env_kwargs, **eval_kw)
         stack.callback(eval_env.close)
         if norm:  # VecNormalize holds no resource of its own: closing the inner VecEnvs is enough
             venv = VecNormalize(venv, **norm)
