@@ -73,7 +73,7 @@ def build_agent(agent_spec: str) -> tuple[Any, dict[str, Any]]:
     if agent_spec.startswith("sb3:"):
         from navgym.agents.sb3 import SB3Agent
 
-        return SB3Agent.load(agent_spec[4:], name="sb3"), {}
+        return SB3Agent.load(agent_spec[4:], name=f"sb3:{Path(agent_spec[4:]).name}"), {}
     from navgym.agents.planner_agent import PlannerAgent
 
     env_kwargs: dict[str, Any] = {}
