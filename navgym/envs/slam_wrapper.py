@@ -9,6 +9,7 @@ ray-casts the scan into the occupancy grid from the *corrected* pose (section 4.
 from __future__ import annotations
 
 import logging
+import operator
 from collections.abc import Mapping
 from typing import Any, Literal, SupportsFloat
 
@@ -45,6 +46,13 @@ _COV_BOUND = 1.0e4  # |covariance entries| in the observation, clipped (100 m / 
 
 def _f32(*v: float) -> NDArray[np.float32]:
     return np.array(v, dtype=np.float32)
+
+
+def _copy_of(path: str, doc: str) -> Any:  # a property (typed Any: agents read it via get_wrapper_attr)
+    """Read-only property: a copy of the array at a dotted attribute path of the instance (so a caller
+    cannot change the filter's state through it)."""
+    get = operator.attrgetter(path)
+    return property(lambda self: get(self).copy(), doc=doc)
 
 
 class EKFSLAMWrapper(
@@ -219,31 +227,12 @@ class EKFSLAMWrapper(
         self._has_reset = False
 
     # ------------------------------------------------------------------ attributes for agents / planners
-    @property
-    def est_pose(self) -> FloatArray:
-        """EKF pose (x, y, theta) in the world frame."""
-        return self.slam.pose.copy()
-
-    @property
-    def odom_pose(self) -> FloatArray:
-        """Dead-reckoning pose from the same ticks and motion model."""
-        return self._odom.copy()
-
-    @property
-    def odom_pose_cov(self) -> FloatArray:
-        return self._odom_cov.copy()
-
-    @property
-    def landmarks(self) -> FloatArray:
-        return self.slam.landmarks.copy()
-
-    @property
-    def landmark_covs(self) -> FloatArray:
-        return self.slam.landmark_covs.copy()
-
-    @property
-    def goal_xy(self) -> FloatArray:
-        return self._goal.copy()
+    est_pose = _copy_of("slam.pose", "EKF pose (x, y, theta) in the world frame.")
+    odom_pose = _copy_of("_odom", "Dead-reckoning pose from the same ticks and motion model.")
+    odom_pose_cov = _copy_of("_odom_cov", "Covariance (3, 3) of ``odom_pose``.")
+    landmarks = _copy_of("slam.landmarks", "EKF landmark positions (M, 2) in the world frame.")
+    landmark_covs = _copy_of("slam.landmark_covs", "Covariances (M, 2, 2) of ``landmarks``.")
+    goal_xy = _copy_of("_goal", "Goal position (x, y) in the world frame.")
 
     @property
     def obs_pose(self) -> tuple[FloatArray, FloatArray]:

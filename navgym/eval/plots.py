@@ -74,12 +74,24 @@ def _frame(ax: Axes, world: World | None, pts: Sequence[FloatArray]) -> None:
     else:
         allp = np.vstack([np.asarray(p)[:, :2] for p in pts if len(p)])
         (xmin, ymin), (xmax, ymax) = allp.min(axis=0) - 0.5, allp.max(axis=0) + 0.5
-    ax.set_xlim(xmin - 0.1, xmax + 0.1)
-    ax.set_ylim(ymin - 0.1, ymax + 0.1)
+    _xy_axes(ax, (xmin - 0.1, xmax + 0.1), (ymin - 0.1, ymax + 0.1))
+    ax.grid(True, lw=0.3, alpha=0.5)
+
+
+def _xy_axes(ax: Axes, xlim: tuple[float, float], ylim: tuple[float, float]) -> None:
+    """Limits, equal aspect and the x / y [m] labels of a map-frame plot."""
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.grid(True, lw=0.3, alpha=0.5)
+
+
+def _finish(fig: Figure, ax: Axes, title: str, path: str | Path) -> Path:
+    """Title, the upper-left legend of a map-frame plot, and the PNG written to ``path``."""
+    ax.set_title(title)
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+    return _save(fig, path)
 
 
 def plot_trajectories(
@@ -123,9 +135,7 @@ def plot_trajectories(
             ax.plot(*est[i, :2], ".", color=_SLAM, ms=3, zorder=5)
     ax.plot(*est[0, :2], marker="o", color="green", ms=6, ls="", label="start", zorder=6)
     _frame(ax, world, [odom, est] + ([gt] if gt is not None else []))
-    ax.set_title(title)
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
-    return _save(fig, path)
+    return _finish(fig, ax, title, path)
 
 
 def plot_landmarks(
@@ -217,14 +227,8 @@ def plot_map(
     if world is not None:
         bx0, by0, bx1, by1 = world.bounds
         xmin, xmax, ymin, ymax = max(xmin, bx0 - 0.2), min(xmax, bx1 + 0.2), max(ymin, by0 - 0.2), min(ymax, by1 + 0.2)
-    ax.set_xlim(xmin, xmax)
-    ax.set_ylim(ymin, ymax)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(title)
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
-    return _save(fig, path)
+    _xy_axes(ax, (xmin, xmax), (ymin, ymax))
+    return _finish(fig, ax, title, path)
 
 
 def plot_nees(

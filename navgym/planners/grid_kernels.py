@@ -114,17 +114,8 @@ def _two_fifo(
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def _best_first(
-    gs: NDArray[np.float64],
+    arrays: tuple,
     pp: NDArray[np.float64] | None,
-    parent: NDArray[np.int32],
-    qf: NDArray[np.float64],
-    qg: NDArray[np.float64],
-    qn: NDArray[np.int32],
-    sf: NDArray[np.float64],
-    sg: NDArray[np.float64],
-    sn: NDArray[np.int32],
-    snext: NDArray[np.int32],
-    head: NDArray[np.int32],
     wp: int,
     start: int,
     goal: int,
@@ -136,7 +127,8 @@ def _best_first(
 ) -> tuple[int, float, int]:
     """A* (Euclidean h) or Dijkstra with the gradient (h = 0; ``pp`` None compiles the plain-step version):
     bucket queue over f, heap (qf, qg, qn) for the current bucket, list slots (sf, sg, sn, snext) for
-    later buckets, ring heads ``head``. Returns (status, cost, expanded)."""
+    later buckets, ring heads ``head`` (``arrays`` as ``Workspace.arrays``). Returns (status, cost, expanded)."""
+    gs, _, parent, qf, qg, qn, sf, sg, sn, snext, head = arrays
     off = np.array((wp, -wp, 1, -1, wp + 1, wp - 1, -wp + 1, -wp - 1))  # 8 neighbours; 4..7 are diagonal
     d_r = np.array((1, -1, 0, 0, 1, 1, -1, -1))
     d_c = np.array((0, 0, 1, -1, 1, -1, 1, -1))  # a diagonal n -> m passes the side cells n + d_c, m - d_c
@@ -230,30 +222,33 @@ def _best_first(
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
+def _pad_penalty(
+    penalty: NDArray[np.float64] | None, pp: NDArray[np.float64], wp: int, weight: float
+) -> tuple[NDArray[np.float64] | None, float, float]:
+    """(pp, weight, max p): ``penalty`` copied into the padded ``pp`` (0 on the border), the weight and the
+    largest p; without a penalty (None, 0, 0), so ``_best_first`` compiles its plain-step version."""
+    if penalty is None:  # resolved at compile time
+        return None, 0.0, 0.0
+    h_, w_ = penalty.shape
+    pmax = 0.0
+    for i in range(pp.shape[0]):
+        pp[i] = 0.0
+    for r in range(h_):
+        base = (r + 1) * wp + 1
+        for c in range(w_):
+            pp[base + c] = penalty[r, c]
+            pmax = max(pmax, penalty[r, c])
+    return pp, weight, pmax
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
 def _search(
-    free: NDArray[np.bool_],
-    penalty: NDArray[np.float64] | None,
-    weight: float,
-    sr: int,
-    sc: int,
-    gr: int,
-    gc: int,
-    res: float,
-    use_heuristic: bool,
-    max_expansions: int,
-    gs: NDArray[np.float64],
-    pp: NDArray[np.float64],
-    parent: NDArray[np.int32],
-    qf: NDArray[np.float64],
-    qg: NDArray[np.float64],
-    qn: NDArray[np.int32],
-    sf: NDArray[np.float64],
-    sg: NDArray[np.float64],
-    sn: NDArray[np.int32],
-    snext: NDArray[np.int32],
-    head: NDArray[np.int32],
+    free: NDArray[np.bool_], penalty: NDArray[np.float64] | None, scalars: tuple, arrays: tuple
 ) -> tuple[int, float, int, NDArray[np.int64]]:
-    """Pad the grid into the workspace, run the search with its open set, reconstruct the cells."""
+    """Pad the grid into the workspace ``arrays`` (``Workspace.arrays``), run the search with its open set,
+    reconstruct the cells; ``scalars`` as ``search_inputs`` returns them."""
+    weight, sr, sc, gr, gc, res, use_heuristic, max_expansions = scalars
+    gs, pp, parent, _, qg, qn, _, sg, sn, _, _ = arrays
     h_, w_ = free.shape
     wp = w_ + 2
     n_cells = (h_ + 2) * wp
@@ -266,60 +261,11 @@ def _search(
             gs[base + 1 + c] = np.inf if free[r, c] else BLOCKED
     start, goal = (sr + 1) * wp + sc + 1, (gr + 1) * wp + gc + 1
     gs[start] = 0.0
-    if penalty is not None:  # resolved at compile time
-        pmax = 0.0
-        for i in range(n_cells):
-            pp[i] = 0.0
-        for r in range(h_):
-            base = (r + 1) * wp + 1
-            for c in range(w_):
-                pp[base + c] = penalty[r, c]
-                pmax = max(pmax, penalty[r, c])
-        status, cost, expanded = _best_first(
-            gs,
-            pp,
-            parent,
-            qf,
-            qg,
-            qn,
-            sf,
-            sg,
-            sn,
-            snext,
-            head,
-            wp,
-            start,
-            goal,
-            res,
-            use_heuristic,
-            weight,
-            pmax,
-            max_expansions,
-        )
-    elif use_heuristic:
-        status, cost, expanded = _best_first(
-            gs,
-            None,
-            parent,
-            qf,
-            qg,
-            qn,
-            sf,
-            sg,
-            sn,
-            snext,
-            head,
-            wp,
-            start,
-            goal,
-            res,
-            True,
-            0.0,
-            0.0,
-            max_expansions,
-        )
-    else:
+    if penalty is None and not use_heuristic:
         status, cost, expanded = _two_fifo(gs, parent, qg, qn, sg, sn, wp, start, goal, res, max_expansions)
+    else:
+        pen, w, pmax = _pad_penalty(penalty, pp, wp, weight)
+        status, cost, expanded = _best_first(arrays, pen, wp, start, goal, res, use_heuristic, w, pmax, max_expansions)
     if status != FOUND:
         return status, np.inf, expanded, np.zeros((0, 2), dtype=np.int64)
     k = 1
@@ -362,31 +308,7 @@ class Workspace:
         """``_search`` on these arrays; ``free``/``penalty``/``scalars`` as ``search_inputs`` returns them."""
         if free.shape != self.shape:
             raise ValueError(f"free has shape {free.shape}, this workspace is for {self.shape}")
-        weight, sr, sc, gr, gc, res, use_h, max_exp = scalars
-        g, pp, parent, qf, qg, qn, sf, sg, sn, snext, head = self.arrays
-        out = _search(
-            free,
-            penalty,
-            weight,
-            sr,
-            sc,
-            gr,
-            gc,
-            res,
-            use_h,
-            max_exp,
-            g,
-            pp,
-            parent,
-            qf,
-            qg,
-            qn,
-            sf,
-            sg,
-            sn,
-            snext,
-            head,
-        )
+        out = _search(free, penalty, scalars, self.arrays)
         return out  # type: ignore[no-any-return]
 
 

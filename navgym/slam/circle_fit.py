@@ -41,6 +41,16 @@ class CircleFit:
 
 # ---------------------------------------------------------------------------------------- kernels
 @numba.njit(cache=True, nogil=True)
+def _centroid_nb(p: FloatArray) -> tuple[float, float]:
+    """Mean (x, y) of the rows of ``p`` (N >= 1, 2)."""
+    mx, my = 0.0, 0.0
+    for i in range(p.shape[0]):
+        mx += p[i, 0]
+        my += p[i, 1]
+    return mx / p.shape[0], my / p.shape[0]
+
+
+@numba.njit(cache=True, nogil=True)
 def _rms_distance(p: FloatArray, cx: float, cy: float, radius: float) -> float:
     """sqrt(mean_i (|p_i - c| - R)^2)."""
     acc = 0.0
@@ -55,12 +65,7 @@ def fit_circle_nb(p: FloatArray) -> tuple[float, float, float, float]:
     """(a, b, R, rms residual) of the hyper-accurate algebraic fit (see :func:`fit_circle`); a straight
     line or coincident points give (nan, nan, inf, inf)."""
     n = p.shape[0]
-    mx, my = 0.0, 0.0
-    for i in range(n):
-        mx += p[i, 0]
-        my += p[i, 1]
-    mx /= n
-    my /= n
+    mx, my = _centroid_nb(p)
     # rows [z, x, y, 1] on centroid-shifted coordinates; 3 points get a zero 4th row, so the SVD has the
     # null vector (the circle through them) instead of 3 singular vectors that do not contain it
     design = np.zeros((max(n, 4), 4))
@@ -175,12 +180,7 @@ def center_covariance_nb(p: FloatArray, cx: float, cy: float, sigma_r: FloatArra
 def line_sse_nb(p: FloatArray) -> float:
     """Sum of squared orthogonal distances to the total-least-squares line (smallest singular value^2)."""
     n = p.shape[0]
-    mx, my = 0.0, 0.0
-    for i in range(n):
-        mx += p[i, 0]
-        my += p[i, 1]
-    mx /= n
-    my /= n
+    mx, my = _centroid_nb(p)
     q = np.empty((n, 2))
     for i in range(n):
         q[i, 0], q[i, 1] = p[i, 0] - mx, p[i, 1] - my
@@ -240,15 +240,12 @@ def accept_circles_nb(
         members = order[starts[k] : ends[k]]
         n = members.size
         cp = np.empty((n, 2))
-        mx, my, mean_range = 0.0, 0.0, 0.0
+        mean_range = 0.0
         for i in range(n):
             cp[i, 0], cp[i, 1] = pts[members[i], 0], pts[members[i], 1]
-            mx += cp[i, 0]
-            my += cp[i, 1]
             mean_range += np.sqrt(cp[i, 0] * cp[i, 0] + cp[i, 1] * cp[i, 1])
-        mx /= n
-        my /= n
         mean_range /= n
+        mx, my = _centroid_nb(cp)
         extent = 0.0
         for i in range(n):
             extent = max(extent, np.sqrt((cp[i, 0] - mx) ** 2 + (cp[i, 1] - my) ** 2))

@@ -290,22 +290,10 @@ class EKFSLAM:
         assign = [-1] * len(dets)
         nis: list[float] = []
         new = rejected = 0
-        pending: list[int] = []
-        for i, (z_i, R_i) in enumerate(dets):
-            j = self._ids.get(keys[i])
-            if j is None:
-                pending.append(i)
-                continue
-            v = self._correct(j, z_i, R_i)
-            if v is None:
-                rejected += 1
-            else:
-                nis.append(v)
-                assign[i] = j
-        for i in pending:
+        for i in sorted(range(len(dets)), key=lambda i: keys[i] not in self._ids):  # known ids first, in order
             z_i, R_i = dets[i]
             j = self._ids.get(keys[i])
-            if j is not None:  # a repeated id of a landmark initialised in this call
+            if j is not None:  # a known id, or a repeated id of a landmark initialised in this call
                 v = self._correct(j, z_i, R_i)
                 if v is None:
                     rejected += 1

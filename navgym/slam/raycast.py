@@ -12,6 +12,8 @@ give the diagonal cell (one diagonal step), as a DDA that breaks ties by steppin
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numba
 import numpy as np
 from numpy.typing import NDArray
@@ -84,26 +86,25 @@ def traverse_segments(
     return seg, row, col
 
 
-def traverse_segment_reference(
-    start_xy: tuple[float, float], end_xy: tuple[float, float], origin_xy: tuple[float, float], resolution_m: float
-) -> list[tuple[int, int]]:
-    """Scalar Amanatides-Woo walk for one segment, in visiting order: the reference for tests and
-    the baseline for benchmarks (ties step both axes, as :func:`traverse_segments`)."""
-    sx, sy = (start_xy[0] - origin_xy[0]) / resolution_m, (start_xy[1] - origin_xy[1]) / resolution_m
-    ex, ey = (end_xy[0] - origin_xy[0]) / resolution_m, (end_xy[1] - origin_xy[1]) / resolution_m
+def _dda_cells(sx: float, sy: float, ex: float, ey: float) -> Iterator[tuple[int, int, bool]]:
+    """Scalar Amanatides-Woo walk from (sx, sy) to (ex, ey) in cell units: yields (row, col, is end cell) of
+    every cell visited, start first, at most 1 + |dcol| + |drow| of them; ties step both axes, as
+    :func:`traverse_segments`. Plain Python here (the reference), compiled as ``_dda_cells_nb`` for the kernel."""
     col, row = int(np.floor(sx)), int(np.floor(sy))
     col_end, row_end = int(np.floor(ex)), int(np.floor(ey))
     dx, dy = ex - sx, ey - sy
     step_x = 1 if dx > 0 else -1
     step_y = 1 if dy > 0 else -1
-    inf = float("inf")
-    t_max_x = ((col + (step_x > 0)) - sx) / dx if dx != 0 else inf  # t of the next vertical line
-    t_max_y = ((row + (step_y > 0)) - sy) / dy if dy != 0 else inf
-    t_delta_x = abs(1.0 / dx) if dx != 0 else inf
-    t_delta_y = abs(1.0 / dy) if dy != 0 else inf
-    cells = [(row, col)]
+    t_max_x = ((col + (1 if step_x > 0 else 0)) - sx) / dx if dx != 0 else np.inf  # t of the next vertical line
+    t_max_y = ((row + (1 if step_y > 0 else 0)) - sy) / dy if dy != 0 else np.inf
+    t_delta_x = abs(1.0 / dx) if dx != 0 else np.inf
+    t_delta_y = abs(1.0 / dy) if dy != 0 else np.inf
     n_steps = abs(col_end - col) + abs(row_end - row)
-    while (row, col) != (row_end, col_end) and len(cells) <= n_steps:
+    for k in range(n_steps + 1):
+        is_end = row == row_end and col == col_end
+        yield row, col, is_end
+        if is_end or k == n_steps:
+            return
         if t_max_x < t_max_y:
             col += step_x
             t_max_x += t_delta_x
@@ -115,8 +116,19 @@ def traverse_segment_reference(
             row += step_y
             t_max_x += t_delta_x
             t_max_y += t_delta_y
-        cells.append((row, col))
-    return cells
+
+
+_dda_cells_nb = numba.njit(cache=True)(_dda_cells)
+
+
+def traverse_segment_reference(
+    start_xy: tuple[float, float], end_xy: tuple[float, float], origin_xy: tuple[float, float], resolution_m: float
+) -> list[tuple[int, int]]:
+    """Scalar Amanatides-Woo walk for one segment, in visiting order: the reference for tests and
+    the baseline for benchmarks (ties step both axes, as :func:`traverse_segments`)."""
+    sx, sy = (start_xy[0] - origin_xy[0]) / resolution_m, (start_xy[1] - origin_xy[1]) / resolution_m
+    ex, ey = (end_xy[0] - origin_xy[0]) / resolution_m, (end_xy[1] - origin_xy[1]) / resolution_m
+    return [(row, col) for row, col, _ in _dda_cells(sx, sy, ex, ey)]
 
 
 @numba.njit(cache=True)
@@ -125,37 +137,12 @@ def _mark_scan_cells_kernel(
 ) -> int:  # pragma: no cover - compiled; checked against traverse_segments in the tests
     n_out = 0
     for b in range(start.shape[0]):
-        sx, sy, ex, ey = start[b, 0], start[b, 1], end[b, 0], end[b, 1]
-        col, row = int(np.floor(sx)), int(np.floor(sy))
-        col_end, row_end = int(np.floor(ex)), int(np.floor(ey))
-        dx, dy = ex - sx, ey - sy
-        step_x = 1 if dx > 0 else -1
-        step_y = 1 if dy > 0 else -1
-        t_max_x = ((col + (1 if step_x > 0 else 0)) - sx) / dx if dx != 0 else np.inf
-        t_max_y = ((row + (1 if step_y > 0 else 0)) - sy) / dy if dy != 0 else np.inf
-        t_dx = abs(1.0 / dx) if dx != 0 else np.inf
-        t_dy = abs(1.0 / dy) if dy != 0 else np.inf
-        n_steps = abs(col_end - col) + abs(row_end - row)
-        for k in range(n_steps + 1):
-            is_end = row == row_end and col == col_end
+        for row, col, is_end in _dda_cells_nb(start[b, 0], start[b, 1], end[b, 0], end[b, 1]):
             if 0 <= row < h and 0 <= col < w:
                 f = row * w + col
                 mark[f] |= 2 if (is_end and hit[b]) else 1
                 out[n_out] = f
                 n_out += 1
-            if is_end or k == n_steps:
-                break
-            if t_max_x < t_max_y:
-                col += step_x
-                t_max_x += t_dx
-            elif t_max_y < t_max_x:
-                row += step_y
-                t_max_y += t_dy
-            else:
-                col += step_x
-                row += step_y
-                t_max_x += t_dx
-                t_max_y += t_dy
     return n_out
 
 

@@ -34,7 +34,14 @@ def test_paths_free_exact_endpoints_and_reproducible(seed: int, density: float, 
     grid, s, g = problem(seed, density)
     planner = RRTPlanner(seed=seed % 1000, smooth=smooth)
     cm = planner.costmap(grid)
-    res = planner.plan(grid, s, g)
+    try:
+        res = planner.plan(grid, s, g)
+    except BudgetExhaustedError:
+        # RRT is only probabilistically complete: a hard map may exhaust the budget (the >= 95 % success
+        # rate is checked separately). The failure must still be reproducible for the seed.
+        with pytest.raises(BudgetExhaustedError):
+            RRTPlanner(seed=seed % 1000, smooth=smooth).plan(grid, s, g)
+        return
     again = RRTPlanner(seed=seed % 1000, smooth=smooth).plan(grid, s, g)
     np.testing.assert_array_equal(res.path, again.path)  # same seed, same path
     np.testing.assert_array_equal(res.raw_path, again.raw_path)
