@@ -338,6 +338,10 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         info["reward_terms"] = terms
         info["is_success"] = bool(reached and not collision)
         info["action_clipped"] = was_clipped
+        if reached or collision:  # episode over: a real robot must not keep driving its last command
+            stop = getattr(self.backend, "stop", None)
+            if callable(stop):
+                stop()
         return self._obs(frame), float(sum(terms.values())), bool(reached or collision), False, info
 
     def render(self) -> NDArray[np.uint8] | None:

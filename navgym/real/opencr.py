@@ -204,6 +204,8 @@ class OpenCR:
         if self._closed:
             return
         if self._port is not None:
+            # best effort even after a fault: one transient error must not leave the stop writes unsent
+            fault, self._fault = self._fault, None
             for what, fn in (
                 ("zero velocity", lambda: self.set_velocity(0.0, 0.0)),
                 ("torque off", lambda: self.set_torque(False)),
@@ -212,6 +214,7 @@ class OpenCR:
                     fn()
                 except Exception as e:
                     log.warning("OpenCR close: %s failed: %s", what, e)
+            self._fault = self._fault or fault
         self._closed = True
         self._hb_stop.set()
         if self._hb_thread is not None and self._hb_thread is not threading.current_thread():

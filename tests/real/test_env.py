@@ -62,6 +62,9 @@ def test_nav_env_drives_the_emulated_robot_through_the_world(rig: EmulatedTurtle
             obs, _, term, trunc, info = env.step(np.array([0.2, 0.0], dtype=np.float32))
             done, steps = term or trunc, steps + 1
         assert info["is_success"] and not info["collision"]
+        # reaching the goal stopped the robot at once (no latched command until reset/close)
+        last = rig.opencr.last_command
+        assert last is not None and (last.linear_raw, last.angular_raw) == (0, 0) and rig.opencr.torque_enabled
         true = rig.opencr.pose()
         assert start is not None and true is not None
         # the robot really moved the odometry's distance, and the scan shows the world from there

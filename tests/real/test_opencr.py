@@ -22,6 +22,7 @@ from navgym.real.emulators.opencr_emulator import OpenCREmulator, OpenCREmulator
 from navgym.real.emulators.plant import FixedScanPlant
 from navgym.real.emulators.pty_link import PtyLink
 from navgym.real.errors import (
+    DeviceDisconnectedError,
     DevicePortError,
     OpenCRCommError,
     OpenCRModelError,
@@ -250,3 +251,17 @@ def test_close_sends_zero_then_torque_off_and_is_idempotent(opencr_emu: OpenCREm
     assert last is not None and (last.linear_raw, last.angular_raw) == (0, 0)
     assert opencr_emu.torque_log[-1][1] is False and last.t_s <= opencr_emu.torque_log[-1][0]
     assert not d.is_connected
+
+
+def test_close_still_stops_the_robot_after_a_transient_fault(board: OpenCR, opencr_emu: OpenCREmulator) -> None:
+    board.set_torque(True)
+    board.set_velocity(0.1, 0.5)
+    # a transient transport error latched a fault: normal transactions are refused from now on ...
+    board._fault = DeviceDisconnectedError("simulated transient USB error")
+    with pytest.raises(DeviceDisconnectedError):
+        board.set_velocity(0.1, 0.5)
+    # ... but close() still sends zero velocity and torque off while the port is open
+    board.close()
+    last = opencr_emu.last_command
+    assert last is not None and (last.linear_raw, last.angular_raw) == (0, 0)
+    assert not opencr_emu.torque_enabled
