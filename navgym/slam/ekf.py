@@ -267,8 +267,15 @@ class EKFSLAM:
             elif not is_new[i]:
                 rejected += 1  # ambiguous (gate < D^2 < new threshold) or its landmark was taken
         new = 0
+        n_before = self._n_lm
         for i, (z_i, R_i) in enumerate(dets):
             if is_new[i]:
+                if self._n_lm > n_before:  # two new detections of one object in a scan must not both start one
+                    n = self.state_dim
+                    d2_new = mahalanobis_all(self._x[:n], self._P[:n, :n], self._n_lm, z_i, R_i)[n_before:]
+                    if float(d2_new.min()) <= self._new_d2:
+                        rejected += 1
+                        continue
                 if self._add_landmark(z_i, R_i):
                     assign[i] = self._n_lm - 1
                     new += 1

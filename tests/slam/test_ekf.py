@@ -402,3 +402,20 @@ def test_fuzz_nan_inf_inputs_raise(bad: float, pos: int, where: int) -> None:
             slam.update([SimpleNamespace(z=np.array([1.0, 0.3]), R=R)])
     np.testing.assert_array_equal(slam.mean, before[0])  # rejected before anything changed
     np.testing.assert_array_equal(slam.cov, before[1])
+
+
+def test_two_new_detections_of_one_object_in_a_scan_start_one_landmark() -> None:
+    # e.g. a pillar split into two clusters: before any landmark exists, and next to existing ones
+    R = np.diag([0.02**2, 0.01**2])
+    ekf = EKFSLAM((0.0, 0.0, 0.0))
+    stats = ekf.update([Detection(np.array([2.0, 0.30]), R), Detection(np.array([2.01, 0.305]), R)])
+    assert (ekf.n_landmarks, stats.new, stats.rejected) == (1, 1, 1)
+    # a genuinely different new object in the same scan is still added
+    stats = ekf.update(
+        [
+            Detection(np.array([2.0, 0.30]), R),
+            Detection(np.array([1.5, -1.0]), R),
+            Detection(np.array([1.505, -1.002]), R),
+        ]
+    )
+    assert ekf.n_landmarks == 2 and stats.new == 1 and stats.associated == 1 and stats.rejected == 1
