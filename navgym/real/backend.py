@@ -56,7 +56,9 @@ _BEAM_ANGLES = np.deg2rad(np.arange(360.0))
 
 @dataclass(frozen=True, slots=True)
 class TurtleBot3BackendConfig:
-    opencr: OpenCRConfig = field(default_factory=OpenCRConfig)
+    # the backend steps every control period, so a command older than 1 s (the ROS fake node's cmd_vel
+    # timeout) means the host stopped stepping (episode truncated, agent stalled): the robot stops
+    opencr: OpenCRConfig = field(default_factory=lambda: OpenCRConfig(command_timeout_s=1.0))
     lidar: LDS01Config = field(default_factory=LDS01Config)
     max_linear_mps: float = FIRMWARE_MAX_LINEAR_MPS  # commands are clamped to these (Burger limits)
     max_angular_radps: float = FIRMWARE_MAX_ANGULAR_RADPS

@@ -58,6 +58,9 @@ class OpenCRConfig:
     calibrate_imu: bool = False  # the ROS node writes addr 59 and waits 5 s at start-up
     max_linear_mps: float = 0.22  # |command| accepted by set_velocity (the firmware clamps lower)
     max_angular_radps: float = 2.84
+    # host-side command timeout: a non-zero command older than this is replaced by zero from the
+    # heartbeat thread (the firmware holds cmd_vel forever while the heartbeat runs). None = off.
+    command_timeout_s: float | None = None
 
     def __post_init__(self) -> None:
         if not 0 <= self.device_id < 0xFD:
@@ -74,6 +77,13 @@ class OpenCRConfig:
             raise ValueError(f"rx_timeout_ms must be in [1, 2000], got {self.rx_timeout_ms}")
         if not (self.max_linear_mps > 0 and self.max_angular_radps > 0):
             raise ValueError(f"velocity limits must be > 0, got {self.max_linear_mps}, {self.max_angular_radps}")
+        if self.command_timeout_s is not None and not (
+            math.isfinite(self.command_timeout_s) and self.command_timeout_s >= 2 * self.heartbeat_period_s
+        ):
+            raise ValueError(
+                f"command_timeout_s must be None or >= 2 heartbeat periods ({2 * self.heartbeat_period_s} s), "
+                f"got {self.command_timeout_s}"
+            )
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,6 +128,7 @@ class CommStats:
     stale_replies: int = 0  # status packets that answered an earlier instruction
     heartbeats: int = 0
     heartbeat_failures: int = 0
+    command_timeouts: int = 0  # non-zero commands zeroed by the host-side command timeout
     log: list[str] = field(default_factory=list)
 
 
@@ -151,6 +162,7 @@ class OpenCR:
         self._fault: RealRobotError | None = None
         self._closed = False
         self.last_velocity_raw: tuple[int, int] | None = None
+        self._last_command_t = 0.0
         self.firmware: FirmwareInfo | None = None
 
     # ------------------------------------------------------------------ lifecycle
@@ -245,6 +257,7 @@ class OpenCR:
         ang = int(omega_radps / ct.CMD_ANGULAR_UNIT_RADPS)
         self._write(ct.ADDR_CMD_LINEAR_X, struct.pack("<6i", lin, 0, 0, 0, 0, ang), what="velocity command")
         self.last_velocity_raw = (lin, ang)
+        self._last_command_t = self.clock.now()
         return lin, ang
 
     def read_state(self) -> OpenCRState:
@@ -360,6 +373,15 @@ class OpenCR:
         self._hb_counter = self._hb_counter % 255 + 1  # 1..255: always a change from the last value
         self._write(ct.ADDR_HEARTBEAT, bytes([self._hb_counter]), what="heartbeat")
         self.stats.heartbeats += 1
+        timeout = self.config.command_timeout_s
+        if (
+            timeout is not None
+            and self.last_velocity_raw not in (None, (0, 0))
+            and self.clock.now() - self._last_command_t > timeout
+        ):
+            log.warning("OpenCR: no velocity command for %.2f s: sending zero", self.clock.now() - self._last_command_t)
+            self.stats.command_timeouts += 1
+            self.set_velocity(0.0, 0.0)
 
     def _heartbeat_loop(self) -> None:
         period = self.config.heartbeat_period_s

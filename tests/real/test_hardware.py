@@ -41,7 +41,9 @@ def test_bring_up() -> None:
     from navgym.real.opencr import OpenCRConfig
 
     assert check.run(argparse.Namespace(opencr_port=OPENCR, lidar_port=LIDAR, scans=3)) == 0
-    b = TurtleBot3Backend(TurtleBot3BackendConfig(opencr=OpenCRConfig(port=OPENCR), lidar=LDS01Config(port=LIDAR)))
+    b = TurtleBot3Backend(
+        TurtleBot3BackendConfig(opencr=OpenCRConfig(port=OPENCR, command_timeout_s=1.0), lidar=LDS01Config(port=LIDAR))
+    )
     try:
         f0 = b.reset()
         assert b.last_state is not None and b.last_state.battery_v > 10.5

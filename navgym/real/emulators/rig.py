@@ -69,7 +69,9 @@ class EmulatedTurtleBot3:
         oc = {k[7:]: overrides.pop(k) for k in list(overrides) if k.startswith("opencr_")}
         lc = {k[6:]: overrides.pop(k) for k in list(overrides) if k.startswith("lidar_")}
         return TurtleBot3BackendConfig(
-            opencr=dataclasses.replace(OpenCRConfig(port=self.opencr.port, rx_timeout_ms=150.0, max_retries=5), **oc),
+            opencr=dataclasses.replace(
+                OpenCRConfig(port=self.opencr.port, rx_timeout_ms=150.0, max_retries=5, command_timeout_s=1.0), **oc
+            ),
             lidar=dataclasses.replace(LDS01Config(port=self.lds.port), **lc),
             **overrides,
         )
