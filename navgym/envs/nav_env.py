@@ -284,7 +284,11 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if options.get("world") is not None:
             if self.world is None:
                 raise ValueError("this backend has no simulated world; options['world'] is not allowed")
-            new_world = self._resolve_world(options["world"])
+            req = options["world"]
+            # a named world is immutable data: asking again for the current one keeps it (and the backend's
+            # scene, caster and free-space caches) instead of rebuilding them on every reset
+            same = isinstance(req, str) and self.world is not None and req == self.world.name
+            new_world = self.world if same else self._resolve_world(req)
             if new_world is not self.world:
                 self._renderer = None
             self.world = new_world

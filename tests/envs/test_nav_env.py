@@ -294,3 +294,18 @@ def test_backend_without_world_needs_a_goal_and_judges_by_odometry() -> None:
     assert term and info["is_success"] and "pose_true" not in info
     img = env.render()
     assert img is not None and img.dtype == np.uint8 and img.shape[2] == 3
+
+
+def test_asking_for_the_current_world_by_name_keeps_it() -> None:
+    from navgym.envs.nav_env import NavEnv
+
+    env = NavEnv(backend="kinematic", world="turtlebot3_world")
+    try:
+        env.reset(seed=0, options={"world": "stage"})
+        stage = env.world
+        env.reset(seed=1, options={"world": "stage"})
+        assert env.world is stage and env.backend.world is stage  # no rebuild
+        env.reset(seed=2, options={"world": "random-4"})
+        assert env.world is not stage and env.world.name == "random-4"
+    finally:
+        env.close()
