@@ -89,22 +89,39 @@ class OccupancyGrid:
     @classmethod
     def from_array(
         cls,
-        values: NDArray[np.integer] | list,
+        values: NDArray[np.integer] | NDArray[np.floating] | NDArray[np.bool_] | list,
         resolution_m: float,
         origin_xy: tuple[float, float] = (0.0, 0.0),
         config: GridConfig | None = None,
     ) -> OccupancyGrid:
-        """Build from ROS occupancy values (H x W, row 0 = bottom): -1 unknown, 0..100 percent."""
+        """Build from ROS occupancy values (H x W, row 0 = bottom): -1 unknown, 0..100 percent.
+
+        A boolean array is an obstacle mask: True is occupied (100), False free (0); it is never read
+        as the numbers 1 and 0 (1 % occupancy would be free space to every planner). Float arrays may
+        mark unknown cells with NaN (read as -1, never as free); other floats must be whole numbers.
+        Raises ValueError naming the bad values for anything else (complex, strings, +-inf, 101, -2).
+        """
         v = np.asarray(values)
         if v.ndim != 2 or v.size == 0:
             raise ValueError(f"values must be a non-empty 2D array, got shape {v.shape}")
-        if not np.issubdtype(v.dtype, np.integer):
-            if not np.all(np.isfinite(v)) or not np.all(v == np.round(v)):
-                raise ValueError("values must be integers in {-1, 0..100}")
-            v = v.astype(np.int64)
+        if v.dtype == np.bool_:
+            v = np.where(v, 100, 0).astype(np.int64)
+        elif np.issubdtype(v.dtype, np.floating):
+            unknown = np.isnan(v)
+            known = v[~unknown]
+            bad_f = ~np.isfinite(known) | (known != np.round(known))
+            if np.any(bad_f):
+                raise ValueError(
+                    f"float values must be whole numbers in {{-1, 0..100}} or NaN (unknown), "
+                    f"got {np.unique(known[bad_f])[:5]}"
+                )
+            v = np.where(unknown, -1.0, v).astype(np.int64)
+        elif not np.issubdtype(v.dtype, np.integer):
+            raise ValueError(f"values must be a bool mask or integer/float occupancy percentages, got dtype {v.dtype}")
         bad = (v < -1) | (v > 100)
         if np.any(bad):
             raise ValueError(f"values must be in {{-1, 0..100}}, got {np.unique(v[bad])[:5]}")
+        v = v.astype(np.int64)
         h, w = v.shape
         g = cls(w * resolution_m, h * resolution_m, resolution_m, origin_xy, config)
         g.log_odds = np.zeros((h, w))  # exact shape even with float round-off in the extent
@@ -141,12 +158,16 @@ class OccupancyGrid:
         """int8 ROS values: -1 never observed, else round(100 P) in 0..100.
 
         A cell saturated at the clamp (l <= l_min or l >= l_max) exports as 0 or 100 (as certain
-        as the model gets), so ``from_array(v).to_ros()`` returns {-1, 0, 100} maps unchanged.
+        as the model gets), so ``from_array(v).to_ros()`` returns {-1, 0, 100} maps unchanged. A NaN
+        log-odds exports as unknown (-1): NaN casts to int8 as an arbitrary value, often 0 = free.
         """
-        out = np.rint(100.0 * self.probability()).astype(np.int8)
-        out[self.log_odds <= self.config.l_min_logodds] = 0
-        out[self.log_odds >= self.config.l_max_logodds] = 100
-        out[~self.observed] = -1
+        lo = self.log_odds
+        nan = np.isnan(lo)
+        with np.errstate(over="ignore"):  # exp overflows to inf for huge l: P = 1, as it should
+            out = np.rint(100.0 * np.where(nan, 0.5, self.probability())).astype(np.int8)
+        out[lo <= self.config.l_min_logodds] = 0
+        out[lo >= self.config.l_max_logodds] = 100
+        out[~self.observed | nan] = -1  # a NaN cell (corrupted or written by hand) is unknown, never free
         return out
 
     # ------------------------------------------------------------------ coordinates
