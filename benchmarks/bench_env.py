@@ -19,9 +19,9 @@ import numpy as np
 
 import navgym  # noqa: F401  (registers the ids)
 from benchmarks._timing import best_rate
-from navgym.envs.kinematic import FastRayCaster
 from navgym.envs.nav_env import NavEnv
-from navgym.sim.worlds import turtlebot3_world
+from navgym.sim.kinematic import FastRayCaster
+from navgym.worlds import turtlebot3_world
 
 TARGET_RATIO = 10.0
 POSES = [(-2.0, -0.5), (0.55, 0.55), (-0.55, 0.3), (1.6, -0.6), (0.0, -1.7)]

@@ -16,12 +16,12 @@ from collections.abc import Callable
 import numpy as np
 
 from navgym.constants import SCAN_OFFSET_X_M
-from navgym.envs.sensor_models import LidarConfig, lidar_measure
 from navgym.geometry import se2_compose
-from navgym.sim.worlds import World, make_world
+from navgym.robot.sensor_models import LidarConfig, lidar_measure
 from navgym.slam.grid import GridConfig, OccupancyGrid
 from navgym.slam.landmarks import extract_landmarks
 from navgym.slam.raycast import traverse_segment_reference
+from navgym.worlds import World, make_world
 
 
 def _time_per_call(fn: Callable[[], object], min_time_s: float = 0.5, repeats: int = 5) -> float:

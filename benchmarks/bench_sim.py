@@ -22,13 +22,13 @@ import pybullet as pb
 
 from benchmarks._timing import best_rate
 from navgym.constants import HALF_TRACK_M, TICK_TO_RAD, WHEEL_RADIUS_M
-from navgym.envs.backend import Twist
-from navgym.envs.sensor_models import LidarConfig, OdometryNoiseConfig
+from navgym.robot.backend import Twist
+from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.sim.backend import PyBulletBackend
 from navgym.sim.client import PhysicsConfig, connect
 from navgym.sim.lidar import PyBulletLidar
 from navgym.sim.scene import SCENE_GROUP, SceneConfig, build_scene, cylinder_radial_error_m
-from navgym.sim.worlds import World, turtlebot3_world
+from navgym.worlds import World, turtlebot3_world
 
 N_STEPS = 150
 POSES = [(-2.0, -0.5, 0.0), (0.55, 0.55, 0.3), (-0.55, 0.3, 2.0), (1.6, -0.6, -1.0), (0.0, -1.7, 1.2)]
@@ -94,10 +94,10 @@ def _speed_table() -> None:
         print(f"| {label} | {floor:.0f} | {rate:.0f} | {floor / rate:.2f}x |")
     print("\nsteps of 0.2 s (48 physics steps at 240 Hz); (b) random (v, omega) each step, reset on collision")
     pyb_rate = results[-1][2]
-    if importlib.util.find_spec("navgym.envs.kinematic") is None:
-        print("\n(d) KinematicBackend: navgym.envs.kinematic not importable, skipped")
+    if importlib.util.find_spec("navgym.sim.kinematic") is None:
+        print("\n(d) KinematicBackend: navgym.sim.kinematic not importable, skipped")
         return
-    from navgym.envs.kinematic import KinematicBackend
+    from navgym.sim.kinematic import KinematicBackend
 
     kin = KinematicBackend(world)
     kr = _backend_rate(kin, N_STEPS * 10)

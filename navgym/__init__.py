@@ -17,7 +17,7 @@ _ENVS = {
     "EKFNav-v0": ("navgym.envs.slam_wrapper:make_ekf_nav", {"backend": "pybullet"}, 600, False),
     "EKFNavFast-v0": ("navgym.envs.slam_wrapper:make_ekf_nav", {"backend": "kinematic"}, 600, False),
     # the physical robot through dynamixel-sdk + the LDS-01 serial stream
-    "TurtleBot3Real-v0": ("navgym.real.env:make_real_env", {}, 600, True),
+    "TurtleBot3Real-v0": ("navgym.envs.real_env:make_real_env", {}, 600, True),
 }
 
 for _id, (_entry, _kwargs, _steps, _nondet) in _ENVS.items():

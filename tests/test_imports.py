@@ -30,8 +30,8 @@ def test_import_navgym_imports_neither_pybullet_nor_torch() -> None:
         "navgym.planners",
         "navgym.control",
         "navgym.geometry",
-        "navgym.sim.worlds",
-        "navgym.envs.sensor_models",
+        "navgym.worlds",
+        "navgym.robot.sensor_models",
     ],
 )
 def test_pure_numpy_packages_never_import_pybullet(pkg: str) -> None:

@@ -7,8 +7,8 @@ from ``obs["scan"]``/``obs["valid"]``, and the live occupancy grid and goal from
 Per step (:meth:`PlannerAgent.act`):
 
 1. Build the costmap of the current SLAM map (obstacles = occupancy >= 50, inflated, with a clearance
-   gradient). Unknown cells inside a disc around the robot count as free: the lidar never sees the
-   cells under the robot, and at the start the whole map is unknown.
+   gradient), once per map revision. Unknown cells inside a disc around the robot count as free: the
+   lidar never sees the cells under the robot, and at the start the whole map is unknown.
 2. Replan when there is no path, every ``replan_period_steps``, when the rest of the path crosses a
    blocked cell of the updated map, or when the cross-track error exceeds ``max_cross_track_m``.
    A plan first tries the known map; when that fails it plans through unknown space (optimistic
@@ -20,6 +20,7 @@ Per step (:meth:`PlannerAgent.act`):
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -33,7 +34,7 @@ from numpy.typing import NDArray
 from navgym.constants import ROBOT_RADIUS_M, SCAN_OFFSET_X_M
 from navgym.control import PurePursuit, PurePursuitConfig, project_onto_path
 from navgym.planners import Planner, PlanningError, make_planner, path_collides, path_length
-from navgym.planners.costmap import Costmap, CostmapConfig, build_costmap
+from navgym.planners.costmap import Costmap, CostmapCache, CostmapConfig
 
 logger = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
@@ -173,6 +174,16 @@ class PlannerAgent:
         self.planner_name = planner if isinstance(planner, str) else type(planner).__name__
         self.name = self.planner_name  # label in comparison tables
         self.follower = PurePursuit(self.config.follower)
+        cfg = self.config
+        self._cm_config = CostmapConfig(
+            unknown_traversable=True,
+            inflation_radius_m=cfg.inflation_radius_m,
+            gradient_radius_m=cfg.gradient_radius_m,
+            cost_scaling_per_m=cfg.cost_scaling_per_m,
+            gradient_weight=cfg.gradient_weight,
+        )
+        self._cm_config_known = dataclasses.replace(self._cm_config, unknown_traversable=False)
+        self._costmaps = CostmapCache()  # one costmap per map revision
         self._env: Any = None
         self.plan_times_s: list[float] = []
         self.plans: list[PlanRecord] = []
@@ -208,23 +219,28 @@ class PlannerAgent:
 
     # ------------------------------------------------------------------------------ costmaps + planning
     def _costmap(self, pose: FloatArray, unknown_traversable: bool) -> Costmap:
+        """The costmap of the current SLAM map: one inflation per map revision (``CostmapCache``), shared by
+        both variants, since unknown cells are never inflated: through unknown space it is the cached costmap
+        itself (clearing unknown cells around the robot changes nothing there), on the known map its free
+        cells minus the unknown ones outside the footprint disc."""
         cfg = self.config
         grid = self._env.get_wrapper_attr("occupancy_grid")
-        values = grid.to_ros().astype(np.int16)
+        base = self._costmaps.get(grid, self._cm_config)
+        if unknown_traversable:
+            return base
         # unknown cells under and around the robot (never seen by the lidar) count as free
-        h, w = values.shape
-        ys = grid.origin_xy[1] + (np.arange(h) + 0.5) * grid.resolution_m
-        xs = grid.origin_xy[0] + (np.arange(w) + 0.5) * grid.resolution_m
-        near = (ys[:, None] - pose[1]) ** 2 + (xs[None, :] - pose[0]) ** 2 <= cfg.footprint_clear_radius_m**2
-        values[near & (values < 0)] = 0
-        cm_cfg = CostmapConfig(
-            unknown_traversable=unknown_traversable,
-            inflation_radius_m=cfg.inflation_radius_m,
-            gradient_radius_m=cfg.gradient_radius_m,
-            cost_scaling_per_m=cfg.cost_scaling_per_m,
-            gradient_weight=cfg.gradient_weight,
-        )
-        return build_costmap(values, grid.resolution_m, grid.origin_xy, cm_cfg)
+        h, w = base.shape
+        res, (x0, y0) = base.resolution_m, base.origin_xy
+        r_m = cfg.footprint_clear_radius_m
+        r0, r1 = max(math.floor((pose[1] - r_m - y0) / res), 0), min(math.floor((pose[1] + r_m - y0) / res) + 1, h)
+        c0, c1 = max(math.floor((pose[0] - r_m - x0) / res), 0), min(math.floor((pose[0] + r_m - x0) / res) + 1, w)
+        unknown = base.unknown.copy()
+        if r0 < r1 and c0 < c1:
+            ys = y0 + (np.arange(r0, r1) + 0.5) * res
+            xs = x0 + (np.arange(c0, c1) + 0.5) * res
+            near = (ys[:, None] - pose[1]) ** 2 + (xs[None, :] - pose[0]) ** 2 <= r_m**2
+            unknown[r0:r1, c0:c1] &= ~near
+        return dataclasses.replace(base, free=base.free & ~unknown, unknown=unknown, config=self._cm_config_known)
 
     def _plan_on(self, cm: Costmap, pose: FloatArray, goal: FloatArray) -> FloatArray:
         """Plan on ``cm``; an inflated start/goal is moved to the nearest free cell (raises PlanningError)."""
@@ -283,7 +299,7 @@ class PlannerAgent:
             return "goal_changed"
         if self.step_count - self._last_plan_step >= cfg.replan_period_steps:
             return "period"
-        seg = self.follower._seg  # progress index along the current path
+        seg = self.follower.segment_index  # progress index along the current path
         rest = np.vstack([pose[:2], self.path[seg + 1 :]])
         if path_blocked(self._costmap(pose, True), rest, cfg.path_check_skip_m):
             return "blocked"

@@ -189,6 +189,18 @@ class PurePursuit:
         self._seg = 0
         self._last_v = 0.0
 
+    @property
+    def segment_index(self) -> int:
+        """Progress along the followed path: the index i of the segment path[i] -> path[i+1] the robot was
+        last projected onto (0 before the first ``compute`` on a path; it never runs back except to a clearly
+        closer earlier segment)."""
+        return self._seg
+
+    @property
+    def path(self) -> FloatArray | None:
+        """A copy of the path being followed (None before one is set)."""
+        return None if self._path is None else self._path.copy()
+
     def reset(self) -> None:
         """Forget the progress and the last speed (call on a new episode)."""
         self._path, self._seg, self._last_v = None, 0, 0.0

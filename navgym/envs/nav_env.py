@@ -15,13 +15,13 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from navgym.constants import LIDAR_SCAN_PERIOD_S, MAX_ANGULAR_RADPS, MAX_LINEAR_MPS, ROBOT_RADIUS_M, SCAN_OFFSET_X_M
-from navgym.envs.backend import RobotBackend, SensorFrame, Twist
-from navgym.envs.backends import make_backend
 from navgym.envs.render import TopDownRenderer
 from navgym.envs.reward import RewardWeights, dead_reckon, goal_distance, reward_terms
-from navgym.envs.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.geometry import as_pose
-from navgym.sim.worlds import World, make_world, sample_start_goal
+from navgym.robot.backend import RobotBackend, SensorFrame, Twist
+from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
+from navgym.sim.factory import make_backend
+from navgym.worlds import World, make_world, sample_start_goal
 
 log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
@@ -79,7 +79,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     """
     ## Description
     A TurtleBot3 Burger drives to a goal in a flat indoor world (PyBullet physics, a fast kinematic
-    model, or the real robot: any :class:`~navgym.envs.backend.RobotBackend`). The agent sees what the
+    model, or the real robot: any :class:`~navgym.robot.backend.RobotBackend`). The agent sees what the
     robot sees: the LDS-01 scan, the cumulative wheel encoder ticks, and the goal in world coordinates;
     it must localise itself (dead reckoning, SLAM) to use the goal. Ground truth (pose, world) is only
     in ``info`` and the ``world`` attribute in simulation. One step is one control period (0.2 s, one

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.constants import ROBOT_RADIUS_M
-from navgym.sim.worlds import World
+from navgym.worlds import World
 
 FloatArray = NDArray[np.float64]
 ImageArray = NDArray[np.uint8]

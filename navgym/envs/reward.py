@@ -8,9 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from navgym.constants import TICK_TO_RAD
-from navgym.envs.kinematic import arc_pose
-from navgym.geometry import wrap_angle
+from navgym.slam.motion import dead_reckon as _arc_dead_reckon
 
 FloatArray = NDArray[np.float64]
 
@@ -50,8 +48,6 @@ def goal_distance(pose: FloatArray, goal_xy: FloatArray) -> float:
 
 
 def dead_reckon(pose: FloatArray, dticks: NDArray[np.int64]) -> FloatArray:
-    """Pose after wheel tick increments (left, right) with the nominal wheel radius and track:
-    dphi = dticks * 2 pi / 4096, then the exact arc of eq. 3.19-3.21."""
-    dphi = np.asarray(dticks, dtype=np.float64) * TICK_TO_RAD
-    x, y, th = arc_pose(float(pose[0]), float(pose[1]), float(pose[2]), float(dphi[0]), float(dphi[1]))
-    return np.array([x, y, wrap_angle(th)])
+    """Pose after wheel tick increments (left, right) with the nominal wheel radius and track
+    (:func:`navgym.slam.motion.dead_reckon`, eq. 3.19-3.21)."""
+    return _arc_dead_reckon(pose, dticks)

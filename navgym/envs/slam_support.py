@@ -12,8 +12,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.constants import WHEEL_RADIUS_M
-from navgym.envs.sensor_models import OdometryNoiseConfig
 from navgym.geometry import FloatArray
+from navgym.robot.sensor_models import OdometryNoiseConfig
 from navgym.slam.ekf import EKFConfig
 from navgym.slam.grid import OccupancyGrid
 from navgym.slam.landmarks import LandmarkConfig

@@ -19,7 +19,6 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from navgym.constants import LIDAR_MAX_RANGE_M
-from navgym.envs.backend import RobotBackend
 from navgym.envs.nav_env import GOAL_BOUND_M
 from navgym.envs.reward import reward_terms
 from navgym.envs.slam_support import (
@@ -30,11 +29,12 @@ from navgym.envs.slam_support import (
     pose_nees,
 )
 from navgym.geometry import FloatArray, wrap_angle
-from navgym.sim.worlds import World
+from navgym.robot.backend import RobotBackend
 from navgym.slam.ekf import EKFSLAM, EKFConfig, UpdateStats
 from navgym.slam.grid import OccupancyGrid
 from navgym.slam.landmarks import LandmarkConfig, extract_landmarks
 from navgym.slam.types import Detection
+from navgym.worlds import World
 
 log = logging.getLogger(__name__)
 

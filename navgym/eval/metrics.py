@@ -16,8 +16,8 @@ from scipy import ndimage, stats
 from scipy.optimize import linear_sum_assignment
 
 from navgym.geometry import FloatArray, wrap_angle
-from navgym.sim.worlds import World
 from navgym.slam.grid import OccupancyGrid
+from navgym.worlds import World
 
 __all__ = [
     "RANK_TOL",

@@ -96,7 +96,7 @@ def shortest_path_length_m(
         np.where(occ, 100, 0), resolution_m, origin, CostmapConfig(inflation_radius_m=inflation_radius_m)
     )
     try:
-        res = DijkstraPlanner(inflation_radius_m=inflation_radius_m).plan(cm, start_xy, goal_xy)
+        res = DijkstraPlanner().plan(cm, start_xy, goal_xy)
         return float(min(res.cost_m, path_length(shortcut(cm, res.path))))
     except PlanningError as e:
         log.warning("no ground-truth shortest path: %s", e)

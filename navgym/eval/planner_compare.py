@@ -53,7 +53,7 @@ def random_obstacle_grid(
 
 def turtlebot3_grid(resolution_m: float = 0.05) -> OccupancyGrid:
     """Ground-truth raster of turtlebot3_world as an OccupancyGrid (100 occupied, 0 free)."""
-    from navgym.sim.worlds import make_world  # pure data, no pybullet
+    from navgym.worlds import make_world  # pure data, no pybullet
 
     occ, origin = make_world("turtlebot3_world").raster(resolution_m)
     return OccupancyGrid.from_array(np.where(occ, 100, 0), resolution_m, origin)
@@ -208,7 +208,7 @@ def build_maps(
 
         name, grid, anchor = "slam_map", load_map(map_yaml), None
     else:
-        from navgym.sim.worlds import make_world
+        from navgym.worlds import make_world
 
         name, grid, anchor = "turtlebot3_world", turtlebot3_grid(), make_world("turtlebot3_world").default_start[:2]
     maps = {name: [(grid, sample_pairs(grid, rng, pairs, anchor_xy=anchor))]}

@@ -18,8 +18,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Ellipse, Polygon
 
 from navgym.geometry import FloatArray
-from navgym.sim.worlds import World
 from navgym.slam.grid import OccupancyGrid
+from navgym.worlds import World
 
 __all__ = ["covariance_ellipse", "plot_landmarks", "plot_map", "plot_nees", "plot_trajectories"]
 

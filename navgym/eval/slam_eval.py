@@ -30,7 +30,7 @@ from navgym.eval.tour import TOUR_GOALS, WaypointFollower, tour_waypoints
 from navgym.geometry import FloatArray
 
 if TYPE_CHECKING:
-    from navgym.envs.backend import RobotBackend
+    from navgym.robot.backend import RobotBackend
 
 log = logging.getLogger(__name__)
 
@@ -288,6 +288,6 @@ def evaluate_slam(
 
 
 def _world_cylinders(world: str) -> FloatArray:
-    from navgym.sim.worlds import make_world
+    from navgym.worlds import make_world
 
     return make_world(world).cylinders

@@ -1,5 +1,6 @@
 """Path planners on the occupancy grid (design document chapter 5): A*, Dijkstra, RRT behind one
-``plan(grid, start, goal) -> PlanResult`` call, with typed failures. Pure numpy/scipy/numba."""
+``plan(costmap_or_grid, start, goal) -> PlanResult`` call, with typed failures. Costmaps inflate, planners
+search (Nav2's split): see ``navgym.planners.costmap``. Pure numpy/scipy/numba."""
 
 from navgym.planners.base import (
     BudgetExhaustedError,
@@ -12,7 +13,14 @@ from navgym.planners.base import (
     StartOccupiedError,
     make_planner,
 )
-from navgym.planners.costmap import Costmap, CostmapCache, CostmapConfig, build_costmap, costmap_from_grid
+from navgym.planners.costmap import (
+    Costmap,
+    CostmapCache,
+    CostmapConfig,
+    as_costmap,
+    build_costmap,
+    costmap_from_grid,
+)
 from navgym.planners.grid_search import AStarPlanner, DijkstraPlanner
 from navgym.planners.paths import densify, path_collides, path_length, resample_path
 from navgym.planners.rrt import RRTConfig, RRTPlanner, RRTStarPlanner
@@ -34,6 +42,7 @@ __all__ = [
     "RRTPlanner",
     "RRTStarPlanner",
     "StartOccupiedError",
+    "as_costmap",
     "build_costmap",
     "costmap_from_grid",
     "densify",

@@ -62,6 +62,11 @@ class BudgetExhaustedError(PlanningError):
 
 @runtime_checkable
 class Planner(Protocol):
+    """Nav2's split: a planner only searches. ``plan`` takes the Costmap to search (inflation, unknown handling
+    and cost gradient are its ``CostmapConfig``); an OccupancyGrid stands for its default costmap
+    (``costmap_from_grid(grid)``: robot-radius inflation, unknown blocked). Planner constructors take search
+    parameters only."""
+
     def plan(self, grid: OccupancyGrid | Costmap, start: Any, goal: Any) -> PlanResult: ...
 
 
@@ -93,6 +98,15 @@ def check_endpoints(cm: Costmap, start_xy: FloatArray, goal_xy: FloatArray) -> t
     return cells[0], cells[1]
 
 
+_COSTMAP_KEYS = {
+    "occupied_threshold",
+    "unknown_traversable",
+    "inflation_radius_m",
+    "inflate_unknown",
+    "gradient_radius_m",
+    "cost_scaling_per_m",
+    "gradient_weight",
+}
 _REGISTRY = {"astar": "AStarPlanner", "dijkstra": "DijkstraPlanner", "rrt": "RRTPlanner", "rrtstar": "RRTStarPlanner"}
 
 
@@ -101,6 +115,12 @@ def make_planner(name: str, **kw: Any) -> Planner:
     key = name.lower().replace("*", "star").replace("-", "").replace("_", "")
     if key not in _REGISTRY:
         raise ValueError(f"unknown planner {name!r}; choose one of {sorted(_REGISTRY)}")
+    costmap_keys = sorted(set(kw) & _COSTMAP_KEYS)
+    if costmap_keys:
+        raise TypeError(
+            f"planners take search parameters only; {costmap_keys} belong to the costmap: pass "
+            f"build_costmap(..., CostmapConfig({costmap_keys[0]}=...)) to plan()"
+        )
     import navgym.planners as pkg
 
     return getattr(pkg, _REGISTRY[key])(**kw)  # type: ignore[no-any-return]

@@ -1,5 +1,11 @@
 """The costmap the planners search: obstacles (occupancy >= 50, section 5.1), unknown space, and inflation.
 
+Nav2's split: the costmap layer inflates, the planners only search. Every planner's ``plan`` takes a
+:class:`Costmap` (built here with its :class:`CostmapConfig`), or an ``OccupancyGrid``, which then means the
+*default* costmap, ``costmap_from_grid(grid, CostmapConfig())`` (robot-radius inflation, unknown blocked):
+any other inflation, unknown handling or cost gradient is chosen by building the costmap explicitly.
+Occupancy values that are NaN count as unknown (never free).
+
 Inflation follows Nav2's inflation layer: a Euclidean distance transform (``scipy.ndimage``) of the
 obstacle cells gives each cell's clearance ``d``; cells with ``d <= inflation_radius_m`` (the robot
 radius, 0.105 m) are blocked, so a path of cell centres keeps the robot disc off every obstacle cell
@@ -146,15 +152,22 @@ def build_costmap(
     origin_xy: tuple[float, float] = (0.0, 0.0),
     config: CostmapConfig | None = None,
 ) -> Costmap:
-    """ROS occupancy values (H, W) in {-1, 0..100} -> Costmap."""
+    """ROS occupancy values (H, W) in {-1, 0..100} -> Costmap; negative or NaN values are unknown."""
     cfg = config or CostmapConfig()
     v = np.asarray(values)
     if v.ndim != 2 or v.size == 0:
         raise ValueError(f"values must be a non-empty 2D array, got shape {v.shape}")
     if not (np.isfinite(resolution_m) and resolution_m > 0):
         raise ValueError(f"resolution_m must be finite and > 0, got {resolution_m}")
-    unknown = v < 0
-    obstacle = v >= cfg.occupied_threshold
+    if v.dtype == np.bool_ or not (np.issubdtype(v.dtype, np.integer) or np.issubdtype(v.dtype, np.floating)):
+        raise ValueError(f"values must be integer or float occupancy in {{-1, 0..100}}, got dtype {v.dtype}")
+    if np.issubdtype(v.dtype, np.floating):
+        nan = np.isnan(v)  # NaN compares False both ways: without this it would be free
+        unknown = (v < 0) | nan
+        obstacle = (v >= cfg.occupied_threshold) & ~nan
+    else:
+        unknown = v < 0
+        obstacle = v >= cfg.occupied_threshold
     free = ~obstacle
     if not cfg.unknown_traversable:
         free &= ~unknown
@@ -179,12 +192,17 @@ def build_costmap(
 
 
 def costmap_from_grid(grid: OccupancyGrid, config: CostmapConfig | None = None) -> Costmap:
+    """The costmap of an occupancy grid (``config`` None: the default, robot-radius inflation)."""
+    if not isinstance(grid, OccupancyGrid):
+        raise TypeError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
     return build_costmap(grid.to_ros(), grid.resolution_m, grid.origin_xy, config)
 
 
 class CostmapCache:
-    """Reuses the costmap while the same grid object keeps the same cells (checked by array equality,
-    far cheaper than re-inflating); holds the grid only by weak reference."""
+    """Reuses the costmap while the same grid object keeps the same cells, i.e. one costmap per map
+    revision. ``OccupancyGrid`` has no update counter, and callers also write ``log_odds`` in place, so the
+    revision is recognised by array equality with a snapshot (~0.2 ms on 384 x 384, far cheaper than
+    re-inflating). Holds the grid only by weak reference."""
 
     def __init__(self) -> None:
         self._ref: weakref.ReferenceType[OccupancyGrid] | None = None
@@ -216,3 +234,21 @@ class CostmapCache:
         self._ref = weakref.ref(grid)
         self._key = (grid.log_odds.copy(), grid.observed.copy(), grid.resolution_m, grid.origin_xy)
         return self._cm
+
+
+DEFAULT_COSTMAP_CONFIG = CostmapConfig()
+
+
+def as_costmap(grid_or_costmap: OccupancyGrid | Costmap, cache: CostmapCache | None = None) -> Costmap:
+    """What a planner searches: a Costmap as it is, an OccupancyGrid as its default costmap (the rule in the
+    module docstring), through ``cache`` when given; TypeError for anything else."""
+    if isinstance(grid_or_costmap, Costmap):
+        return grid_or_costmap
+    if not isinstance(grid_or_costmap, OccupancyGrid):
+        raise TypeError(
+            f"a planner searches a Costmap (build_costmap / costmap_from_grid) or an OccupancyGrid, "
+            f"got {type(grid_or_costmap).__name__}"
+        )
+    if cache is None:
+        return costmap_from_grid(grid_or_costmap, DEFAULT_COSTMAP_CONFIG)
+    return cache.get(grid_or_costmap, DEFAULT_COSTMAP_CONFIG)

@@ -27,13 +27,28 @@ The open set pops the exact minimum of (f, -g) (ties on f broken toward larger g
 from __future__ import annotations
 
 import math
+from enum import IntEnum
+from typing import NamedTuple
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from navgym.planners.base import GoalOccupiedError, OutOfMapError, StartOccupiedError
+
 _SQRT2 = math.sqrt(2.0)
-FOUND, EXHAUSTED, BUDGET, OVERFLOW = 0, 1, 2, 3
+
+
+class SearchStatus(IntEnum):
+    """How a search ended (the kernels return the int; the Python side wraps it)."""
+
+    FOUND = 0
+    EXHAUSTED = 1  # the open set ran empty: no path
+    BUDGET = 2  # max_expansions reached
+    OVERFLOW = 3  # a queue hit its bound (rerun with queue_factor=8, which cannot overflow)
+
+
+FOUND, EXHAUSTED, BUDGET, OVERFLOW = (int(s) for s in SearchStatus)  # plain ints inside the kernels
 CLOSED, BLOCKED = -1.0, -2.0  # g of closed / blocked cells: below every g, so `ng < g[m]` rejects both
 RING_BUCKETS = 1 << 14  # largest bucket ring; delta grows past it for very large step costs
 BUCKETS_PER_CELL_H = 1024.0  # delta = res / this with the heuristic (A*): ~1 entry per bucket
@@ -114,7 +129,7 @@ def _two_fifo(
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def _best_first(
-    arrays: tuple,
+    arrays: SearchArrays,
     pp: NDArray[np.float64] | None,
     wp: int,
     start: int,
@@ -127,7 +142,7 @@ def _best_first(
 ) -> tuple[int, float, int]:
     """A* (Euclidean h) or Dijkstra with the gradient (h = 0; ``pp`` None compiles the plain-step version):
     bucket queue over f, heap (qf, qg, qn) for the current bucket, list slots (sf, sg, sn, snext) for
-    later buckets, ring heads ``head`` (``arrays`` as ``Workspace.arrays``). Returns (status, cost, expanded)."""
+    later buckets, ring heads ``head``. Returns (status, cost, expanded)."""
     gs, _, parent, qf, qg, qn, sf, sg, sn, snext, head = arrays
     off = np.array((wp, -wp, 1, -1, wp + 1, wp - 1, -wp + 1, -wp - 1))  # 8 neighbours; 4..7 are diagonal
     d_r = np.array((1, -1, 0, 0, 1, 1, -1, -1))
@@ -243,11 +258,11 @@ def _pad_penalty(
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def _search(
-    free: NDArray[np.bool_], penalty: NDArray[np.float64] | None, scalars: tuple, arrays: tuple
+    free: NDArray[np.bool_], penalty: NDArray[np.float64] | None, query: SearchQuery, arrays: SearchArrays
 ) -> tuple[int, float, int, NDArray[np.int64]]:
-    """Pad the grid into the workspace ``arrays`` (``Workspace.arrays``), run the search with its open set,
-    reconstruct the cells; ``scalars`` as ``search_inputs`` returns them."""
-    weight, sr, sc, gr, gc, res, use_heuristic, max_expansions = scalars
+    """Pad the grid into the workspace ``arrays``, run the search with its open set, reconstruct the cells;
+    ``query`` as ``search_inputs`` returns it (cells already checked: no bounds test here)."""
+    weight, sr, sc, gr, gc, res, use_heuristic, max_expansions = query
     gs, pp, parent, _, qg, qn, _, sg, sn, _, _ = arrays
     h_, w_ = free.shape
     wp = w_ + 2
@@ -281,6 +296,43 @@ def _search(
     return FOUND, cost, expanded, cells
 
 
+class SearchArrays(NamedTuple):
+    """The flat work arrays of one search (numba takes the named tuple as it is). Grid arrays are over the
+    padded grid ((H + 2) (W + 2) cells); queue arrays hold ``cap`` entries."""
+
+    g: NDArray[np.float64]  # g (CLOSED / BLOCKED on closed / blocked cells)
+    penalty: NDArray[np.float64]  # padded penalty
+    parent: NDArray[np.int32]
+    heap_f: NDArray[np.float64]
+    heap_g: NDArray[np.float64]  # also the orthogonal FIFO's g
+    heap_n: NDArray[np.int32]  # also the orthogonal FIFO's nodes
+    slot_f: NDArray[np.float64]  # bucket slots
+    slot_g: NDArray[np.float64]  # also the diagonal FIFO's g
+    slot_n: NDArray[np.int32]  # also the diagonal FIFO's nodes
+    slot_next: NDArray[np.int32]
+    ring_head: NDArray[np.int32]  # bucket ring heads
+
+
+class SearchQuery(NamedTuple):
+    """The scalar inputs of one search (cells are (row, col) on the unpadded grid)."""
+
+    weight: float
+    sr: int
+    sc: int
+    gr: int
+    gc: int
+    res: float
+    use_heuristic: bool
+    max_expansions: int  # 0: no budget
+
+
+class SearchOutcome(NamedTuple):
+    status: SearchStatus
+    cost: float
+    expanded: int
+    cells: NDArray[np.int64]  # (K, 2) start..goal; (0, 2) unless FOUND
+
+
 class Workspace:
     """Flat work arrays for one grid shape and queue bound, reused across calls (allocating and first
     touching ~10 MB per call was a visible share of a 384 x 384 search). Queues hold ``queue_factor`` entries
@@ -290,26 +342,37 @@ class Workspace:
         n = (shape[0] + 2) * (shape[1] + 2)
         cap = max(queue_factor, 0) * n + 1
         self.shape, self.queue_factor = (int(shape[0]), int(shape[1])), queue_factor
-        self.arrays = (
-            np.empty(n),  # g (CLOSED / BLOCKED on closed / blocked cells)
-            np.empty(n),  # padded penalty
-            np.empty(n, dtype=np.int32),  # parent
-            np.empty(cap),  # heap f
-            np.empty(cap),  # heap g / orthogonal FIFO g
-            np.empty(cap, dtype=np.int32),  # heap node / orthogonal FIFO node
-            np.empty(cap),  # bucket slot f
-            np.empty(cap),  # bucket slot g / diagonal FIFO g
-            np.empty(cap, dtype=np.int32),  # bucket slot node / diagonal FIFO node
-            np.empty(cap, dtype=np.int32),  # bucket slot next
-            np.empty(RING_BUCKETS, dtype=np.int32),  # bucket ring heads
+        f8, i4 = np.float64, np.int32
+        self.arrays = SearchArrays(
+            np.empty(n, f8),
+            np.empty(n, f8),
+            np.empty(n, i4),
+            np.empty(cap, f8),
+            np.empty(cap, f8),
+            np.empty(cap, i4),
+            np.empty(cap, f8),
+            np.empty(cap, f8),
+            np.empty(cap, i4),
+            np.empty(cap, i4),
+            np.empty(RING_BUCKETS, i4),
         )
 
-    def run(self, free: NDArray[np.bool_], penalty: NDArray[np.float64] | None, scalars: tuple) -> tuple:
-        """``_search`` on these arrays; ``free``/``penalty``/``scalars`` as ``search_inputs`` returns them."""
+    def run(self, free: NDArray[np.bool_], penalty: NDArray[np.float64] | None, query: SearchQuery) -> SearchOutcome:
+        """``_search`` on these arrays; ``free``/``penalty``/``query`` as ``search_inputs`` returns them (which
+        checks the cells: the kernel itself does no bounds test)."""
         if free.shape != self.shape:
             raise ValueError(f"free has shape {free.shape}, this workspace is for {self.shape}")
-        out = _search(free, penalty, scalars, self.arrays)
-        return out  # type: ignore[no-any-return]
+        status, cost, expanded, cells = _search(free, penalty, query, self.arrays)
+        return SearchOutcome(SearchStatus(status), float(cost), int(expanded), cells)
+
+
+def _check_cell(free: NDArray[np.bool_], r: int, c: int, what: str) -> None:
+    h, w = free.shape
+    if not (0 <= r < h and 0 <= c < w):
+        raise OutOfMapError(f"{what} cell (row {r}, col {c}) is outside the grid of {h} x {w} cells")
+    if not free[r, c]:
+        err = StartOccupiedError if what == "start" else GoalOccupiedError
+        raise err(f"{what} cell (row {r}, col {c}) is not free")
 
 
 def search_inputs(
@@ -320,15 +383,25 @@ def search_inputs(
     res: float,
     use_h: bool,
     max_exp: int,
-) -> tuple[NDArray[np.bool_], NDArray[np.float64] | None, tuple]:
-    """Arguments with one compiled signature per penalty mode (None: no gradient)."""
+) -> tuple[NDArray[np.bool_], NDArray[np.float64] | None, SearchQuery]:
+    """Checked arguments with one compiled signature per penalty mode (None: no gradient). Raises
+    OutOfMapError for a start/goal cell outside ``free`` (the kernel indexes without bounds tests),
+    Start/GoalOccupiedError for a blocked one, ValueError for a bad grid, resolution or budget."""
     free = free if free.dtype == np.bool_ and free.flags.c_contiguous else np.ascontiguousarray(free, dtype=np.bool_)
+    if free.ndim != 2 or free.size == 0:
+        raise ValueError(f"free must be a non-empty 2D array, got shape {free.shape}")
+    if not (math.isfinite(res) and res > 0):
+        raise ValueError(f"res must be finite and > 0, got {res}")
+    if int(max_exp) < 0:
+        raise ValueError(f"max_expansions must be >= 0 (0: no budget), got {max_exp}")
     if penalty is None or penalty.shape != free.shape or not weight > 0:
         penalty = None
     elif not (penalty.dtype == np.float64 and penalty.flags.c_contiguous):
         penalty = np.ascontiguousarray(penalty, dtype=np.float64)
     sr, sc, gr, gc = (int(v) for v in cells)
-    return free, penalty, (float(weight), sr, sc, gr, gc, float(res), bool(use_h), int(max_exp))
+    _check_cell(free, sr, sc, "start")
+    _check_cell(free, gr, gc, "goal")
+    return free, penalty, SearchQuery(float(weight), sr, sc, gr, gc, float(res), bool(use_h), int(max_exp))
 
 
 def grid_search(
@@ -343,10 +416,12 @@ def grid_search(
     use_heuristic: bool,
     max_expansions: int,
     queue_factor: int = 2,
-) -> tuple[int, float, int, NDArray[np.int64]]:
-    """(status, cost, expanded, cells (K, 2) start..goal) on a fresh workspace. status: 0 found, 1 open set
-    empty, 2 budget, 3 queue overflow (call again with ``queue_factor=8``, a bound that cannot overflow).
-    ``penalty`` (H, W) >= 0 (the costmap's p in [0, 1]), or None / (0, 0) for none; ``max_expansions`` 0 for
-    no budget."""
-    f, p, scalars = search_inputs(free, penalty, weight, (sr, sc, gr, gc), res, use_heuristic, max_expansions)
-    return Workspace(f.shape, queue_factor).run(f, p, scalars)  # type: ignore[arg-type]
+) -> SearchOutcome:
+    """(status, cost, expanded, cells (K, 2) start..goal) on a fresh workspace; status a SearchStatus
+    (OVERFLOW: call again with ``queue_factor=8``, a bound that cannot overflow). ``penalty`` (H, W) >= 0
+    (the costmap's p in [0, 1]), or None / (0, 0) for none; ``max_expansions`` 0 for no budget. Cells are
+    checked first (OutOfMapError, Start/GoalOccupiedError), as ``search_inputs`` does."""
+    f, p, query = search_inputs(free, penalty, weight, (sr, sc, gr, gc), res, use_heuristic, max_expansions)
+    if p is not None and not (math.isfinite(weight) and np.all(np.isfinite(p)) and p.min() >= 0):
+        raise ValueError(f"penalty must be finite and >= 0 and weight finite, got weight {weight}, min {p.min()}")
+    return Workspace(f.shape, queue_factor).run(f, p, query)

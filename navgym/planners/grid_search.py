@@ -17,7 +17,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from navgym.constants import ROBOT_RADIUS_M
 from navgym.planners.base import (
     BudgetExhaustedError,
     NoPathError,
@@ -25,42 +24,44 @@ from navgym.planners.base import (
     check_endpoints,
     endpoint_xy,
 )
-from navgym.planners.costmap import Costmap, CostmapCache, CostmapConfig
-from navgym.planners.grid_kernels import BUDGET, EXHAUSTED, FOUND, OVERFLOW, Workspace, grid_search, search_inputs
+from navgym.planners.costmap import Costmap, CostmapCache, as_costmap
+from navgym.planners.grid_kernels import (
+    BUDGET,
+    EXHAUSTED,
+    FOUND,
+    OVERFLOW,
+    SearchOutcome,
+    SearchQuery,
+    SearchStatus,
+    Workspace,
+    grid_search,
+    search_inputs,
+)
 from navgym.slam.grid import OccupancyGrid
 
-__all__ = ["BUDGET", "EXHAUSTED", "FOUND", "OVERFLOW", "AStarPlanner", "DijkstraPlanner", "grid_search"]
+__all__ = [
+    "BUDGET",
+    "EXHAUSTED",
+    "FOUND",
+    "OVERFLOW",
+    "AStarPlanner",
+    "DijkstraPlanner",
+    "SearchStatus",
+    "grid_search",
+]
 
 
 class _GridSearchPlanner:
-    """Shared shell of A* and Dijkstra; ``use_heuristic`` is the only difference. The planner keeps its
-    workspace for the last grid shape; a call made while another thread holds it uses a fresh one."""
+    """Shared shell of A* and Dijkstra; ``use_heuristic`` is the only difference. Search parameters only:
+    inflation, unknown handling and the cost gradient belong to the costmap it is given (an OccupancyGrid
+    means the default costmap, see ``navgym.planners.costmap``). The planner keeps its workspace for the
+    last grid shape; a call made while another thread holds it uses a fresh one."""
 
     use_heuristic: bool = True
     name: str = "grid"
     queue_factor: int = 2  # first queue bound (entries per cell); an overflow reruns with 8, which cannot
 
-    def __init__(
-        self,
-        inflation_radius_m: float = ROBOT_RADIUS_M,
-        unknown_traversable: bool = False,
-        *,
-        gradient_radius_m: float = 0.0,
-        cost_scaling_per_m: float = 3.0,
-        gradient_weight: float = 1.0,
-        occupied_threshold: int = 50,
-        inflate_unknown: bool = False,
-        max_expansions: int | None = None,
-    ) -> None:
-        self.costmap_config = CostmapConfig(
-            occupied_threshold=occupied_threshold,
-            unknown_traversable=unknown_traversable,
-            inflation_radius_m=inflation_radius_m,
-            inflate_unknown=inflate_unknown,
-            gradient_radius_m=gradient_radius_m,
-            cost_scaling_per_m=cost_scaling_per_m,
-            gradient_weight=gradient_weight,
-        )
+    def __init__(self, *, max_expansions: int | None = None) -> None:
         if max_expansions is not None and max_expansions < 1:
             raise ValueError(f"max_expansions must be None or >= 1, got {max_expansions}")
         self.max_expansions = max_expansions
@@ -78,22 +79,22 @@ class _GridSearchPlanner:
         self._cache, self._ws_lock = CostmapCache(), threading.Lock()
 
     def costmap(self, grid: OccupancyGrid | Costmap) -> Costmap:
-        """The (cached) costmap this planner searches for ``grid``."""
-        return self._cache.get(grid, self.costmap_config)
+        """The costmap ``plan`` searches for ``grid``: a Costmap itself, a grid's default costmap (cached)."""
+        return as_costmap(grid, self._cache)
 
-    def _search(self, free: NDArray[np.bool_], pen: NDArray[np.float64] | None, scalars: tuple) -> tuple:
+    def _search(self, free: NDArray[np.bool_], pen: NDArray[np.float64] | None, scalars: SearchQuery) -> SearchOutcome:
         owned = self._ws_lock.acquire(blocking=False)
         try:
             ws = self._ws if owned else None
             if ws is None or ws.shape != free.shape:
                 ws = Workspace(free.shape, self.queue_factor)
             out = ws.run(free, pen, scalars)
-            if out[0] == OVERFLOW and ws.queue_factor < 8:
+            if out.status == SearchStatus.OVERFLOW and ws.queue_factor < 8:
                 ws = Workspace(free.shape, 8)
                 out = ws.run(free, pen, scalars)
             if owned:
                 self._ws = ws
-            if out[0] != OVERFLOW:
+            if out.status != SearchStatus.OVERFLOW:
                 return out
         finally:
             if owned:
@@ -108,7 +109,7 @@ class _GridSearchPlanner:
         free, pen, scalars = search_inputs(
             cm.free,
             cm.penalty,
-            cm.config.gradient_weight,
+            cm.config.gradient_weight,  # the costmap's own step-cost weight
             (sr, sc, gr, gc),
             cm.resolution_m,
             self.use_heuristic,
@@ -116,9 +117,9 @@ class _GridSearchPlanner:
         )
         status, cost, expanded, cells = self._search(free, pen, scalars)
         where = f"from ({s_xy[0]:.3f}, {s_xy[1]:.3f}) to ({g_xy[0]:.3f}, {g_xy[1]:.3f})"
-        if status == BUDGET:
+        if status == SearchStatus.BUDGET:
             raise BudgetExhaustedError(f"{self.name}: max_expansions={self.max_expansions} reached {where}")
-        if status != FOUND:
+        if status != SearchStatus.FOUND:
             raise NoPathError(f"{self.name}: no path {where} ({expanded} cells reachable)")
         path = cm.cell_to_world(cells)
         if len(path) == 1:

@@ -18,9 +18,8 @@ from numpy.typing import NDArray
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from navgym.constants import ROBOT_RADIUS_M
 from navgym.planners.base import BudgetExhaustedError, NoPathError, PlanResult, check_endpoints, endpoint_xy
-from navgym.planners.costmap import Costmap, CostmapCache, CostmapConfig
+from navgym.planners.costmap import Costmap, CostmapCache, as_costmap
 from navgym.planners.paths import path_length, segment_free_cells
 from navgym.slam.grid import OccupancyGrid
 
@@ -80,19 +79,9 @@ class RRTPlanner:
         smooth: bool = True,
         seed: int = 0,
         *,
-        inflation_radius_m: float = ROBOT_RADIUS_M,
-        unknown_traversable: bool = False,
-        occupied_threshold: int = 50,
-        inflate_unknown: bool = False,
         kdtree_batch: int = 128,
     ) -> None:
         self.config = RRTConfig(step_m, goal_tolerance_m, max_iterations, goal_bias, smooth, seed, kdtree_batch)
-        self.costmap_config = CostmapConfig(
-            occupied_threshold=occupied_threshold,
-            unknown_traversable=unknown_traversable,
-            inflation_radius_m=inflation_radius_m,
-            inflate_unknown=inflate_unknown,
-        )
         self._cache = CostmapCache()
         self._aux: tuple[Costmap, NDArray[np.int64], NDArray[np.int32]] | None = None
 
@@ -100,7 +89,8 @@ class RRTPlanner:
     refine_iterations: int = 0  # RRT*: iterations to keep improving after the first solution
 
     def costmap(self, grid: OccupancyGrid | Costmap) -> Costmap:
-        return self._cache.get(grid, self.costmap_config)
+        """The costmap ``plan`` searches for ``grid``: a Costmap itself, a grid's default costmap (cached)."""
+        return as_costmap(grid, self._cache)
 
     @staticmethod
     def _choose_parent_and_rewire(

@@ -1,4 +1,4 @@
-"""``TurtleBot3Backend``: the physical robot behind the :class:`~navgym.envs.backend.RobotBackend` API.
+"""``TurtleBot3Backend``: the physical robot behind the :class:`~navgym.robot.backend.RobotBackend` API.
 
 ``step(cmd, duration_s)`` clamps the command to the Burger's firmware limits, writes it to the OpenCR,
 waits ``duration_s`` on the backend's clock, reads the board's state block and takes the newest lidar
@@ -36,19 +36,17 @@ from numpy.typing import NDArray
 from navgym.constants import (
     FIRMWARE_MAX_ANGULAR_RADPS,
     FIRMWARE_MAX_LINEAR_MPS,
-    HALF_TRACK_M,
     LIDAR_SCAN_PERIOD_S,
     ROBOT_RADIUS_M,
     SCAN_OFFSET_X_M,
-    TICK_TO_RAD,
-    WHEEL_RADIUS_M,
 )
-from navgym.envs.backend import SensorFrame, Twist
 from navgym.geometry import wrap_angle
 from navgym.real.clock import Clock, MonotonicClock
 from navgym.real.errors import RealRobotError, StaleScanError
 from navgym.real.lds01 import LDS01, LDS01Config, LidarScan
 from navgym.real.opencr import OpenCR, OpenCRConfig, OpenCRState, wrap_tick_delta
+from navgym.robot.backend import SensorFrame, Twist
+from navgym.slam.motion import dead_reckon
 
 log = logging.getLogger(__name__)
 _BEAM_ANGLES = np.deg2rad(np.arange(360.0))
@@ -145,13 +143,7 @@ def deskew_scan(
 
 def _arc(pose: NDArray[np.float64], dticks: NDArray[np.int64]) -> NDArray[np.float64]:
     """Dead reckoning over one tick increment (eq. 3.19 then the exact arc, eq. 3.21)."""
-    dl, dr = np.asarray(dticks, dtype=np.float64) * TICK_TO_RAD
-    ds = 0.5 * WHEEL_RADIUS_M * (dl + dr)
-    dth = 0.5 * WHEEL_RADIUS_M / HALF_TRACK_M * (dr - dl)
-    h = 0.5 * dth
-    chord = ds * (math.sin(h) / h if abs(h) > 1e-9 else 1.0)
-    x, y, th = pose
-    return np.array([x + chord * math.cos(th + h), y + chord * math.sin(th + h), wrap_angle(th + dth)])
+    return dead_reckon(pose, dticks)
 
 
 class TurtleBot3Backend:

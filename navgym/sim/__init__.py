@@ -1,3 +1,3 @@
-"""Simulation. ``navgym.sim.worlds`` is pure data; the pybullet modules (``client``, ``scene``,
-``robot``, ``lidar``, ``backend``) are the only importers of pybullet in navgym and are imported
-only by name, so ``import navgym.sim`` stays light."""
+"""Simulators: PyBullet (``client``, ``scene``, ``robot``, ``lidar``, ``backend``: the only importers of
+pybullet in navgym, imported only by name so ``import navgym.sim`` stays light) and the kinematic fake
+(``kinematic`` + its numba ray caster ``fast_raycast``); ``factory.make_backend`` builds either by name."""

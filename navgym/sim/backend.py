@@ -18,14 +18,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.constants import MAX_WHEEL_ACCEL_RADPS2
-from navgym.envs.backend import SensorFrame, Twist
-from navgym.envs.backend_common import check_world, parse_reset_options, start_pose
-from navgym.envs.sensor_models import EncoderModel, LidarConfig, OdometryNoiseConfig
+from navgym.robot.backend import SensorFrame, Twist
+from navgym.robot.sensor_models import EncoderModel, LidarConfig, OdometryNoiseConfig
 from navgym.sim.client import PhysicsConfig, Stepper, connect, steps_per_period
 from navgym.sim.lidar import SCAN_ORIGIN_M, PyBulletLidar
+from navgym.sim.reset_options import check_world, parse_reset_options, start_pose
 from navgym.sim.robot import TurtleBot3, ramp_toward, twist_to_wheel_speeds
 from navgym.sim.scene import Scene, SceneConfig, build_scene, remove_scene
-from navgym.sim.worlds import World
+from navgym.worlds import World
 
 logger = logging.getLogger(__name__)
 

@@ -4,7 +4,7 @@ Beams start at the ``base_scan`` origin (SCAN_OFFSET_X_M ahead of base_footprint
 the ground, rotated with the body so a tilted robot scans a tilted plane) and are cast with the
 obstacles' collision group as their filter mask, so the robot's own housing and the floor never
 return. Ray length is ``max_range_m``: as with ``World.ray_cast``, anything beyond reads as no return
-(inf), which :func:`~navgym.envs.sensor_models.lidar_measure` turns into 0.0 with valid = False.
+(inf), which :func:`~navgym.robot.sensor_models.lidar_measure` turns into 0.0 with valid = False.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from pybullet_utils.bullet_client import BulletClient
 
 from navgym.constants import SCAN_HEIGHT_M, SCAN_OFFSET_X_M
-from navgym.envs.sensor_models import LidarConfig, lidar_measure
+from navgym.robot.sensor_models import LidarConfig, lidar_measure
 from navgym.sim.scene import SCENE_GROUP
 
 FloatArray = NDArray[np.float64]

@@ -1,4 +1,4 @@
-"""Build a :class:`~navgym.sim.worlds.World` into PyBullet as static bodies.
+"""Build a :class:`~navgym.worlds.World` into PyBullet as static bodies.
 
 Representation (measured in ``benchmarks/bench_sim.py``): by default the whole world is ONE static
 concave triangle mesh (Bullet's BVH triangle mesh). Polygons are extruded exactly; each cylinder
@@ -26,7 +26,7 @@ import pybullet as pb
 from numpy.typing import NDArray
 from pybullet_utils.bullet_client import BulletClient
 
-from navgym.sim.worlds import World
+from navgym.worlds import World
 
 SCENE_GROUP = 1  # obstacles (walls, blocks, cylinders)
 ROBOT_GROUP = 2

@@ -8,13 +8,27 @@ Loading follows Nav2's loadMapFromFile: shade = pixel / maxval, occ = 1 - shade 
 outside the thresholds and rint(100 (occ - free) / (occupied - free)) between; ``raw``:
 round(255 shade) if in 0..100 else -1. A saved trinary map reloads losslessly as {-1, 0, 100}.
 PGM (P5/P2) is read and written here in numpy; other image formats are read with Pillow if present.
+
+Map files come from elsewhere (a colleague, a download), so loading fails closed: the image must lie
+inside the YAML's folder (unless the caller allows otherwise), only regular files under a size cap are
+read (never a device or a FIFO), the declared raster is capped before anything is allocated, YAML
+aliases are refused (no "billion laughs" expansion), and every bad value is a ValueError naming the
+file and the key. Saving writes temporary files and renames them into place, so a failure leaves no
+partial map behind.
 """
 
 from __future__ import annotations
 
+import io
 import logging
 import math
+import os
+import reprlib
+import secrets
+import stat
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -24,7 +38,7 @@ from navgym.slam.grid import GridConfig, OccupancyGrid
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["load_map", "read_pgm", "save_map", "write_pgm"]
+__all__ = ["MAX_IMAGE_BYTES", "MAX_MAP_CELLS", "MAX_YAML_BYTES", "load_map", "read_pgm", "save_map", "write_pgm"]
 
 FREE_PIXEL = 254
 OCCUPIED_PIXEL = 0
@@ -33,6 +47,58 @@ UNKNOWN_PIXEL = 205
 # 0.25 default) makes a loader read unknown as FREE. Like ROS 1's map_saver (and TurtleBot3's
 # map.yaml) we write at most 0.196 so that 254 / 205 / 0 reload as free / unknown / occupied.
 UNKNOWN_READ_FREE_THRESH = 0.196
+
+MAX_YAML_BYTES = 1 << 20  # a map YAML is a dozen lines
+MAX_MAP_CELLS = 4096 * 4096  # 16.8 M cells: a 205 m square at 5 cm; the loaded grid needs ~50 B/cell
+MAX_IMAGE_BYTES = 128 << 20  # the largest honest image at that size: an ASCII (P2) 16-bit PGM, ~6 B/cell
+_MAX_HEADER_DIGITS = 9
+
+_short = reprlib.Repr()
+_short.maxstring = _short.maxother = 60
+
+
+def _kind(mode: int) -> str:
+    for test, name in (
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def _read_capped(path: Path, max_bytes: int, what: str) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes``; devices, FIFOs and sockets are refused unopened.
+
+    Raises FileNotFoundError for a missing file and ValueError for anything else refused.
+    """
+
+    def check(st: os.stat_result) -> None:
+        if not stat.S_ISREG(st.st_mode):
+            raise ValueError(f"{path}: {what} is {_kind(st.st_mode)}, not a regular file; refusing to read it")
+        if st.st_size > max_bytes:
+            raise ValueError(f"{path}: {what} is {st.st_size} bytes, over the cap of {max_bytes} bytes")
+
+    check(os.stat(path))  # before opening: opening a device can have side effects, a FIFO blocks
+    # O_NONBLOCK: if the path was swapped for a FIFO since the stat, open returns instead of waiting
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    try:
+        check(os.fstat(fd))  # the file actually opened
+        chunks, n = [], 0
+        while n <= max_bytes:
+            chunk = os.read(fd, min(1 << 20, max_bytes + 1 - n))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            n += len(chunk)
+    finally:
+        os.close(fd)
+    if n > max_bytes:
+        raise ValueError(f"{path}: {what} grew past the cap of {max_bytes} bytes while being read")
+    return b"".join(chunks)
 
 
 # ------------------------------------------------------------------------------------------ PGM

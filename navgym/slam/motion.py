@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from navgym.constants import HALF_TRACK_M, TICK_TO_RAD, WHEEL_RADIUS_M
@@ -30,7 +31,9 @@ from navgym.geometry import FloatArray
 
 __all__ = [
     "MotionNoiseConfig",
+    "arc_pose",
     "body_twist",
+    "dead_reckon",
     "motion_jacobian",
     "motion_jacobian_control",
     "motion_jacobian_wheels",
@@ -101,6 +104,44 @@ def ticks_to_wheel_increments(dticks: object) -> FloatArray:
     if not np.all(np.isfinite(t)):
         raise ValueError(f"dticks must be finite, got {dticks!r}")
     return t * TICK_TO_RAD
+
+
+@numba.njit(cache=True)
+def arc_pose(
+    x: float,
+    y: float,
+    th: float,
+    dphi_l: float,
+    dphi_r: float,
+    wheel_radius_m: float = WHEEL_RADIUS_M,
+    half_track_m: float = HALF_TRACK_M,
+) -> tuple[float, float, float]:
+    """Exact constant-twist motion from wheel angle increments (eq. 3.19, then eq. 3.21 / 3.20).
+
+    The one scalar implementation of arc odometry: the kinematic simulator (inside its compiled
+    integrator), NavEnv's dead reckoning, the real backend and the emulator plants call it; the filter's
+    :func:`motion_model` is the same map written for its Jacobians (a test holds them equal). Written as
+    chord = ds sin(dth/2)/(dth/2) along th + dth/2, algebraically eq. 3.21, tending to eq. 3.20 as
+    dth -> 0 without a switch. theta is returned unwrapped."""
+    ds = 0.5 * wheel_radius_m * (dphi_l + dphi_r)  # v_bx dt, eq. 3.19
+    dth = 0.5 * wheel_radius_m / half_track_m * (dphi_r - dphi_l)  # omega_b dt, eq. 3.19
+    h = 0.5 * dth
+    chord = ds * (math.sin(h) / h if abs(h) > 1e-9 else 1.0 - h * h / 6.0)
+    a = th + h
+    return x + chord * math.cos(a), y + chord * math.sin(a), th + dth
+
+
+def dead_reckon(
+    pose: FloatArray,
+    dticks: object,
+    wheel_radius_m: float = WHEEL_RADIUS_M,
+    half_track_m: float = HALF_TRACK_M,
+) -> FloatArray:
+    """Pose (x, y, theta wrapped) after encoder tick increments (left, right): dphi = dticks 2 pi / 4096,
+    then :func:`arc_pose` (eq. 3.19-3.21)."""
+    dl, dr = ticks_to_wheel_increments(dticks)
+    x, y, th = arc_pose(float(pose[0]), float(pose[1]), float(pose[2]), dl, dr, wheel_radius_m, half_track_m)
+    return np.array([x, y, wrap_scalar(th)])
 
 
 def twist_jacobian(wheel_radius_m: float, half_track_m: float) -> FloatArray:

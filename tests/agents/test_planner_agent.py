@@ -21,8 +21,8 @@ from navgym.constants import (
     SCAN_OFFSET_X_M,
 )
 from navgym.planners.costmap import CostmapConfig, build_costmap
-from navgym.sim.worlds import make_world
 from navgym.slam.grid import OccupancyGrid
+from navgym.worlds import make_world
 
 DT = 0.2
 

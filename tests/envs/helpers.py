@@ -9,10 +9,10 @@ from typing import Any
 
 import pytest
 
-from navgym.envs.backend import SensorFrame, Twist
-from navgym.envs.kinematic import KinematicBackend
-from navgym.envs.sensor_models import OdometryNoiseConfig
-from navgym.sim.worlds import World
+from navgym.robot.backend import SensorFrame, Twist
+from navgym.robot.sensor_models import OdometryNoiseConfig
+from navgym.sim.kinematic import KinematicBackend
+from navgym.worlds import World
 
 
 def pybullet_skip_reason() -> str | None:

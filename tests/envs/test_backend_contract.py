@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from navgym.constants import LIDAR_BEAMS, LIDAR_MAX_RANGE_M, LIDAR_MIN_RANGE_M, TICK_TO_RAD, WHEEL_RADIUS_M
-from navgym.envs.backend import RobotBackend, SensorFrame, Twist
-from navgym.envs.backends import make_backend
-from navgym.envs.sensor_models import LidarConfig, OdometryNoiseConfig
-from navgym.sim.worlds import World, turtlebot3_world
+from navgym.robot.backend import RobotBackend, SensorFrame, Twist
+from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
+from navgym.sim.factory import make_backend
+from navgym.worlds import World, turtlebot3_world
 from tests.envs.helpers import pybullet_skip_reason, requires_pybullet
 
 
@@ -39,7 +39,7 @@ SPECS = [
     # the real TurtleBot3Backend (dynamixel-sdk + pyserial) on wire-level emulators of the OpenCR and LDS-01
     BackendSpec(
         "real-emulated",
-        lambda world, lidar, odom: importlib.import_module("navgym.real.emulators.rig").make_emulated_backend(
+        lambda world, lidar, odom: importlib.import_module("navgym.envs.emulated").make_emulated_backend(
             world, lidar=lidar
         ),
         simulated=False,

@@ -14,12 +14,12 @@ from gymnasium.utils.env_checker import check_env
 
 import navgym  # noqa: F401  (registers the ids)
 from navgym.constants import ROBOT_RADIUS_M, SCAN_OFFSET_X_M
-from navgym.envs.kinematic import KinematicBackend
 from navgym.envs.nav_env import NavConfig, NavEnv
 from navgym.envs.render import GOAL_RGB, ROBOT_RGB
 from navgym.envs.reward import RewardWeights
-from navgym.envs.sensor_models import OdometryNoiseConfig
-from navgym.sim.worlds import stage_world
+from navgym.robot.sensor_models import OdometryNoiseConfig
+from navgym.sim.kinematic import KinematicBackend
+from navgym.worlds import stage_world
 from tests.envs.helpers import BACKENDS, NOT_NORMALISED, NoWorldBackend, requires_pybullet
 
 

@@ -13,14 +13,14 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import navgym  # noqa: F401  (registers the ids)
-from navgym.envs.kinematic import KinematicBackend
 from navgym.envs.nav_env import NavEnv
-from navgym.envs.sensor_models import OdometryNoiseConfig
 from navgym.envs.slam_support import local_map_patch
 from navgym.envs.slam_wrapper import EKFSLAMWrapper, make_ekf_nav
 from navgym.geometry import wrap_angle
-from navgym.sim.worlds import turtlebot3_world
+from navgym.robot.sensor_models import OdometryNoiseConfig
+from navgym.sim.kinematic import KinematicBackend
 from navgym.slam.grid import OccupancyGrid
+from navgym.worlds import turtlebot3_world
 from tests.envs.helpers import BACKENDS, NOT_NORMALISED, NoWorldBackend, pybullet_skip_reason
 
 # check_env is given the wrapper itself: the SLAM wrapper *is* the env under test

@@ -95,7 +95,7 @@ def test_demo_writes_the_report(tmp_path) -> None:
 def test_demo_goals_are_clear_and_reachable_from_the_start() -> None:
     from navgym.eval.demo_navigation import DEMO_GOALS
     from navgym.eval.navigation import shortest_path_length_m
-    from navgym.sim.worlds import make_world
+    from navgym.worlds import make_world
 
     for name in DEMO_GOALS:
         world, goals = make_world(name), demo_goals(name)

@@ -20,8 +20,8 @@ from navgym.eval.metrics import (
 )
 from navgym.eval.trajectory_io import read_tum, write_tum
 from navgym.geometry import se2_compose, wrap_angle
-from navgym.sim.worlds import turtlebot3_world
 from navgym.slam.grid import OccupancyGrid
+from navgym.worlds import turtlebot3_world
 
 
 def _random_traj(rng: np.random.Generator, n: int = 200) -> np.ndarray:

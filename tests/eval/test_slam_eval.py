@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from navgym.envs.backend import SensorFrame, Twist
-from navgym.envs.kinematic import KinematicBackend
 from navgym.eval import slam_eval
 from navgym.eval.metrics import chi2_band
 from navgym.eval.slam_eval import evaluate_slam, run_tour, score_tour
 from navgym.eval.tour import TOUR_GOALS, tour_waypoints
-from navgym.sim.worlds import make_world
+from navgym.robot.backend import SensorFrame, Twist
+from navgym.sim.kinematic import KinematicBackend
+from navgym.worlds import make_world
 
 
 def test_tour_waypoints_keep_clear_of_obstacles() -> None:

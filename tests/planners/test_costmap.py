@@ -113,3 +113,34 @@ def test_build_costmap_rejects_bad_input() -> None:
         build_costmap(np.zeros((3, 3)), 0.0)
     with pytest.raises(TypeError, match="OccupancyGrid"):
         CostmapCache().get(np.zeros((3, 3)), CostmapConfig())  # type: ignore[arg-type]
+
+
+def test_nan_values_are_unknown_never_free() -> None:
+    v = np.array([[0.0, np.nan, 100.0, -1.0, 20.0]])
+    for unknown_ok in (False, True):
+        cm = build_costmap(v, 0.05, config=CostmapConfig(inflation_radius_m=0.0, unknown_traversable=unknown_ok))
+        np.testing.assert_array_equal(cm.unknown, [[False, True, False, True, False]])
+        np.testing.assert_array_equal(cm.obstacle, [[False, False, True, False, False]])
+        np.testing.assert_array_equal(cm.free, [[True, unknown_ok, False, unknown_ok, True]])
+    with pytest.raises(ValueError, match="dtype bool"):
+        build_costmap(np.zeros((3, 3), dtype=bool), 0.05)  # a mask is not occupancy: True would read as 1 %
+
+
+def test_as_costmap_rule_and_cache_per_revision() -> None:
+    from navgym.planners import as_costmap
+
+    grid = OccupancyGrid.from_array(np.zeros((20, 20), dtype=int), 0.05)
+    grid.log_odds[10, 10], grid.observed[10, 10] = 4.0, True
+    cm = build_costmap(grid.to_ros(), 0.05, config=CostmapConfig(inflation_radius_m=0.0))
+    assert as_costmap(cm) is cm  # a costmap is searched as it is
+    default = as_costmap(grid)  # a grid means its default costmap
+    assert default.config == CostmapConfig()
+    np.testing.assert_array_equal(default.free, costmap_from_grid(grid, CostmapConfig()).free)
+    assert not default.free[10, 12] and cm.free[10, 12]  # the default inflates by the robot radius
+    cache = CostmapCache()
+    first = as_costmap(grid, cache)
+    assert as_costmap(grid, cache) is first and cache.hits == 1  # same revision: no rebuild
+    grid.log_odds[3, 3] = 4.0
+    assert as_costmap(grid, cache) is not first  # new revision: rebuilt
+    with pytest.raises(TypeError, match="Costmap"):
+        as_costmap(np.zeros((3, 3)))  # type: ignore[arg-type]

@@ -16,12 +16,14 @@ from scipy.sparse.csgraph import dijkstra
 from navgym.planners import (
     AStarPlanner,
     BudgetExhaustedError,
+    CostmapConfig,
     DijkstraPlanner,
     GoalOccupiedError,
     NoPathError,
     OutOfMapError,
     PlanningError,
     StartOccupiedError,
+    costmap_from_grid,
     make_planner,
 )
 from navgym.slam.grid import OccupancyGrid
@@ -88,9 +90,9 @@ def test_optimal_equal_costs_and_free_paths(
     seed: int, density: float, unknown: float, unknown_ok: bool, inflation: float, band: float
 ) -> None:
     rng, grid = random_problem(seed, density, unknown)
-    kw = {"inflation_radius_m": inflation, "unknown_traversable": unknown_ok, "gradient_radius_m": band}
-    astar, dijk = AStarPlanner(**kw), DijkstraPlanner(**kw)
-    cm = astar.costmap(grid)
+    cfg = CostmapConfig(inflation_radius_m=inflation, unknown_traversable=unknown_ok, gradient_radius_m=band)
+    astar, dijk = AStarPlanner(), DijkstraPlanner()
+    cm = costmap_from_grid(grid, cfg)
     free_cells = np.argwhere(cm.free)
     assume(len(free_cells) >= 1)
     s_rc, g_rc = (tuple(free_cells[rng.integers(len(free_cells))]) for _ in range(2))
@@ -102,9 +104,9 @@ def test_optimal_equal_costs_and_free_paths(
     if not np.isfinite(ref):
         for planner in (astar, dijk):
             with pytest.raises(NoPathError):
-                planner.plan(grid, s, g3)
+                planner.plan(cm, s, g3)
         return
-    a, d = astar.plan(grid, s, g3), dijk.plan(grid, s, g3)
+    a, d = astar.plan(cm, s, g3), dijk.plan(cm, s, g3)
     assert a.cost_m == pytest.approx(ref, rel=1e-9, abs=1e-12)
     assert d.cost_m == pytest.approx(ref, rel=1e-9, abs=1e-12)
     assert a.expanded <= d.expanded
@@ -129,7 +131,7 @@ def test_walled_off_goal_raises_no_path() -> None:
     v[np.arange(6), np.arange(6)[::-1]] = 100
     grid = OccupancyGrid.from_array(v, 0.05)
     with pytest.raises(NoPathError):
-        AStarPlanner(inflation_radius_m=0.0).plan(grid, (0.025, 0.025), (0.275, 0.275))
+        AStarPlanner().plan(costmap_from_grid(grid, CostmapConfig(inflation_radius_m=0.0)), (0.025, 0.025), (0.275, 0.275))
 
 
 def test_occupied_and_out_of_map_raise_typed_errors() -> None:
@@ -145,7 +147,8 @@ def test_occupied_and_out_of_map_raise_typed_errors() -> None:
         p.plan(grid, free_xy, (1.6, 2.525))
     with pytest.raises(GoalOccupiedError, match="unknown"):
         p.plan(grid, free_xy, (1.975, 2.025))
-    assert AStarPlanner(unknown_traversable=True).plan(grid, free_xy, (1.975, 2.025)).path[-1, 0] == 1.975
+    explore = costmap_from_grid(grid, CostmapConfig(unknown_traversable=True))
+    assert AStarPlanner().plan(explore, free_xy, (1.975, 2.025)).path[-1, 0] == 1.975
     with pytest.raises(OutOfMapError, match=r"goal \(0\.500, 2\.100\)"):
         p.plan(grid, free_xy, (0.5, 2.1))
     with pytest.raises(OutOfMapError, match="start"):
@@ -165,11 +168,36 @@ def test_budget_same_cell_and_factory() -> None:
     r = AStarPlanner().plan(grid, (0.325, 0.325), (1.675, 0.325))
     assert r.expanded == 28 and r.cost_m == pytest.approx(27 * 0.05)
     assert isinstance(make_planner("astar"), AStarPlanner)
-    assert isinstance(make_planner("Dijkstra", inflation_radius_m=0.0), DijkstraPlanner)
+    assert isinstance(make_planner("Dijkstra", max_expansions=10), DijkstraPlanner)
     with pytest.raises(ValueError, match="unknown planner"):
         make_planner("bfs")
     with pytest.raises(ValueError, match="max_expansions"):
         AStarPlanner(max_expansions=0)
+
+
+@pytest.mark.parametrize("name", ["astar", "dijkstra", "rrt", "rrtstar"])
+def test_planners_take_search_parameters_only(name: str) -> None:
+    """Nav2's split: an inflation radius given to a planner is refused (it used to be ignored silently
+    whenever a costmap was passed); the costmap carries it, and a raw grid means the default costmap."""
+    with pytest.raises(TypeError, match=r"inflation_radius_m.*costmap"):
+        make_planner(name, inflation_radius_m=0.5)
+    with pytest.raises(TypeError, match="unknown_traversable"):
+        make_planner(name, unknown_traversable=True)
+    with pytest.raises(TypeError):
+        type(make_planner(name))(inflation_radius_m=0.5)  # the constructors have no such argument
+    v = np.zeros((40, 40), dtype=int)
+    v[:30, 20] = 100  # a wall with a gap at the top
+    grid = OccupancyGrid.from_array(v, 0.05)
+    s, g = (0.3, 0.3), (1.7, 0.3)
+    planner = make_planner(name)
+    by_grid = planner.plan(grid, s, g)
+    by_default = planner.plan(costmap_from_grid(grid), s, g)
+    np.testing.assert_array_equal(by_grid.path, by_default.path)
+    # a wider inflation on the costmap changes the plan: the radius is honoured, not ignored
+    wide = planner.plan(costmap_from_grid(grid, CostmapConfig(inflation_radius_m=0.3)), s, g)
+    assert wide.cost_m > by_grid.cost_m + 0.1
+    with pytest.raises(TypeError, match="Costmap"):
+        planner.plan(v, s, g)  # a bare array is neither a grid nor a costmap
 
 
 def test_gradient_keeps_clearance() -> None:
@@ -178,26 +206,53 @@ def test_gradient_keeps_clearance() -> None:
     grid = OccupancyGrid.from_array(v, 0.05)
     s, g = (0.5, 0.3), (2.5, 0.3)
     plain = AStarPlanner().plan(grid, s, g)
-    soft = AStarPlanner(gradient_radius_m=0.4, gradient_weight=5.0)
-    cm = soft.costmap(grid)
-    grad = soft.plan(grid, s, g)
+    cm = costmap_from_grid(grid, CostmapConfig(gradient_radius_m=0.4, gradient_weight=5.0))
+    grad = AStarPlanner().plan(cm, s, g)
     dmin = [float(cm.dist_m[tuple(cm.world_to_cell(p.path[1:-1]).T)].min()) for p in (plain, grad)]
     assert dmin[1] > dmin[0]
     assert grad.cost_m >= plain.cost_m
 
 
 def test_queue_overflow_is_reported_and_the_safe_bound_solves() -> None:
-    from navgym.planners.grid_search import FOUND, OVERFLOW, grid_search
+    from navgym.planners.grid_search import SearchStatus, grid_search
 
     free = np.ones((30, 30), dtype=bool)
     free[5:25, 15] = False
     pen = np.zeros((0, 0))
     for use_h in (True, False):
         args = (free, pen, 1.0, 2, 2, 27, 27, 0.05, use_h, 0)
-        assert grid_search(*args, 0)[0] == OVERFLOW
+        assert grid_search(*args, 0).status is SearchStatus.OVERFLOW
         status, cost, _, cells = grid_search(*args, 8)
-        assert status == FOUND and cost == pytest.approx(reference_cost(free, None, 1.0, 0.05, (2, 2), (27, 27)))
+        assert status is SearchStatus.FOUND and cost == pytest.approx(reference_cost(free, None, 1.0, 0.05, (2, 2), (27, 27)))
         np.testing.assert_array_equal(cells[[0, -1]], [[2, 2], [27, 27]])
+
+
+@pytest.mark.parametrize(
+    ("cells", "err", "match"),
+    [
+        ((-1, 2, 27, 27), OutOfMapError, r"start cell \(row -1, col 2\).*30 x 30"),
+        ((2, 30, 27, 27), OutOfMapError, r"start cell \(row 2, col 30\)"),
+        ((2, 2, 30, 0), OutOfMapError, r"goal cell \(row 30, col 0\)"),
+        ((2, 2, 27, -5), OutOfMapError, r"goal cell \(row 27, col -5\)"),
+        ((10, 15, 27, 27), StartOccupiedError, r"start cell \(row 10, col 15\) is not free"),
+        ((2, 2, 10, 15), GoalOccupiedError, r"goal cell \(row 10, col 15\) is not free"),
+    ],
+)
+def test_kernel_entry_checks_cells(cells: tuple[int, int, int, int], err: type, match: str) -> None:
+    """The public search function checks start/goal cells before the unchecked kernel indexes with them
+    (an out-of-range start used to write outside the arrays)."""
+    from navgym.planners.grid_search import SearchStatus, grid_search
+
+    free = np.ones((30, 30), dtype=bool)
+    free[5:25, 15] = False
+    for use_h in (True, False):
+        with pytest.raises(err, match=match):
+            grid_search(free, None, 1.0, *cells, 0.05, use_h, 0)
+    assert grid_search(free, None, 1.0, 0, 0, 29, 29, 0.05, True, 0).status is SearchStatus.FOUND  # corners are in
+    with pytest.raises(ValueError, match="res"):
+        grid_search(free, None, 1.0, 0, 0, 29, 29, 0.0, True, 0)
+    with pytest.raises(ValueError, match="max_expansions"):
+        grid_search(free, None, 1.0, 0, 0, 29, 29, 0.05, True, -1)
 
 
 def test_comparison_harness_smoke(tmp_path) -> None:
@@ -233,27 +288,28 @@ def test_reused_workspace_matches_fresh_planners() -> None:
     import pickle
 
     grids = [random_problem(seed, 0.2, 0.0)[1] for seed in (3, 4, 3)]
+    cfg = CostmapConfig(inflation_radius_m=0.0)
     for cls in (AStarPlanner, DijkstraPlanner):
-        reused = cls(inflation_radius_m=0.0)
+        reused = cls()
         for grid in grids + grids[::-1]:
-            cm = reused.costmap(grid)
+            cm = costmap_from_grid(grid, cfg)
             free = np.argwhere(cm.free)
             s, g = cm.cell_to_world(free[0]), cm.cell_to_world(free[-1])
             try:
-                want = cls(inflation_radius_m=0.0).plan(grid, s, g)
+                want = cls().plan(cm, s, g)
             except NoPathError:
                 with pytest.raises(NoPathError):
-                    reused.plan(grid, s, g)
+                    reused.plan(cm, s, g)
                 continue
-            _same_plan(reused.plan(grid, s, g), want)
+            _same_plan(reused.plan(cm, s, g), want)
             assert reused._ws is not None and reused._ws.shape == cm.shape
             with reused._ws_lock:  # as if another thread were searching with the workspace
-                _same_plan(reused.plan(grid, s, g), want)
-            tight = cls(inflation_radius_m=0.0)
+                _same_plan(reused.plan(cm, s, g), want)
+            tight = cls()
             tight.queue_factor = 0  # every first attempt overflows: the rerun with the safe bound answers
-            _same_plan(tight.plan(grid, s, g), want)
+            _same_plan(tight.plan(cm, s, g), want)
             assert tight._ws is not None and tight._ws.queue_factor == 8
-            _same_plan(pickle.loads(pickle.dumps(reused)).plan(grid, s, g), want)
+            _same_plan(pickle.loads(pickle.dumps(reused)).plan(cm, s, g), want)
 
 
 @settings(max_examples=60, deadline=None)
@@ -262,16 +318,15 @@ def test_steep_gradient_widens_buckets_and_stays_optimal(seed: int, weight: floa
     """Large gradient weights make a step span more buckets than the ring holds at the default width, so the
     bucket width grows: costs still match csgraph and A* still expands no more than Dijkstra."""
     rng, grid = random_problem(seed, 0.15, 0.0)
-    kw = {"inflation_radius_m": 0.05, "gradient_radius_m": 0.25, "gradient_weight": weight}
-    astar, dijk = AStarPlanner(**kw), DijkstraPlanner(**kw)
-    cm = astar.costmap(grid)
+    cm = costmap_from_grid(grid, CostmapConfig(inflation_radius_m=0.05, gradient_radius_m=0.25, gradient_weight=weight))
+    astar, dijk = AStarPlanner(), DijkstraPlanner()
     free_cells = np.argwhere(cm.free)
     assume(len(free_cells) >= 2 and cm.penalty is not None and cm.penalty.max() > 0)
     s_rc, g_rc = (tuple(free_cells[rng.integers(len(free_cells))]) for _ in range(2))
     ref = reference_cost(cm.free, cm.penalty, weight, cm.resolution_m, s_rc, g_rc)
     assume(np.isfinite(ref))
     s, g = cm.cell_to_world(np.array(s_rc)), cm.cell_to_world(np.array(g_rc))
-    a, d = astar.plan(grid, s, g), dijk.plan(grid, s, g)
+    a, d = astar.plan(cm, s, g), dijk.plan(cm, s, g)
     assert a.cost_m == pytest.approx(ref, rel=1e-9, abs=1e-12)
     assert d.cost_m == pytest.approx(ref, rel=1e-9, abs=1e-12)
     assert a.expanded <= d.expanded

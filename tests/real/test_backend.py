@@ -9,20 +9,21 @@ import numpy as np
 import pytest
 
 from navgym.constants import SCAN_OFFSET_X_M
-from navgym.envs.backend import RobotBackend, Twist
-from navgym.envs.sensor_models import LidarConfig
+from navgym.envs.emulated import emulated_robot
 from navgym.real.backend import TurtleBot3Backend, _arc
 from navgym.real.clock import ScaledClock
 from navgym.real.emulators.plant import FixedScanPlant
 from navgym.real.emulators.rig import EmulatedTurtleBot3
 from navgym.real.errors import DeviceDisconnectedError, OpenCRCommError, RealRobotError, StaleScanError
+from navgym.robot.backend import RobotBackend, Twist
+from navgym.robot.sensor_models import LidarConfig
 
 START = (-2.0, -0.5, 0.0)
 
 
 @pytest.fixture
 def rig(clock: ScaledClock) -> Iterator[EmulatedTurtleBot3]:
-    r = EmulatedTurtleBot3("turtlebot3_world", start=START, clock=clock, lidar=LidarConfig(noise="none")).start()
+    r = emulated_robot("turtlebot3_world", start=START, clock=clock, lidar=LidarConfig(noise="none")).start()
     yield r
     r.stop()
 
@@ -93,7 +94,7 @@ def test_commands_are_clamped_to_the_burger_limits(backend: TurtleBot3Backend, r
 def test_obstacle_inside_the_radius_is_a_collision_and_stops(clock: ScaledClock) -> None:
     ranges = np.full(360, 2.0)
     ranges[[0, 1, 359]] = 0.14  # 0.108 m ahead of base_footprint: inside 0.105 + 0.02
-    with EmulatedTurtleBot3(None, clock=clock, plant=FixedScanPlant(ranges)) as rig:
+    with EmulatedTurtleBot3(FixedScanPlant(ranges), clock=clock) as rig:
         b = TurtleBot3Backend(rig.backend_config(), clock=clock)
         try:
             b.reset()
@@ -151,7 +152,7 @@ class _InterruptingClock(ScaledClock):
 
 
 def test_keyboard_interrupt_in_a_step_stops_then_disables_torque(clock: ScaledClock) -> None:
-    with EmulatedTurtleBot3(None, clock=clock) as rig:
+    with EmulatedTurtleBot3(clock=clock) as rig:
         b = TurtleBot3Backend(rig.backend_config(), clock=_InterruptingClock(clock.rate, after=2))
         b.reset()
         b.step(Twist(0.1, 0.2), 0.2)
@@ -167,7 +168,7 @@ def test_keyboard_interrupt_in_a_step_stops_then_disables_torque(clock: ScaledCl
 
 def test_drive_home_returns_to_the_session_origin(clock: ScaledClock) -> None:
     fast = ScaledClock(4.0)
-    with EmulatedTurtleBot3(None, clock=fast) as rig:
+    with EmulatedTurtleBot3(clock=fast) as rig:
         b = TurtleBot3Backend(rig.backend_config(home_tolerance_m=0.02), clock=fast)
         try:
             b.reset()

@@ -16,6 +16,7 @@ import pytest
 
 from navgym.agents.planner_agent import PlannerAgent
 from navgym.constants import ROBOT_RADIUS_M
+from navgym.envs.emulated import emulated_robot
 from navgym.envs.slam_wrapper import make_ekf_nav
 from navgym.real.backend import TurtleBot3Backend
 from navgym.real.clock import ScaledClock
@@ -31,7 +32,7 @@ THREADS = {"opencr-emulator", "lds01-emulator", "opencr-heartbeat", "lds01-reade
 
 @pytest.fixture
 def rig() -> Iterator[EmulatedTurtleBot3]:
-    r = EmulatedTurtleBot3("turtlebot3_world", start=START, clock=ScaledClock(RATE)).start()
+    r = emulated_robot("turtlebot3_world", start=START, clock=ScaledClock(RATE)).start()
     try:
         yield r
     finally:

@@ -10,23 +10,24 @@ import numpy as np
 import pytest
 
 import navgym  # noqa: F401  (registers the ids)
+from navgym.envs.emulated import emulated_robot
 from navgym.envs.nav_env import NavEnv
-from navgym.envs.sensor_models import LidarConfig
 from navgym.real import check
 from navgym.real.clock import ScaledClock
 from navgym.real.emulators.rig import EmulatedTurtleBot3
+from navgym.robot.sensor_models import LidarConfig
 
 
 @pytest.fixture
 def rig(clock: ScaledClock) -> Iterator[EmulatedTurtleBot3]:
-    r = EmulatedTurtleBot3("turtlebot3_world", start=(-2.0, -0.5, 0.0), clock=clock, lidar=LidarConfig(noise="none"))
+    r = emulated_robot("turtlebot3_world", start=(-2.0, -0.5, 0.0), clock=clock, lidar=LidarConfig(noise="none"))
     yield r.start()
     r.stop()
 
 
 def test_registered_env_has_the_sim_spaces_and_info_keys(rig: EmulatedTurtleBot3) -> None:
     spec = gym.spec("TurtleBot3Real-v0")
-    assert spec.nondeterministic and spec.entry_point == "navgym.real.env:make_real_env"
+    assert spec.nondeterministic and spec.entry_point == "navgym.envs.real_env:make_real_env"
     env = gym.make("TurtleBot3Real-v0", backend_config=rig.backend_config(), clock=rig.clock, goal=(1.0, 0.0))
     sim = NavEnv(backend="kinematic", world="turtlebot3_world")
     try:
@@ -51,7 +52,7 @@ def test_registered_env_has_the_sim_spaces_and_info_keys(rig: EmulatedTurtleBot3
 
 
 def test_nav_env_drives_the_emulated_robot_through_the_world(rig: EmulatedTurtleBot3) -> None:
-    from navgym.real.env import make_real_env
+    from navgym.envs.real_env import make_real_env
 
     env = make_real_env(backend_config=rig.backend_config(), clock=rig.clock, goal=(0.6, 0.0))
     try:
@@ -99,12 +100,12 @@ def test_real_modules_import_no_device_libraries_and_emulator_threads_stop(clock
     import threading
 
     code = (
-        "import sys, navgym.real.env, navgym.real.backend, navgym.real.check, navgym.real.emulators.rig\n"
+        "import sys, navgym.envs.real_env, navgym.real.backend, navgym.real.check, navgym.real.emulators.rig\n"
         "print(','.join(m for m in ('dynamixel_sdk', 'serial') if m in sys.modules))"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == "", r.stderr
-    with EmulatedTurtleBot3(None, clock=clock) as rig:
+    with EmulatedTurtleBot3(clock=clock) as rig:
         names = {t.name for t in threading.enumerate()}
         assert {"opencr-emulator", "lds01-emulator"} <= names
     assert rig.opencr._thread is None and rig.lds._thread is None

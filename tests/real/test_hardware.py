@@ -20,7 +20,7 @@ import os
 import numpy as np
 import pytest
 
-from navgym.envs.backend import Twist
+from navgym.robot.backend import Twist
 
 OPENCR = os.environ.get("NAVGYM_OPENCR_PORT", "/dev/ttyACM0")
 LIDAR = os.environ.get("NAVGYM_LIDAR_PORT", "/dev/ttyUSB0")

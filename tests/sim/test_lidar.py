@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from navgym.envs.sensor_models import LidarConfig
+from navgym.robot.sensor_models import LidarConfig
 from navgym.sim.client import connect
 from navgym.sim.lidar import SCAN_ORIGIN_M, PyBulletLidar
 from navgym.sim.scene import (
@@ -17,7 +17,7 @@ from navgym.sim.scene import (
     prism_mesh,
     remove_scene,
 )
-from navgym.sim.worlds import turtlebot3_world
+from navgym.worlds import turtlebot3_world
 
 POSES = [
     (-2.0, -0.5, 0.0),

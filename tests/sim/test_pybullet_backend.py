@@ -15,11 +15,11 @@ from navgym.constants import (
     TICKS_PER_REV,
     WHEEL_RADIUS_M,
 )
-from navgym.envs.backend import RobotBackend, SensorFrame, Twist
-from navgym.envs.sensor_models import LidarConfig, OdometryNoiseConfig
+from navgym.robot.backend import RobotBackend, SensorFrame, Twist
+from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.sim.backend import PyBulletBackend
 from navgym.sim.robot import ramp_toward, twist_to_wheel_speeds
-from navgym.sim.worlds import stage_world, turtlebot3_world
+from navgym.worlds import stage_world, turtlebot3_world
 
 EXACT = {"lidar": LidarConfig(noise="none"), "odometry": OdometryNoiseConfig(enabled=False)}
 DT = 1.0 / 240.0

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from navgym.envs.sensor_models import LidarConfig, lidar_measure
 from navgym.geometry import se2_compose
-from navgym.sim.worlds import World, make_world
+from navgym.robot.sensor_models import LidarConfig, lidar_measure
 from navgym.slam.grid import GridConfig, OccupancyGrid
 from navgym.slam.raycast import traverse_segment_reference, traverse_segments
+from navgym.worlds import World, make_world
 
 RES = 0.05
 
@@ -233,3 +233,56 @@ def test_numba_and_numpy_traversals_build_identical_maps() -> None:
     assert np.array_equal(grids["numba"].log_odds, grids["numpy"].log_odds)
     assert np.array_equal(grids["numba"].observed, grids["numpy"].observed)
     assert grids["numpy"].observed.sum() > 1000
+
+
+# ------------------------------------------------------------------ from_array: inputs that must fail closed
+def test_boolean_mask_is_an_obstacle_mask_and_astar_does_not_cross_the_wall() -> None:
+    mask = np.zeros((9, 9), dtype=bool)
+    mask[:, 4] = True  # a wall from bottom to top: left and right halves are disconnected
+    g = OccupancyGrid.from_array(mask, 0.1)
+    ros = g.to_ros()
+    assert np.array_equal(ros, np.where(mask, 100, 0))  # True is occupied (100), not 1 %
+    assert np.array_equal(OccupancyGrid.from_array(mask.tolist(), 0.1).to_ros(), ros)  # nested lists of bools too
+    from navgym.planners import AStarPlanner, NoPathError
+
+    with pytest.raises(NoPathError):
+        AStarPlanner(inflation_radius_m=0.0).plan(g, (0.15, 0.45, 0.0), (0.75, 0.45, 0.0))
+    mask[0, 4] = False  # a gap in the wall: now there is a path, and it goes through the gap
+    res = AStarPlanner(inflation_radius_m=0.0).plan(
+        OccupancyGrid.from_array(mask, 0.1), (0.15, 0.45, 0.0), (0.75, 0.45, 0.0)
+    )
+    cells = np.floor(res.path / 0.1).astype(int)
+    assert not np.any(mask[cells[:, 1], cells[:, 0]])
+
+
+def test_nan_cells_are_unknown_never_free() -> None:
+    v = np.array([[np.nan, 0.0, 100.0], [-1.0, 37.0, np.nan]])
+    g = OccupancyGrid.from_array(v, 0.05)
+    assert g.to_ros().tolist() == [[-1, 0, 100], [-1, 37, -1]]
+    assert not g.observed[0, 0] and not g.observed[1, 2]
+    # a NaN written into the log-odds later (corruption, a bad merge) exports as unknown too
+    g = OccupancyGrid.from_array(np.zeros((2, 2), dtype=int), 0.05)
+    g.log_odds[1, 1] = np.nan
+    assert g.to_ros().tolist() == [[0, 0], [0, -1]]
+    from navgym.planners import costmap_from_grid
+
+    cm = costmap_from_grid(g)
+    assert cm.unknown[1, 1] and not cm.free[1, 1]
+
+
+@pytest.mark.parametrize(
+    ("values", "match"),
+    [
+        (np.array([[0.5, 0.0]]), "whole numbers"),
+        (np.array([[np.inf, 0.0]]), "whole numbers"),
+        (np.array([[0, 101]]), "101"),
+        (np.array([[-2, 0]]), "-2"),
+        (np.array([[1 + 1j, 0]]), "complex"),
+        (np.array([["100", "0"]]), "dtype"),
+        (np.array([[None, 0]], dtype=object), "object"),
+        (np.zeros(4, dtype=bool), "2D"),
+    ],
+)
+def test_from_array_rejects_values_it_cannot_read(values: np.ndarray, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        OccupancyGrid.from_array(values, 0.05)

@@ -8,13 +8,13 @@ import pytest
 from scipy.stats import chi2
 
 from navgym.constants import SCAN_OFFSET_X_M
-from navgym.envs.sensor_models import LidarConfig, lidar_measure
 from navgym.geometry import se2_compose, se2_inverse, transform_points
-from navgym.sim.worlds import World, make_world
+from navgym.robot.sensor_models import LidarConfig, lidar_measure
 from navgym.slam.circle_fit import center_covariance_nb, line_sse_nb, mean_inscribed_angle_nb
 from navgym.slam.clustering import is_closed
 from navgym.slam.landmarks import LandmarkConfig, extract_landmarks, fit_circle, fit_circle_known_radius
 from navgym.slam.types import Detection
+from navgym.worlds import World, make_world
 
 SIGMA = 0.01  # 1 cm point noise
 R_PILLAR = 0.15

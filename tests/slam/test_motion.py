@@ -138,3 +138,19 @@ def test_invalid_inputs_raise() -> None:
         motion_jacobian([0.0, 0.0, 0.0], [np.inf, 0.1])
     with pytest.raises(ValueError, match="wheel_radius_m"):
         body_twist([0.1, 0.1], 0.0, 0.08)
+
+
+@pytest.mark.parametrize("dphi", [(0.3, 0.3), (0.1, 0.4), (-0.2, 0.2), (1e-7, 2e-7), (0.5, -0.1)])
+def test_the_scalar_arc_equals_the_filter_motion_model(dphi: tuple[float, float]) -> None:
+    # one physical model: the arc every simulator and dead reckoning uses is the filter's g (eq. 3.21)
+    from navgym.slam.motion import arc_pose, body_twist, dead_reckon, motion_model
+
+    pose = np.array([0.4, -1.2, 2.9])
+    x, y, th = arc_pose(*pose, *dphi)
+    g = motion_model(pose, body_twist(np.array(dphi)))
+    np.testing.assert_allclose([x, y], g[:2], atol=1e-12)
+    assert abs(np.angle(np.exp(1j * (th - g[2])))) < 1e-12
+    ticks = np.array([4096, 2048])
+    np.testing.assert_allclose(
+        dead_reckon(pose, ticks), motion_model(pose, body_twist(ticks * 2 * np.pi / 4096)), atol=1e-12
+    )

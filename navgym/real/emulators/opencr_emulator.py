@@ -31,12 +31,12 @@ from navgym.constants import (
     WHEEL_RADIUS_M,
     XL430_VELOCITY_LIMIT_UNITS,
 )
-from navgym.envs.backend import Twist
 from navgym.real import control_table as ct
 from navgym.real.clock import Clock, MonotonicClock
 from navgym.real.emulators import protocol2 as p2
 from navgym.real.emulators.plant import Plant
 from navgym.real.emulators.pty_link import PtyDevice
+from navgym.robot.backend import Twist
 
 log = logging.getLogger(__name__)
 

@@ -1,19 +1,23 @@
-"""What the emulated wheels drive: a body moving through a World, seen by the emulated lidar.
+"""What an emulated robot's devices drive: the plant protocol, and a fixed-scan plant for driver tests.
 
-:class:`KinematicPlant` wraps :class:`navgym.envs.kinematic.KinematicBackend` (the same kinematic
-fake the sim envs use), so the emulated robot moves through a world with its collision handling.
-:class:`FixedScanPlant` holds one scan and only tracks the pose by dead reckoning (driver tests).
+A plant is the physical world behind a device emulator: the wheels move it (:meth:`Plant.advance`), the
+lidar sees it (:meth:`Plant.scan`). The emulators in ``navgym.real.emulators`` take one by injection;
+a plant that moves through a simulated world lives in ``navgym.sim.plant`` (the test rig builds it).
+:class:`FixedScanPlant` holds one scan and only tracks the pose by dead reckoning.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from navgym.envs.backend import Twist
+from navgym.constants import HALF_TRACK_M, WHEEL_RADIUS_M
+from navgym.robot.backend import Twist
+from navgym.slam.motion import arc_pose
+
+__all__ = ["FixedScanPlant", "Plant"]
 
 
 class Plant(Protocol):
@@ -38,14 +42,11 @@ class FixedScanPlant:
         self._pose = np.asarray(start, dtype=np.float64).copy()
 
     def advance(self, cmd: Twist, duration_s: float) -> None:
-        x, y, th = self._pose
+        # the twist as wheel angle increments (inverse of eq. 3.19), then the one arc odometry
         v, w, dt = cmd.v_mps, cmd.omega_radps, duration_s
-        if abs(w) < 1e-9:
-            x, y = x + v * dt * math.cos(th), y + v * dt * math.sin(th)
-        else:  # exact arc
-            x += v / w * (math.sin(th + w * dt) - math.sin(th))
-            y -= v / w * (math.cos(th + w * dt) - math.cos(th))
-        self._pose = np.array([x, y, th + w * dt])
+        dl = (v - w * HALF_TRACK_M) * dt / WHEEL_RADIUS_M
+        dr = (v + w * HALF_TRACK_M) * dt / WHEEL_RADIUS_M
+        self._pose = np.array(arc_pose(float(self._pose[0]), float(self._pose[1]), float(self._pose[2]), dl, dr))
 
     @property
     def pose(self) -> NDArray[np.float64]:
@@ -53,48 +54,3 @@ class FixedScanPlant:
 
     def scan(self) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
         return self._scan.copy(), self._scan > 0
-
-
-class KinematicPlant:
-    """The robot moves through ``world`` under :class:`KinematicBackend` (scans from its lidar model)."""
-
-    def __init__(
-        self, world: Any, *, start: tuple[float, float, float] | None = None, lidar: Any = None, seed: int = 0
-    ):
-        from navgym.envs.kinematic import KinematicBackend
-        from navgym.envs.sensor_models import LidarConfig, OdometryNoiseConfig
-
-        self.world = world
-        self._backend = KinematicBackend(
-            world,
-            lidar=lidar if lidar is not None else LidarConfig(),
-            odometry=OdometryNoiseConfig(enabled=False),
-            control_period_s=0.02,
-        )
-        start = tuple(world.default_start) if start is None else start
-        self._frame = self._backend.reset(seed=seed, options={"start": start, "world": world})
-
-    def advance(self, cmd: Twist, duration_s: float) -> None:
-        self._frame = self._backend.step(cmd, duration_s)
-
-    @property
-    def pose(self) -> NDArray[np.float64]:
-        p = self._frame.pose_true
-        if p is None:
-            raise RuntimeError("the kinematic backend returned no ground truth pose")
-        return np.asarray(p, dtype=np.float64).copy()
-
-    @property
-    def ticks(self) -> NDArray[np.int64]:
-        """True wheel angles as encoder counts (the backend's encoder model runs without noise)."""
-        return np.asarray(self._frame.ticks, dtype=np.int64).copy()
-
-    @property
-    def collision(self) -> bool:
-        return bool(self._frame.collision)
-
-    def scan(self) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
-        return self._frame.scan.copy(), self._frame.valid.copy()
-
-    def close(self) -> None:
-        self._backend.close()

@@ -1,7 +1,7 @@
 """A whole emulated TurtleBot3: OpenCR + LDS-01 emulators on two ptys, one clock, one plant.
 
-``EmulatedTurtleBot3(world="turtlebot3_world")`` drives a :class:`KinematicPlant` through the world
-(its lidar feeds the LDS-01 stream); ``EmulatedTurtleBot3(world=None)`` uses a :class:`FixedScanPlant`.
+The plant is injected (``EmulatedTurtleBot3(plant)``): ``navgym.envs.emulated`` builds one that drives
+through a simulated world (its lidar feeds the LDS-01 stream); without one a :class:`FixedScanPlant` is used.
 :meth:`backend_config` gives a :class:`TurtleBot3BackendConfig` pointing at the two ptys.
 """
 
@@ -14,34 +14,27 @@ from navgym.real.backend import TurtleBot3Backend
 from navgym.real.clock import Clock, ScaledClock
 from navgym.real.emulators.lds_emulator import LDS01Emulator
 from navgym.real.emulators.opencr_emulator import OpenCREmulator, OpenCREmulatorConfig
-from navgym.real.emulators.plant import FixedScanPlant, KinematicPlant, Plant
+from navgym.real.emulators.plant import FixedScanPlant, Plant
 
 
 class EmulatedTurtleBot3:
     def __init__(
         self,
-        world: Any = "turtlebot3_world",
+        plant: Plant | None = None,
         *,
         start: tuple[float, float, float] | None = None,
         clock: Clock | None = None,
-        lidar: Any = None,
         seed: int = 0,
         opencr_config: OpenCREmulatorConfig | None = None,
-        plant: Plant | None = None,
         **lds_kwargs: Any,
     ) -> None:
         self.clock = clock or ScaledClock(1.0)
         if plant is None:
-            if world is None:
-                plant = FixedScanPlant(start=start or (0.0, 0.0, 0.0))
-            else:
-                if isinstance(world, str):
-                    from navgym.sim.worlds import make_world
-
-                    world = make_world(world, seed=seed)
-                plant = KinematicPlant(world, start=start, lidar=lidar, seed=seed)
+            plant = FixedScanPlant(start=start or (0.0, 0.0, 0.0))
+        elif start is not None:
+            raise ValueError("start places a FixedScanPlant; an injected plant carries its own start pose")
         self.plant = plant
-        self.world = world
+        self.world = getattr(plant, "world", None)
         self.opencr = OpenCREmulator(opencr_config, clock=self.clock, plant=plant, seed=seed)
         self.lds = LDS01Emulator(self.opencr.world_scan, clock=self.clock, **lds_kwargs)
 
@@ -90,18 +83,3 @@ class EmulatedTurtleBot3Backend(TurtleBot3Backend):
             super().close()
         finally:
             self.rig.stop()
-
-
-def make_emulated_backend(
-    world: Any = "turtlebot3_world",
-    *,
-    lidar: Any = None,
-    start: tuple[float, float, float] | None = None,
-    clock: Clock | None = None,
-    seed: int = 0,
-    **config_overrides: Any,
-) -> EmulatedTurtleBot3Backend:
-    """The real backend against a fresh emulated robot in ``world`` (a World, a name, or None for a
-    fixed-scan plant), e.g. for the RobotBackend contract test."""
-    rig = EmulatedTurtleBot3(world, start=start, clock=clock, lidar=lidar, seed=seed).start()
-    return EmulatedTurtleBot3Backend(rig, **config_overrides)

@@ -38,12 +38,13 @@ from navgym.constants import (
     SCAN_OFFSET_X_M,
     WHEEL_RADIUS_M,
 )
-from navgym.envs.backend import SensorFrame, Twist
-from navgym.envs.backend_common import check_world, parse_reset_options, start_pose
-from navgym.envs.fast_raycast import FastRayCaster, clearance_kernel
-from navgym.envs.sensor_models import EncoderModel, LidarConfig, OdometryNoiseConfig, lidar_measure
 from navgym.geometry import wrap_angle
-from navgym.sim.worlds import World
+from navgym.robot.backend import SensorFrame, Twist
+from navgym.robot.sensor_models import EncoderModel, LidarConfig, OdometryNoiseConfig, lidar_measure
+from navgym.sim.fast_raycast import FastRayCaster, clearance_kernel
+from navgym.sim.reset_options import check_world, parse_reset_options, start_pose
+from navgym.slam.motion import arc_pose
+from navgym.worlds import World
 
 log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
@@ -78,20 +79,6 @@ def ramp_wheel(rate_radps: float, target_radps: float, accel_radps2: float, dt_s
         return target_radps, 0.5 * (rate_radps + target_radps) * tau + target_radps * (dt_s - tau)
     new = rate_radps + math.copysign(dv, diff)
     return new, 0.5 * (rate_radps + new) * dt_s
-
-
-@numba.njit(cache=True)
-def arc_pose(x: float, y: float, th: float, dphi_l: float, dphi_r: float) -> tuple[float, float, float]:
-    """Exact constant-twist motion from wheel angle increments (eq. 3.19, 3.20/3.21).
-
-    Written as chord = ds * sin(dth/2)/(dth/2) along th + dth/2, which equals eq. 3.21 and tends to
-    eq. 3.20 as dth -> 0 without a switch."""
-    ds = 0.5 * WHEEL_RADIUS_M * (dphi_l + dphi_r)  # v_bx dt, eq. 3.19
-    dth = 0.5 * WHEEL_RADIUS_M / HALF_TRACK_M * (dphi_r - dphi_l)  # omega_b dt, eq. 3.19
-    h = 0.5 * dth
-    chord = ds * (math.sin(h) / h if abs(h) > 1e-9 else 1.0 - h * h / 6.0)
-    a = th + h
-    return x + chord * math.cos(a), y + chord * math.sin(a), th + dth
 
 
 @numba.njit(cache=True)

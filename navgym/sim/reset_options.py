@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.constants import ROBOT_RADIUS_M
-from navgym.sim.worlds import World
+from navgym.worlds import World
 
 __all__ = ["RESET_OPTIONS", "check_world", "parse_reset_options", "start_pose"]
 
@@ -22,7 +22,7 @@ RESET_OPTIONS = ("start", "world")  # the reset options a simulated backend acce
 def check_world(world: object, name: str = "world") -> World:
     """``world`` itself when it is a :class:`World`, else ValueError naming ``name`` and the type given."""
     if not isinstance(world, World):
-        raise ValueError(f"{name} must be a navgym.sim.worlds.World, got {type(world).__name__}")
+        raise ValueError(f"{name} must be a navgym.worlds.World, got {type(world).__name__}")
     return world
 
 

@@ -7,7 +7,7 @@ import numpy as np
 from scipy import ndimage
 
 from navgym.constants import LANDMARK_RADIUS_M, ROBOT_RADIUS_M
-from navgym.sim.worlds.world import FloatArray, World
+from navgym.worlds.world import FloatArray, World
 
 WORLD_NAMES = ("turtlebot3_world", "stage", "random")
 

@@ -14,7 +14,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from navgym.sim.worlds import World
+from navgym.worlds import World
 
 FloatArray = NDArray[np.float64]
 

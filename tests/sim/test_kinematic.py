@@ -20,11 +20,11 @@ from navgym.constants import (
     TICK_TO_RAD,
     WHEEL_RADIUS_M,
 )
-from navgym.envs.backend import Twist
-from navgym.envs.fast_raycast import FastRayCaster
-from navgym.envs.kinematic import KinematicBackend
-from navgym.envs.sensor_models import LidarConfig, OdometryNoiseConfig
-from navgym.sim.worlds import World, make_world, stage_world, turtlebot3_world
+from navgym.robot.backend import Twist
+from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
+from navgym.sim.fast_raycast import FastRayCaster
+from navgym.sim.kinematic import KinematicBackend
+from navgym.worlds import World, make_world, stage_world, turtlebot3_world
 
 NO_ODOM_NOISE = OdometryNoiseConfig(enabled=False)
 EXACT_LIDAR = LidarConfig(noise="none", resolution_m=0.0)

@@ -1,6 +1,6 @@
 """World definitions as pure data (no pybullet)."""
 
-from navgym.sim.worlds.catalog import (
+from navgym.worlds.catalog import (
     WORLD_NAMES,
     free_space_mask,
     make_world,
@@ -9,7 +9,7 @@ from navgym.sim.worlds.catalog import (
     stage_world,
     turtlebot3_world,
 )
-from navgym.sim.worlds.world import World
+from navgym.worlds.world import World
 
 __all__ = [
     "WORLD_NAMES",

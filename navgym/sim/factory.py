@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from navgym.envs.backend import RobotBackend
-from navgym.envs.sensor_models import LidarConfig, OdometryNoiseConfig
-from navgym.sim.worlds import World
+from navgym.robot.backend import RobotBackend
+from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
+from navgym.worlds import World
 
 BACKEND_NAMES = ("pybullet", "kinematic")
 
@@ -33,7 +33,7 @@ def make_backend(
     if name == "kinematic":
         if render:
             raise ValueError("the kinematic backend has no GUI; use backend='pybullet' for render_mode='human'")
-        from navgym.envs.kinematic import KinematicBackend
+        from navgym.sim.kinematic import KinematicBackend
 
         return KinematicBackend(world, lidar=lidar, odometry=odometry, control_period_s=control_period_s, **kw)
     raise ValueError(f"unknown backend {name!r}; choose one of {BACKEND_NAMES}")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from navgym.constants import ROBOT_RADIUS_M
-from navgym.sim.worlds import make_world, random_world, sample_start_goal, stage_world, turtlebot3_world
+from navgym.worlds import make_world, random_world, sample_start_goal, stage_world, turtlebot3_world
 
 
 def test_turtlebot3_world_layout() -> None:
