@@ -102,24 +102,48 @@ def _read_capped(path: Path, max_bytes: int, what: str) -> bytes:
 
 
 # ------------------------------------------------------------------------------------------ PGM
-def write_pgm(path: str | Path, image: NDArray[np.uint8]) -> None:
-    """Binary P5 greyscale, maxval 255; ``image`` (H, W) uint8 with row 0 = top."""
+def _pgm_bytes(image: NDArray[np.uint8]) -> bytes:
     img = np.asarray(image)
-    if img.ndim != 2 or img.dtype != np.uint8:
-        raise ValueError(f"image must be a 2D uint8 array, got {img.dtype} {img.shape}")
+    if img.ndim != 2 or img.dtype != np.uint8 or img.size == 0:
+        raise ValueError(f"image must be a non-empty 2D uint8 array, got {img.dtype} {img.shape}")
     h, w = img.shape
-    with open(path, "wb") as f:
-        f.write(f"P5\n{w} {h}\n255\n".encode("ascii"))
-        f.write(np.ascontiguousarray(img).tobytes())
+    return f"P5\n{w} {h}\n255\n".encode("ascii") + np.ascontiguousarray(img).tobytes()
 
 
-def _pgm_tokens(data: bytes, count: int) -> tuple[list[int], int]:
+def _atomic_write_all(files: Mapping[Path, bytes]) -> None:
+    """Write each file to a temporary sibling, then rename them all into place (os.replace).
+
+    Any failure before the renames removes the temporaries and leaves the targets as they were.
+    """
+    tmps: dict[Path, Path] = {}
+    try:
+        for path, data in files.items():
+            tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+            tmps[path] = tmp
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+        for path, tmp in tmps.items():
+            os.replace(tmp, path)
+    finally:
+        for tmp in tmps.values():
+            tmp.unlink(missing_ok=True)  # gone after a successful replace
+
+
+def write_pgm(path: str | Path, image: NDArray[np.uint8]) -> None:
+    """Binary P5 greyscale, maxval 255; ``image`` (H, W) uint8 with row 0 = top. Atomic (temp + rename)."""
+    _atomic_write_all({Path(path): _pgm_bytes(image)})
+
+
+def _pgm_tokens(data: bytes, count: int, src: Path) -> tuple[list[int], int]:
     """Read ``count`` header integers after the magic, skipping whitespace and # comments."""
     vals: list[int] = []
     i = 2
     while len(vals) < count:
         if i >= len(data):
-            raise ValueError("truncated PGM header")
+            raise ValueError(f"{src}: truncated PGM header")
         ch = data[i : i + 1]
         if ch == b"#":
             while i < len(data) and data[i : i + 1] not in (b"\n", b"\r"):
@@ -131,45 +155,76 @@ def _pgm_tokens(data: bytes, count: int) -> tuple[list[int], int]:
             while j < len(data) and data[j : j + 1].isdigit():
                 j += 1
             if j == i:
-                raise ValueError(f"bad PGM header byte {ch!r} at offset {i}")
+                raise ValueError(f"{src}: bad PGM header byte {ch!r} at offset {i}")
+            if j - i > _MAX_HEADER_DIGITS:
+                raise ValueError(f"{src}: PGM header number at offset {i} has {j - i} digits")
             vals.append(int(data[i:j]))
             i = j
     return vals, i + 1  # exactly one whitespace byte separates maxval from the raster (P5)
 
 
-def read_pgm(path: str | Path) -> tuple[NDArray[np.float64], int]:
-    """Read a P5 (binary) or P2 (ASCII) PGM: returns (pixels (H, W) as float, maxval), row 0 = top."""
-    data = Path(path).read_bytes()
+def _parse_pgm(data: bytes, src: Path, max_cells: int) -> tuple[NDArray[np.float64], int]:
     magic = data[:2]
     if magic not in (b"P5", b"P2"):
-        raise ValueError(f"{path}: not a PGM (magic {magic!r}); expected P5 or P2")
-    (w, h, maxval), off = _pgm_tokens(data, 3)
+        raise ValueError(f"{src}: not a PGM (magic {magic!r}); expected P5 or P2")
+    (w, h, maxval), off = _pgm_tokens(data, 3, src)
     if w <= 0 or h <= 0 or not 0 < maxval < 65536:
-        raise ValueError(f"{path}: bad PGM size {w}x{h} or maxval {maxval}")
+        raise ValueError(f"{src}: bad PGM size {w}x{h} or maxval {maxval} (need width, height > 0, 0 < maxval < 65536)")
+    if w * h > max_cells:
+        raise ValueError(f"{src}: PGM declares {w}x{h} = {w * h} cells, over the cap of {max_cells} (max_cells)")
     if magic == b"P5":
         dtype = np.dtype(np.uint8) if maxval < 256 else np.dtype(">u2")
         n = w * h * dtype.itemsize
         if len(data) - off < n:
-            raise ValueError(f"{path}: PGM raster truncated ({len(data) - off} of {n} bytes)")
-        pix = np.frombuffer(data, dtype=dtype, count=w * h, offset=off)
+            raise ValueError(f"{src}: PGM raster truncated ({len(data) - off} of {n} bytes)")
+        pix = np.frombuffer(data, dtype=dtype, count=w * h, offset=off).astype(np.int64)
     else:
-        pix = np.array(data[off - 1 :].split(), dtype=np.int64)
-        if pix.size < w * h:
-            raise ValueError(f"{path}: PGM raster truncated ({pix.size} of {w * h} values)")
-        pix = pix[: w * h]
+        tokens = data[off - 1 :].split(maxsplit=w * h)[: w * h]
+        if len(tokens) < w * h:
+            raise ValueError(f"{src}: PGM raster truncated ({len(tokens)} of {w * h} values)")
+        if not all(t.isdigit() and len(t) <= _MAX_HEADER_DIGITS for t in tokens):
+            raise ValueError(f"{src}: P2 raster values must be non-negative integers")
+        pix = np.array([int(t) for t in tokens], dtype=np.int64)
+    over = pix > maxval
+    if np.any(over):
+        first = int(np.argmax(over))
+        raise ValueError(
+            f"{src}: {int(over.sum())} PGM pixels exceed maxval {maxval}, first {int(pix[first])} at "
+            f"(row {first // w}, col {first % w})"
+        )
     return pix.reshape(h, w).astype(np.float64), maxval
 
 
-def _read_image(path: Path) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+def read_pgm(
+    path: str | Path, *, max_cells: int = MAX_MAP_CELLS, max_bytes: int = MAX_IMAGE_BYTES
+) -> tuple[NDArray[np.float64], int]:
+    """Read a P5 (binary) or P2 (ASCII) PGM: returns (pixels (H, W) as float, maxval), row 0 = top.
+
+    Raises ValueError for a non-regular file, a file over ``max_bytes``, a raster over ``max_cells``,
+    a truncated raster or a pixel above maxval.
+    """
+    path = Path(path)
+    return _parse_pgm(_read_capped(path, max_bytes, "PGM image"), path, max_cells)
+
+
+def _read_image(path: Path, max_cells: int, max_bytes: int) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
     """(mean of the R, G, B channels in [0, 1] (H, W), alpha in [0, 1] or None if the image has none)."""
-    if path.suffix.lower() in (".pgm", ".pnm") or path.read_bytes()[:2] in (b"P5", b"P2"):
-        pix, maxval = read_pgm(path)
+    data = _read_capped(path, max_bytes, "map image")
+    if path.suffix.lower() in (".pgm", ".pnm") or data[:2] in (b"P5", b"P2"):
+        pix, maxval = _parse_pgm(data, path, max_cells)
         return pix / maxval, None
     try:
         from PIL import Image
     except ImportError as exc:  # pragma: no cover - Pillow comes with matplotlib
         raise ValueError(f"{path}: only PGM is supported without Pillow") from exc
-    with Image.open(path) as im:
+    try:
+        im = Image.open(io.BytesIO(data))
+    except Exception as exc:  # Pillow raises several types for undecodable data
+        raise ValueError(f"{path}: not a readable image: {exc}") from exc
+    with im:
+        w, h = im.size
+        if w * h > max_cells:  # checked on the header, before decoding
+            raise ValueError(f"{path}: image declares {w}x{h} = {w * h} cells, over the cap of {max_cells}")
         rgba = np.asarray(im.convert("RGBA"), dtype=np.float64) / 255.0
         has_alpha = "A" in im.getbands() or "transparency" in im.info
     return rgba[..., :3].mean(axis=-1), (rgba[..., 3] if has_alpha else None)
@@ -182,14 +237,15 @@ def save_map(
     """Write ``<stem>.pgm`` and the YAML at ``yaml_path`` (trinary mode); returns the YAML path.
 
     Cells are classified with ``free_thresh`` / ``occupied_thresh`` (Nav2 map_saver rule); the YAML
-    records ``occupied_thresh`` and min(free_thresh, 0.196) so that the file reloads losslessly.
+    records ``occupied_thresh`` and min(free_thresh, 0.196) so that the file reloads losslessly. Both
+    files are written to temporaries and renamed into place: a failure leaves no partial file and
+    keeps any previous map there unchanged.
     """
     if not (0.0 <= free_thresh < occupied_thresh <= 1.0):
         raise ValueError(f"need 0 <= free_thresh < occupied_thresh <= 1, got {free_thresh}, {occupied_thresh}")
     yaml_path = Path(yaml_path)
     if yaml_path.suffix.lower() not in (".yaml", ".yml"):
         raise ValueError(f"yaml_path must end in .yaml or .yml, got {yaml_path}")
-    yaml_path.parent.mkdir(parents=True, exist_ok=True)
     pgm_path = yaml_path.with_suffix(".pgm")
     v = grid.to_ros().astype(np.int64)  # row 0 = bottom
     free_int = int(np.rint(free_thresh * 100.0))
@@ -198,7 +254,6 @@ def save_map(
     known = (v >= 0) & (v <= 100)
     img[known & (v >= occ_int)] = OCCUPIED_PIXEL
     img[known & (v <= free_int)] = FREE_PIXEL  # Nav2 tests "free" first
-    write_pgm(pgm_path, img[::-1])  # image row 0 = top = grid row H-1
     meta = {
         "image": pgm_path.name,
         "mode": "trinary",
@@ -208,7 +263,12 @@ def save_map(
         "occupied_thresh": float(occupied_thresh),
         "free_thresh": min(float(free_thresh), UNKNOWN_READ_FREE_THRESH),
     }
-    yaml_path.write_text(yaml.safe_dump(meta, sort_keys=False, default_flow_style=None))
+    files = {
+        pgm_path: _pgm_bytes(img[::-1]),  # image row 0 = top = grid row H-1
+        yaml_path: yaml.safe_dump(meta, sort_keys=False, default_flow_style=None).encode("utf-8"),
+    }
+    yaml_path.parent.mkdir(parents=True, exist_ok=True)
+    _atomic_write_all(files)
     logger.info("saved map %s (%d x %d)", yaml_path, v.shape[1], v.shape[0])
     return yaml_path
 
@@ -238,38 +298,112 @@ def _cells_from_occ(
     return out
 
 
-def load_map(yaml_path: str | Path, config: GridConfig | None = None) -> OccupancyGrid:
-    """Read a map_server YAML (+ its image) into an :class:`OccupancyGrid` (row 0 = bottom)."""
-    yaml_path = Path(yaml_path)
+# ------------------------------------------------------------------------------------------ load
+class _MapYAMLLoader(yaml.SafeLoader):
+    """SafeLoader without aliases: a map YAML needs none, and ``*a`` nests that print exponentially
+    large (a "billion laughs" file) are refused while composing instead of expanded later."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise yaml.composer.ComposerError(
+                None, None, f"alias *{event.anchor} not allowed in a map YAML", event.start_mark
+            )
+        return super().compose_node(parent, index)
+
+
+def _parse_yaml(yaml_path: Path) -> dict[str, Any]:
+    text = _read_capped(yaml_path, MAX_YAML_BYTES, "map YAML")
     try:
-        meta = yaml.safe_load(yaml_path.read_text())
+        meta = yaml.load(text, Loader=_MapYAMLLoader)  # a SafeLoader subclass: no arbitrary objects
     except yaml.YAMLError as exc:
-        raise ValueError(f"{yaml_path}: invalid YAML: {exc}") from exc
+        raise ValueError(f"{yaml_path}: invalid map YAML: {exc}") from exc
+    except RecursionError as exc:
+        raise ValueError(f"{yaml_path}: invalid map YAML: nested too deeply") from exc
     if not isinstance(meta, dict):
         raise ValueError(f"{yaml_path}: expected a mapping, got {type(meta).__name__}")
     for key in ("image", "resolution", "origin", "occupied_thresh", "free_thresh"):
         if key not in meta:
             raise ValueError(f"{yaml_path}: missing key {key!r}")
-    origin = meta["origin"]
-    if not isinstance(origin, list | tuple) or len(origin) != 3:
-        raise ValueError(f"{yaml_path}: origin must have 3 elements [x, y, yaw], got {origin!r}")
-    ox, oy, yaw = (float(x) for x in origin)
-    if not math.isclose(math.remainder(yaw, 2 * math.pi), 0.0, abs_tol=1e-9):
-        raise ValueError(f"{yaml_path}: origin yaw {yaw} is not supported (axis-aligned grids only)")
-    mode = str(meta.get("mode", "trinary"))
-    if mode not in ("trinary", "scale", "raw"):
-        raise ValueError(f"{yaml_path}: mode must be trinary, scale or raw, got {mode!r}")
-    negate = meta.get("negate", 0)
-    if isinstance(negate, bool):
-        negate = int(negate)
-    if negate not in (0, 1):
-        raise ValueError(f"{yaml_path}: negate must be 0 or 1, got {negate!r}")
-    occupied_thresh, free_thresh = float(meta["occupied_thresh"]), float(meta["free_thresh"])
-    resolution = float(meta["resolution"])
-    image = Path(str(meta["image"]))
+    return meta
+
+
+def _finite(value: Any, key: str, src: Path) -> float:
+    """A YAML int or float that is finite (bools and strings are refused)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{src}: key {key!r} must be a number, got {_short.repr(value)}")
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        raise ValueError(f"{src}: key {key!r} must be finite, got {_short.repr(value)}")
+    return x
+
+
+def _image_path(meta: Mapping[str, Any], yaml_path: Path, allow_external_image: bool) -> Path:
+    raw = meta["image"]
+    if not isinstance(raw, str) or not raw or "\0" in raw:
+        raise ValueError(f"{yaml_path}: key 'image' must be a non-empty file name, got {_short.repr(raw)}")
+    image = Path(raw)
     if not image.is_absolute():
         image = yaml_path.parent / image
-    shade, alpha = _read_image(image)
+    if not allow_external_image:
+        root = yaml_path.parent.resolve()
+        real = image.resolve()  # follows symlinks and '..'
+        if not real.is_relative_to(root):
+            raise ValueError(
+                f"{yaml_path}: key 'image' {raw!r} resolves to {real}, outside the YAML's folder {root} "
+                "(pass allow_external_image=True to load it)"
+            )
+    return image
+
+
+def load_map(
+    yaml_path: str | Path,
+    config: GridConfig | None = None,
+    *,
+    allow_external_image: bool = False,
+    max_cells: int = MAX_MAP_CELLS,
+    max_image_bytes: int = MAX_IMAGE_BYTES,
+) -> OccupancyGrid:
+    """Read a map_server YAML (+ its image) into an :class:`OccupancyGrid` (row 0 = bottom).
+
+    The image must resolve (symlinks and '..' followed) inside the YAML's folder unless
+    ``allow_external_image``; the YAML (at most MAX_YAML_BYTES) and the image (at most
+    ``max_image_bytes``) must be regular files; the raster may hold at most ``max_cells`` cells.
+    Raises FileNotFoundError for a missing file and ValueError, naming the file and the key, for a
+    refused file or a bad value: YAML aliases, a non-finite or non-positive ``resolution``, thresholds
+    outside [0, 1] or with ``free_thresh >= occupied_thresh``, a rotated ``origin``, a pixel above maxval.
+    """
+    yaml_path = Path(yaml_path)
+    meta = _parse_yaml(yaml_path)
+    origin = meta["origin"]
+    if not isinstance(origin, list) or len(origin) != 3:
+        raise ValueError(f"{yaml_path}: key 'origin' must have 3 elements [x, y, yaw], got {_short.repr(origin)}")
+    ox, oy, yaw = (_finite(x, "origin", yaml_path) for x in origin)
+    if not math.isclose(math.remainder(yaw, 2 * math.pi), 0.0, abs_tol=1e-9):
+        raise ValueError(f"{yaml_path}: key 'origin' yaw {yaw} is not supported (axis-aligned grids only)")
+    mode = meta.get("mode", "trinary")
+    if mode not in ("trinary", "scale", "raw"):
+        raise ValueError(f"{yaml_path}: key 'mode' must be trinary, scale or raw, got {_short.repr(mode)}")
+    negate = meta.get("negate", 0)
+    if negate not in (0, 1) or isinstance(negate, float):  # 0, 1, false, true
+        raise ValueError(f"{yaml_path}: key 'negate' must be 0 or 1, got {_short.repr(negate)}")
+    resolution = _finite(meta["resolution"], "resolution", yaml_path)
+    if resolution <= 0:
+        raise ValueError(f"{yaml_path}: key 'resolution' must be > 0 [m/cell], got {resolution}")
+    thresh = {key: _finite(meta[key], key, yaml_path) for key in ("occupied_thresh", "free_thresh")}
+    for key, x in thresh.items():
+        if not 0.0 <= x <= 1.0:
+            raise ValueError(f"{yaml_path}: key {key!r} must be in [0, 1], got {x}")
+    occupied_thresh, free_thresh = thresh["occupied_thresh"], thresh["free_thresh"]
+    if free_thresh >= occupied_thresh:
+        raise ValueError(
+            f"{yaml_path}: key 'free_thresh' ({free_thresh}) must be < 'occupied_thresh' ({occupied_thresh})"
+        )
+    image = _image_path(meta, yaml_path, allow_external_image)
+    shade, alpha = _read_image(image, max_cells, max_image_bytes)
     opaque = np.ones(shade.shape, dtype=bool) if alpha is None else alpha >= 1.0
     if mode == "trinary" and alpha is not None:
         shade = (3.0 * shade + alpha) / 4.0  # Nav2 averages (1 - transparency) in as a 4th channel

@@ -243,14 +243,14 @@ def test_boolean_mask_is_an_obstacle_mask_and_astar_does_not_cross_the_wall() ->
     ros = g.to_ros()
     assert np.array_equal(ros, np.where(mask, 100, 0))  # True is occupied (100), not 1 %
     assert np.array_equal(OccupancyGrid.from_array(mask.tolist(), 0.1).to_ros(), ros)  # nested lists of bools too
-    from navgym.planners import AStarPlanner, NoPathError
+    from navgym.planners import AStarPlanner, CostmapConfig, NoPathError, costmap_from_grid
 
+    no_inflation = CostmapConfig(inflation_radius_m=0.0)
     with pytest.raises(NoPathError):
-        AStarPlanner(inflation_radius_m=0.0).plan(g, (0.15, 0.45, 0.0), (0.75, 0.45, 0.0))
+        AStarPlanner().plan(costmap_from_grid(g, no_inflation), (0.15, 0.45, 0.0), (0.75, 0.45, 0.0))
     mask[0, 4] = False  # a gap in the wall: now there is a path, and it goes through the gap
-    res = AStarPlanner(inflation_radius_m=0.0).plan(
-        OccupancyGrid.from_array(mask, 0.1), (0.15, 0.45, 0.0), (0.75, 0.45, 0.0)
-    )
+    cm = costmap_from_grid(OccupancyGrid.from_array(mask, 0.1), no_inflation)
+    res = AStarPlanner().plan(cm, (0.15, 0.45, 0.0), (0.75, 0.45, 0.0))
     cells = np.floor(res.path / 0.1).astype(int)
     assert not np.any(mask[cells[:, 1], cells[:, 0]])
 

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+from navgym.slam import map_io
 from navgym.slam.grid import OccupancyGrid
 from navgym.slam.map_io import load_map, read_pgm, save_map
 
@@ -140,3 +143,217 @@ def test_bad_files_raise_value_error(tmp_path: Path) -> None:
         read_pgm(tmp_path / "t.pgm")
     with pytest.raises(ValueError, match="free_thresh"):
         save_map(OccupancyGrid(1, 1, 0.5), tmp_path / "x.yaml", occupied_thresh=0.2, free_thresh=0.3)
+
+
+# ------------------------------------------------------------------------------------------ fail closed
+GOOD_META = {
+    "image": "m.pgm",
+    "resolution": 0.05,
+    "origin": [0.0, 0.0, 0.0],
+    "negate": 0,
+    "occupied_thresh": 0.65,
+    "free_thresh": 0.196,
+}
+
+
+def _write_map(folder: Path, **meta: object) -> Path:
+    """A 2 x 2 map (free, occupied / unknown, free) with ``meta`` overriding the good YAML."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "m.pgm").write_bytes(b"P5\n2 2\n255\n" + bytes([254, 0, 205, 254]))
+    path = folder / "m.yaml"
+    path.write_text(yaml.safe_dump({**GOOD_META, **meta}))
+    return path
+
+
+def test_image_outside_the_yaml_folder_is_refused_unless_allowed(tmp_path: Path) -> None:
+    outside = _write_map(tmp_path / "elsewhere").parent / "m.pgm"
+    for image in ("../elsewhere/m.pgm", str(outside)):
+        y = _write_map(tmp_path / "maps", image=image)
+        with pytest.raises(ValueError, match=r"'image'.*outside the YAML's folder") as err:
+            load_map(y)
+        assert str(y) in str(err.value)
+        assert load_map(y, allow_external_image=True).to_ros().tolist() == [[-1, 0], [0, 100]]
+    (tmp_path / "maps" / "link.pgm").symlink_to(outside)  # a symlink inside the folder pointing out
+    y = _write_map(tmp_path / "maps", image="link.pgm")
+    with pytest.raises(ValueError, match="outside the YAML's folder"):
+        load_map(y)
+    # an absolute path or a sub-folder inside the YAML's folder is fine
+    (tmp_path / "maps" / "img").mkdir()
+    (tmp_path / "maps" / "img" / "m.pgm").write_bytes((tmp_path / "maps" / "m.pgm").read_bytes())
+    for image in (str(tmp_path / "maps" / "m.pgm"), "img/m.pgm", "img/../m.pgm"):
+        assert load_map(_write_map(tmp_path / "maps", image=image)).shape == (2, 2)
+
+
+def test_devices_and_fifos_are_refused_without_reading(tmp_path: Path) -> None:
+    y = _write_map(tmp_path, image="/dev/null")
+    with pytest.raises(ValueError, match="character device, not a regular file"):
+        load_map(y, allow_external_image=True)
+    os.mkfifo(tmp_path / "fifo.pgm")
+    os.mkfifo(tmp_path / "fifo.yaml")
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        for call in (
+            lambda: load_map(_write_map(tmp_path, image="fifo.pgm")),
+            lambda: load_map(tmp_path / "fifo.yaml"),
+            lambda: read_pgm(tmp_path / "fifo.pgm"),
+        ):
+            try:
+                call()
+            except BaseException as exc:
+                errors.append(exc)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(timeout=30.0)  # a hang guard (opening a FIFO for reading blocks until a writer comes), not a timing
+    if t.is_alive():  # release the blocked reader so the thread ends, then fail
+        for name in ("fifo.pgm", "fifo.yaml"):
+            os.close(os.open(tmp_path / name, os.O_WRONLY | os.O_NONBLOCK))
+        pytest.fail("load_map blocked on a FIFO")
+    assert len(errors) == 3
+    for exc in errors:
+        assert isinstance(exc, ValueError) and "a FIFO, not a regular file" in str(exc)
+
+
+def test_files_over_the_size_cap_are_refused_before_reading(tmp_path: Path) -> None:
+    y = _write_map(tmp_path)
+    size = (tmp_path / "m.pgm").stat().st_size
+    assert load_map(y, max_image_bytes=size).shape == (2, 2)  # the cap is inclusive
+    with pytest.raises(ValueError, match=f"{size} bytes, over the cap of {size - 1}"):
+        load_map(y, max_image_bytes=size - 1)
+    with open(tmp_path / "m.pgm", "r+b") as f:  # sparse: no disk or memory used until read
+        f.truncate(map_io.MAX_IMAGE_BYTES + 1)
+    with pytest.raises(ValueError, match="over the cap"):
+        load_map(y)
+    with pytest.raises(ValueError, match="over the cap"):
+        read_pgm(tmp_path / "m.pgm")
+    with open(y, "a") as f:  # a YAML padded with a comment past 1 MiB
+        f.write("#" * map_io.MAX_YAML_BYTES + "\n")
+    with pytest.raises(ValueError, match=r"map YAML is .* bytes, over the cap"):
+        load_map(y)
+
+
+def test_declared_raster_size_is_capped_before_allocating(tmp_path: Path) -> None:
+    # a 6000 x 6000 header with a 4-byte body: refused for its size, not later for truncation
+    (tmp_path / "m.pgm").write_bytes(b"P5\n6000 6000\n255\n" + bytes(4))
+    y = tmp_path / "m.yaml"
+    y.write_text(yaml.safe_dump(GOOD_META))
+    with pytest.raises(ValueError, match=r"6000x6000 = 36000000 cells, over the cap of 16777216"):
+        load_map(y)
+    (tmp_path / "m.pgm").write_bytes(b"P5\n3 3\n255\n" + bytes(9))
+    assert load_map(y, max_cells=9).shape == (3, 3)
+    with pytest.raises(ValueError, match="max_cells"):
+        load_map(y, max_cells=8)
+    # a PNG compresses a huge blank raster into a few kB: the cap is checked on its header
+    from PIL import Image
+
+    Image.new("L", (5000, 4000), 254).save(tmp_path / "big.png")
+    assert (tmp_path / "big.png").stat().st_size < 100_000
+    y.write_text(yaml.safe_dump({**GOOD_META, "image": "big.png"}))
+    with pytest.raises(ValueError, match="5000x4000 = 20000000 cells, over the cap"):
+        load_map(y)
+    Image.new("L", (4, 3), 254).save(tmp_path / "big.png")
+    assert load_map(y).to_ros().tolist() == [[0] * 4] * 3
+
+
+def test_yaml_aliases_are_refused(tmp_path: Path) -> None:
+    _write_map(tmp_path)
+    y = tmp_path / "m.yaml"
+    y.write_text(
+        "name: &n m.pgm\nimage: *n\nresolution: 0.05\norigin: [0, 0, 0]\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
+    with pytest.raises(ValueError, match=r"m.yaml: invalid map YAML.*alias \*n not allowed"):
+        load_map(y)
+    # the "billion laughs" shape (smaller here): nine lists of nine references to the previous one
+    lines = ['a0: &a0 ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    lines += [f"a{i}: &a{i} [" + ",".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 6)]
+    y.write_text("\n".join([*lines, yaml.safe_dump({**GOOD_META, "image": None}).replace("null", "*a5")]))
+    with pytest.raises(ValueError, match=r"alias \*a0 not allowed"):
+        load_map(y)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "match"),
+    [
+        ("resolution", -0.05, "must be > 0"),
+        ("resolution", 0, "must be > 0"),
+        ("resolution", float("nan"), "must be finite"),
+        ("resolution", float("inf"), "must be finite"),
+        ("resolution", "0.05", "must be a number"),
+        ("resolution", True, "must be a number"),
+        ("origin", [0.0, "a", 0.0], "must be a number"),
+        ("origin", [float("nan"), 0.0, 0.0], "must be finite"),
+        ("origin", [0.0, 0.0], "3 elements"),
+        ("origin", [0.0, 0.0, 0.5], "yaw"),
+        ("occupied_thresh", float("nan"), "must be finite"),
+        ("occupied_thresh", 1.5, r"in \[0, 1\]"),
+        ("free_thresh", float("nan"), "must be finite"),
+        ("free_thresh", -0.1, r"in \[0, 1\]"),
+        ("free_thresh", 0.65, "must be < 'occupied_thresh'"),
+        ("free_thresh", 0.9, "must be < 'occupied_thresh'"),
+        ("negate", 2, "0 or 1"),
+        ("negate", "yes", "0 or 1"),
+        ("mode", "fancy", "trinary, scale or raw"),
+        ("mode", 3, "trinary, scale or raw"),
+        ("image", 5, "non-empty file name"),
+        ("image", "", "non-empty file name"),
+        ("image", ["m.pgm"], "non-empty file name"),
+    ],
+)
+def test_every_bad_value_names_the_key_and_the_file(tmp_path: Path, key: str, value: object, match: str) -> None:
+    y = _write_map(tmp_path, **{key: value})
+    with pytest.raises(ValueError, match=match) as err:
+        load_map(y)
+    assert str(y) in str(err.value) and f"'{key}'" in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "data",
+    [
+        b"P5\n2 1\n100\n" + bytes([100, 200]),
+        b"P2\n2 1\n15\n15 16\n",
+        b"P5\n2 1\n1000\n" + np.array([1000, 1001], dtype=">u2").tobytes(),
+    ],
+)
+def test_pgm_pixel_above_maxval_is_an_error(tmp_path: Path, data: bytes) -> None:
+    (tmp_path / "m.pgm").write_bytes(data)
+    with pytest.raises(ValueError, match=r"m.pgm: 1 PGM pixels exceed maxval .* at \(row 0, col 1\)"):
+        read_pgm(tmp_path / "m.pgm")
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(GOOD_META))
+    with pytest.raises(ValueError, match="exceed maxval"):
+        load_map(tmp_path / "m.yaml")
+
+
+def test_save_map_leaves_no_partial_files_and_keeps_the_old_map(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    g = OccupancyGrid.from_array(np.array([[0, 100], [-1, 0]]), 0.05)
+
+    def fail(*_: object, **__: object) -> str:
+        raise RuntimeError("disk full")
+
+    with monkeypatch.context() as m:  # failing while serialising: nothing written at all
+        m.setattr(map_io.yaml, "safe_dump", fail)
+        with pytest.raises(RuntimeError, match="disk full"):
+            save_map(g, tmp_path / "a.yaml")
+    assert list(tmp_path.iterdir()) == []
+    save_map(OccupancyGrid.from_array(np.zeros((3, 3), dtype=int), 0.1), tmp_path / "a.yaml")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert set(before) == {"a.yaml", "a.pgm"}
+    calls = []
+    real_fsync = os.fsync
+
+    def fsync_fails_second(fd: int) -> None:  # the PGM is written, the YAML's write fails
+        calls.append(fd)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+        real_fsync(fd)
+
+    with monkeypatch.context() as m:
+        m.setattr(map_io.os, "fsync", fsync_fails_second)
+        with pytest.raises(OSError, match="No space left"):
+            save_map(g, tmp_path / "a.yaml")
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # old map intact, no temporaries
+    back = load_map(save_map(g, tmp_path / "a.yaml"))
+    assert back.to_ros().tolist() == g.to_ros().tolist()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.pgm", "a.yaml"]
