@@ -94,9 +94,9 @@ def _best_median(fn, n: int) -> tuple[float, float, object]:
 def _cold_compile_s() -> float:
     """First A* call in a fresh process with an empty numba cache: the real JIT compile time."""
     code = (
-        "import time, numpy as np; from navgym.planners import AStarPlanner; from navgym.slam.grid import "
+        "import time, numpy as np; from navgym.planners import AStarPlanner, CostmapConfig, costmap_from_grid; from navgym.slam.grid import "
         "OccupancyGrid; g = OccupancyGrid.from_array(np.zeros((8, 8), dtype=int), 0.05); t = time.perf_counter(); "
-        "AStarPlanner(inflation_radius_m=0.0).plan(g, (0.01, 0.01), (0.39, 0.39)); print(time.perf_counter() - t)"
+        "AStarPlanner().plan(costmap_from_grid(g, CostmapConfig(inflation_radius_m=0.0)), (0.01, 0.01), (0.39, 0.39)); print(time.perf_counter() - t)"
     )
     with tempfile.TemporaryDirectory() as d:
         env = dict(os.environ, NUMBA_CACHE_DIR=d)
@@ -108,9 +108,9 @@ def main() -> None:
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
     tiny = build_costmap(np.zeros((4, 4)), RES_M, config=CostmapConfig(inflation_radius_m=0.0))
-    AStarPlanner(inflation_radius_m=0.0).plan(tiny, (0.01, 0.01), (0.19, 0.19))
+    AStarPlanner().plan(tiny, (0.01, 0.01), (0.19, 0.19))
     first_call_s = time.perf_counter() - t0  # compile, or load from numba's on-disk cache
-    RRTPlanner(inflation_radius_m=0.0).plan(tiny, (0.01, 0.01), (0.19, 0.19))  # warm the segment check too
+    RRTPlanner().plan(tiny, (0.01, 0.01), (0.19, 0.19))  # warm the segment check too
     cold_s = _cold_compile_s()
 
     grid = random_obstacle_grid(rng, 0.15, shape=(SIZE, SIZE), resolution_m=RES_M)

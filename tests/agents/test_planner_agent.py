@@ -141,6 +141,46 @@ def test_nearest_free_cell_and_path_blocked_on_a_small_map() -> None:
     assert np.hypot(*(p - [0.98, 1.0])) <= 0.2
 
 
+def _reference_costmap(agent: PlannerAgent, grid: OccupancyGrid, pose: np.ndarray, unknown_ok: bool):
+    """The agent's costmap built the direct way: unknown cells in the footprint disc set to free, then inflated."""
+    cfg = agent.config
+    values = grid.to_ros().astype(np.int16)
+    h, w = values.shape
+    ys = grid.origin_xy[1] + (np.arange(h) + 0.5) * grid.resolution_m
+    xs = grid.origin_xy[0] + (np.arange(w) + 0.5) * grid.resolution_m
+    near = (ys[:, None] - pose[1]) ** 2 + (xs[None, :] - pose[0]) ** 2 <= cfg.footprint_clear_radius_m**2
+    values[near & (values < 0)] = 0
+    cm_cfg = CostmapConfig(
+        unknown_traversable=unknown_ok,
+        inflation_radius_m=cfg.inflation_radius_m,
+        gradient_radius_m=cfg.gradient_radius_m,
+        cost_scaling_per_m=cfg.cost_scaling_per_m,
+        gradient_weight=cfg.gradient_weight,
+    )
+    return build_costmap(values, grid.resolution_m, grid.origin_xy, cm_cfg)
+
+
+def test_costmap_is_built_once_per_map_revision_and_equals_the_direct_build() -> None:
+    env = FakeSLAMEnv(known=False)
+    obs, info = env.reset((-2.0, -0.5, 0.3), (2.0, 0.5))  # one scan integrated: a partly known map
+    agent = PlannerAgent("astar")
+    agent.reset(env, obs, info)
+    grid = env.occupancy_grid
+    for pose in (np.array([-2.0, -0.5, 0.3]), np.array([-1.9, -0.45, 0.0]), np.array([-10.0, 9.0, 0.0])):
+        for unknown_ok in (False, True):
+            got = agent._costmap(pose, unknown_ok)
+            want = _reference_costmap(agent, grid, pose, unknown_ok)
+            np.testing.assert_array_equal(got.free, want.free)
+            np.testing.assert_array_equal(got.penalty, want.penalty)
+            assert got.config == want.config
+    assert agent._costmaps.hits == 5  # six requests on one revision: one inflation
+    grid.update(np.array([-1.0, 0.0, 1.0]), obs["scan"].astype(np.float64), obs["valid"].astype(bool))
+    agent._costmap(np.array([-1.0, 0.0, 1.0]), True)
+    assert agent._costmaps.hits == 5  # a new revision is rebuilt
+    agent._costmap(np.array([-1.0, 0.0, 1.0]), False)
+    assert agent._costmaps.hits == 6
+
+
 # ------------------------------------------------------------------------------------ closed loop, fake env
 @pytest.mark.parametrize(("start", "goal"), [((-2.0, -0.5, 0.0), (2.0, 0.5)), ((0.55, -1.6, 2.0), (-0.55, 1.6))])
 def test_reaches_goal_on_known_map_with_clearance(start: tuple[float, ...], goal: tuple[float, float]) -> None:

@@ -256,3 +256,20 @@ def test_control_does_not_import_pybullet() -> None:
     code = 'import sys; sys.modules["pybullet"] = None; import navgym.control; print("ok")'
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+
+
+def test_progress_is_public_and_monotone_along_the_path() -> None:
+    """``segment_index`` (what the planner agent reads) follows the robot's projection forward."""
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 1.0]])
+    pp = PurePursuit()
+    assert pp.segment_index == 0 and pp.path is None
+    seen = []
+    for x, y in [(0.2, 0.05), (1.4, 0.02), (1.9, 0.3), (0.5, 0.0), (2.02, 0.8)]:
+        pp.compute(np.array([x, y, 0.0]), path)
+        seen.append(pp.segment_index)
+    # 1.4 -> segment 1; (1.9, 0.3) projects onto the last segment; (0.5, 0) is a clearly closer earlier
+    # segment (recovery), then forward again
+    assert seen == [0, 1, 2, 0, 2]
+    np.testing.assert_array_equal(pp.path, path)
+    pp.set_path(path[::-1].copy())
+    assert pp.segment_index == 0

@@ -25,6 +25,7 @@ from navgym.planners import (
     StartOccupiedError,
     costmap_from_grid,
     make_planner,
+    path_collides,
 )
 from navgym.slam.grid import OccupancyGrid
 from tests.planners.test_paths import polyline_free_reference
@@ -131,7 +132,8 @@ def test_walled_off_goal_raises_no_path() -> None:
     v[np.arange(6), np.arange(6)[::-1]] = 100
     grid = OccupancyGrid.from_array(v, 0.05)
     with pytest.raises(NoPathError):
-        AStarPlanner().plan(costmap_from_grid(grid, CostmapConfig(inflation_radius_m=0.0)), (0.025, 0.025), (0.275, 0.275))
+        bare = costmap_from_grid(grid, CostmapConfig(inflation_radius_m=0.0))
+        AStarPlanner().plan(bare, (0.025, 0.025), (0.275, 0.275))
 
 
 def test_occupied_and_out_of_map_raise_typed_errors() -> None:
@@ -186,16 +188,17 @@ def test_planners_take_search_parameters_only(name: str) -> None:
     with pytest.raises(TypeError):
         type(make_planner(name))(inflation_radius_m=0.5)  # the constructors have no such argument
     v = np.zeros((40, 40), dtype=int)
-    v[:30, 20] = 100  # a wall with a gap at the top
+    v[:36, 20] = 100  # a wall with a 0.2 m gap at the top: open at the robot radius, closed at 0.3 m
     grid = OccupancyGrid.from_array(v, 0.05)
     s, g = (0.3, 0.3), (1.7, 0.3)
     planner = make_planner(name)
     by_grid = planner.plan(grid, s, g)
     by_default = planner.plan(costmap_from_grid(grid), s, g)
     np.testing.assert_array_equal(by_grid.path, by_default.path)
-    # a wider inflation on the costmap changes the plan: the radius is honoured, not ignored
-    wide = planner.plan(costmap_from_grid(grid, CostmapConfig(inflation_radius_m=0.3)), s, g)
-    assert wide.cost_m > by_grid.cost_m + 0.1
+    assert not path_collides(grid, by_grid.path)
+    # a wider inflation on the costmap closes the gap: the radius is honoured, not ignored
+    with pytest.raises(NoPathError):
+        planner.plan(costmap_from_grid(grid, CostmapConfig(inflation_radius_m=0.3)), s, g)
     with pytest.raises(TypeError, match="Costmap"):
         planner.plan(v, s, g)  # a bare array is neither a grid nor a costmap
 
@@ -223,7 +226,8 @@ def test_queue_overflow_is_reported_and_the_safe_bound_solves() -> None:
         args = (free, pen, 1.0, 2, 2, 27, 27, 0.05, use_h, 0)
         assert grid_search(*args, 0).status is SearchStatus.OVERFLOW
         status, cost, _, cells = grid_search(*args, 8)
-        assert status is SearchStatus.FOUND and cost == pytest.approx(reference_cost(free, None, 1.0, 0.05, (2, 2), (27, 27)))
+        assert status is SearchStatus.FOUND
+        assert cost == pytest.approx(reference_cost(free, None, 1.0, 0.05, (2, 2), (27, 27)))
         np.testing.assert_array_equal(cells[[0, -1]], [[2, 2], [27, 27]])
 
 
