@@ -24,10 +24,11 @@ ALLOWED: dict[str, set[str]] = {
     "control": BASE | {"robot", "slam", "planners"},
     "sim": BASE | {"worlds", "robot", "slam"},
     "real": BASE | {"robot", "slam"},
-    "envs": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real"},
-    "agents": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "envs"},
-    "eval": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "envs", "agents"},
-    "cli": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "envs", "agents", "eval"},
+    "replay": BASE | {"robot", "slam"},
+    "envs": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "replay"},
+    "agents": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "replay", "envs"},
+    "eval": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "replay", "envs", "agents"},
+    "cli": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "replay", "envs", "agents", "eval"},
 }
 ROOT_INIT = "__init__"  # navgym/__init__.py registers env ids by entry-point *string*: it imports nothing of ours
 
