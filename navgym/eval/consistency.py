@@ -5,10 +5,9 @@ the *other* scans: the residual is the distance from each point to the nearest c
 ``min_scans`` other scans saw as occupied. "Other" leaves out every scan within ``window_s`` of the scan
 (not only the scan itself): consecutive scans agree with each other whatever the drift, so the map it is
 held against comes from earlier and later passes through the same place, which is where drift shows.
-Poses that agree with each other give crisp, single walls and a
-small residual; drifting odometry doubles walls and the residual grows. Distances are capped at
-``cap_m`` (a point seeing a place no other scan saw says nothing about the pose) and the per-scan mean of
-the capped distances is averaged over the scans. Pure numpy + scipy's KD-tree.
+Poses that agree with each other give crisp, single walls and a small residual; drifting odometry doubles
+walls and the residual grows. Distances are capped at ``cap_m`` and the per-scan mean of the capped
+distances is averaged over the scans. Pure numpy + scipy's KD-tree.
 """
 
 from __future__ import annotations
