@@ -26,46 +26,12 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from navgym.robot.description import LidarGeometry
 from navgym.slam.motion import arc_pose, wrap_scalar
 
-__all__ = ["LaserGeometry", "LogScan", "RobotLog", "read_carmen", "read_cmu_wean", "read_log", "read_mines"]
+__all__ = ["LogScan", "RobotLog", "read_carmen", "read_cmu_wean", "read_log", "read_mines"]
 
 FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True, slots=True)
-class LaserGeometry:
-    """A planar laser as ``sensor_msgs/LaserScan`` describes it, plus where it sits on the robot.
-
-    Beam ``i`` points at ``angle_min_rad + i * angle_increment_rad`` in the laser frame (counter-clockwise
-    positive); the laser frame is ``offset_x_m`` ahead of the robot's odometry reference point."""
-
-    angle_min_rad: float
-    angle_increment_rad: float
-    beams: int
-    range_min_m: float
-    range_max_m: float
-    offset_x_m: float = 0.0
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.beams, int) and self.beams > 0):
-            raise ValueError(f"beams must be a positive int, got {self.beams!r}")
-        for name in ("angle_min_rad", "angle_increment_rad", "range_min_m", "range_max_m", "offset_x_m"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
-        if not (self.angle_increment_rad > 0 and 0 <= self.range_min_m < self.range_max_m):
-            raise ValueError(
-                f"need angle_increment_rad > 0 and 0 <= range_min_m < range_max_m, got "
-                f"{self.angle_increment_rad}, {self.range_min_m}, {self.range_max_m}"
-            )
-
-    @property
-    def angles_rad(self) -> FloatArray:
-        return self.angle_min_rad + self.angle_increment_rad * np.arange(self.beams, dtype=np.float64)
-
-    @property
-    def fov_rad(self) -> float:
-        return self.angle_increment_rad * (self.beams - 1)
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,8 +47,12 @@ class LogScan:
 
 @dataclass(frozen=True, slots=True)
 class RobotLog:
+    """A recorded run: the laser's geometry, where it sits (``laser_x_m`` ahead of the odometry reference
+    point on the robot's axis), the scans, and how the odometry was recorded."""
+
     name: str
-    laser: LaserGeometry
+    laser: LidarGeometry
+    laser_x_m: float
     scans: tuple[LogScan, ...]
     odometry: str  # "ticks" (integrated here from encoders) or "poses" (the log records poses)
 
@@ -116,7 +86,7 @@ class RobotLog:
         return float(np.sum(np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1]))))
 
 
-def _scan(stamp: float, ranges_m: FloatArray, laser: LaserGeometry, pose: FloatArray) -> LogScan:
+def _scan(stamp: float, ranges_m: FloatArray, laser: LidarGeometry, pose: FloatArray) -> LogScan:
     ok = np.isfinite(ranges_m) & (ranges_m >= laser.range_min_m) & (ranges_m < laser.range_max_m)
     r = np.where(ok, ranges_m, 0.0).astype(np.float32)
     return LogScan(float(stamp), r, ok, np.asarray(pose, dtype=np.float64))
@@ -149,14 +119,15 @@ def _floats(path: Path, n: int, fields: list[str], what: str) -> FloatArray:
 MINES_WHEEL_RADIUS_M = 0.077
 MINES_HALF_AXLE_M = 0.165
 MINES_TICKS_PER_REV = 2000
-MINES_LASER = LaserGeometry(
+MINES_LASER = LidarGeometry(
+    beams=683,
     angle_min_rad=math.radians(-120.0),
     angle_increment_rad=math.radians(360.0 / 1024.0),
-    beams=683,
     range_min_m=0.020,
     range_max_m=5.6,
-    offset_x_m=0.145,
+    scan_period_s=0.1,  # URG-04LX: 10 Hz
 )
+MINES_LASER_X_M = 0.145
 
 
 def read_mines(path: str | Path) -> RobotLog:
@@ -179,20 +150,20 @@ def read_mines(path: str | Path) -> RobotLog:
             pose = np.array([x, y, wrap_scalar(th)])
         prev = ticks
         scans.append(_scan(v[0] * 1e-6, v[24:] * 1e-3, MINES_LASER, pose.copy()))
-    return RobotLog(p.stem, MINES_LASER, tuple(scans), "ticks")
+    return RobotLog(p.stem, MINES_LASER, MINES_LASER_X_M, tuple(scans), "ticks")
 
 
 # ----------------------------------------------------------------------------- CMU Wean Hall (16-831 lab 1)
 # Units cm / rad / s; `L x y th xl yl thl r1..r180 ts`: 180 ranges 1 deg apart from -90 deg CCW, >= 8000 cm
 # is no return; the laser is 25 cm ahead of the robot centre.
-CMU_LASER = LaserGeometry(
+CMU_LASER = LidarGeometry(
+    beams=180,
     angle_min_rad=math.radians(-90.0),
     angle_increment_rad=math.radians(1.0),
-    beams=180,
     range_min_m=0.01,
     range_max_m=80.0,
-    offset_x_m=0.25,
 )
+CMU_LASER_X_M = 0.25
 
 
 def read_cmu_wean(path: str | Path) -> RobotLog:
@@ -212,15 +183,15 @@ def read_cmu_wean(path: str | Path) -> RobotLog:
         v = _floats(p, n, f[1:], "fields must be numbers")
         pose = np.array([v[0] * 0.01, v[1] * 0.01, wrap_scalar(float(v[2]))])
         scans.append(_scan(v[-1], v[6:-1] * 0.01, CMU_LASER, pose))
-    return RobotLog(p.stem, CMU_LASER, tuple(scans), "poses")
+    return RobotLog(p.stem, CMU_LASER, CMU_LASER_X_M, tuple(scans), "poses")
 
 
 # ----------------------------------------------------------------------------- CARMEN
-def _carmen_front_laser(n_beams: int) -> LaserGeometry:
+def _carmen_front_laser(n_beams: int) -> LidarGeometry:
     # Old-style FLASER/RLASER lines carry no geometry: a 180-degree field from -90 degrees. With an odd
     # count (181, 361) the end beams sit on +-90 degrees; with an even count (180, 360) they are 180/n apart.
     inc = math.pi / (n_beams - 1) if n_beams % 2 == 1 else math.pi / n_beams
-    return LaserGeometry(-math.pi / 2, inc, n_beams, 0.0, 81.9, 0.0)
+    return LidarGeometry(n_beams, -math.pi / 2, inc, 0.0, 81.9)
 
 
 def read_carmen(path: str | Path, laser: str = "FLASER") -> RobotLog:
@@ -232,7 +203,8 @@ def read_carmen(path: str | Path, laser: str = "FLASER") -> RobotLog:
         raise ValueError(f"laser must be one of {allowed}, got {laser!r}")
     p = Path(path)
     scans: list[LogScan] = []
-    geom: LaserGeometry | None = None
+    geom: LidarGeometry | None = None
+    offset = 0.0
     for n, f in _lines(p):
         if f[0] != laser:
             continue
@@ -245,7 +217,7 @@ def read_carmen(path: str | Path, laser: str = "FLASER") -> RobotLog:
                 rest = _floats(p, n, f[10 + k + n_rem : 10 + k + n_rem + 6], "poses")
                 laser_xy, robot = rest[:3], rest[3:6]
                 off = float(np.hypot(laser_xy[0] - robot[0], laser_xy[1] - robot[1]))
-                g = LaserGeometry(start, res, k, 0.0, max_r, off)
+                g = LidarGeometry(k, start, res, 0.0, max_r)
                 if not math.isclose(res * (k - 1), fov, rel_tol=0.02) and not math.isclose(res * k, fov, rel_tol=0.02):
                     raise ValueError(f"{p}:{n}: {k} beams at {res} rad do not span the field of view {fov} rad")
                 stamp = float(f[10 + k + n_rem + 11])
@@ -254,18 +226,18 @@ def read_carmen(path: str | Path, laser: str = "FLASER") -> RobotLog:
                 ranges = _floats(p, n, f[2 : 2 + k], "ranges")
                 tail = _floats(p, n, f[2 + k : 2 + k + 7], "poses and timestamp")
                 robot, stamp = tail[3:6], float(tail[6])
-                g = _carmen_front_laser(k)
+                g, off = _carmen_front_laser(k), 0.0
         except (IndexError, ValueError) as e:
             raise ValueError(f"{p}:{n}: malformed {laser} line ({e})") from None
         if geom is None:
-            geom = g
+            geom, offset = g, off
         elif g.beams != geom.beams:
             raise ValueError(f"{p}:{n}: {g.beams} beams where earlier {laser} lines had {geom.beams}")
         scans.append(_scan(stamp, ranges, geom, np.array([robot[0], robot[1], wrap_scalar(float(robot[2]))])))
     if geom is None:
         found = sorted({f[0] for _n, f in _lines(p)})
         raise ValueError(f"{p}: no {laser} lines; record types found: {found}")
-    return RobotLog(p.name.split(".")[0], geom, tuple(scans), "poses")
+    return RobotLog(p.name.split(".")[0], geom, offset, tuple(scans), "poses")
 
 
 def read_log(path: str | Path) -> RobotLog:

@@ -37,7 +37,7 @@ def test_mines_logs_read_as_their_readme_describes(rel: str, scans: int, duratio
 def test_cmu_wean_logs_read_with_their_pose_odometry(n: int, scans: int) -> None:
     log = read_log(REALDATA / "cmu_wean" / f"robotdata{n}.log")
     assert len(log.scans) == scans and log.laser.beams == 180 and log.odometry == "poses"
-    assert log.laser.offset_x_m == 0.25
+    assert log.laser_x_m == 0.25
     # readings of 8000 cm and above are no-return, not 80 m walls
     assert max(float(s.ranges_m.max()) for s in log.scans) < 80.0
 
@@ -91,7 +91,7 @@ def test_carmen_robotlaser1_carries_its_own_geometry(tmp_path: Path) -> None:
     f.write_text(line + "\n")
     log = read_carmen(f, "ROBOTLASER1")
     assert log.laser.beams == n and log.laser.range_max_m == 30.0
-    assert log.laser.offset_x_m == pytest.approx(0.1)
+    assert log.laser_x_m == pytest.approx(0.1)
     assert log.scans[0].stamp_s == 5.0
 
 
