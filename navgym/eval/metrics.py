@@ -1,9 +1,10 @@
 """SLAM accuracy metrics: trajectory error, filter consistency, landmark map and occupancy-map quality.
 
-Pure numpy/scipy; every function takes plain arrays in the world ("map") frame, so the same code scores
-the simulated runs (against ground truth) and synthetic tests. Chapter 7.3 of the design document asks
-for the Absolute Trajectory Error (ATE) of SLAM against odometry; the rest quantify *why* it is good:
-NEES/NIS consistency (the filter's covariance tells the truth) and map quality.
+Pure numpy/scipy; the trajectory and consistency statistics (ATE, NEES, chi-square bands) are those of
+:mod:`navgym.slam.stats`, re-exported here. Every function takes plain arrays in the world ("map")
+frame, so the same code scores the simulated runs (against ground truth) and synthetic tests. Chapter
+7.3 of the design document asks for the Absolute Trajectory Error (ATE) of SLAM against odometry; the
+rest quantify *why* it is good: NEES/NIS consistency (the filter's covariance tells the truth) and map quality.
 """
 
 from __future__ import annotations
@@ -12,11 +13,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage, stats
+from scipy import ndimage
 from scipy.optimize import linear_sum_assignment
 
 from navgym.geometry import FloatArray, wrap_angle
 from navgym.slam.grid import OccupancyGrid
+
+# NEES, chi-square bands, ATE and the rank tolerance live once, in navgym.slam.stats; re-exported for callers
+from navgym.slam.stats import RANK_TOL, ATEResult, align_se2, anees, as_trajectory, ate, chi2_band, nees
 from navgym.worlds import World
 
 __all__ = [
@@ -37,70 +41,7 @@ __all__ = [
 ]
 
 
-def _as_traj(a: object, name: str, min_cols: int = 2) -> FloatArray:
-    t = np.asarray(a, dtype=np.float64)
-    if t.ndim != 2 or t.shape[1] < min_cols or len(t) == 0:
-        raise ValueError(f"{name} must be (N, >={min_cols}) with N >= 1, got shape {t.shape}")
-    if not np.all(np.isfinite(t)):
-        raise ValueError(f"{name} must be finite")
-    return t
-
-
 # ---------------------------------------------------------------------------------------- trajectories
-def align_se2(est_xy: FloatArray, ref_xy: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Rigid (rotation + translation, no scale) least-squares alignment of ``est_xy`` onto ``ref_xy``.
-
-    Umeyama/Kabsch: with centred point sets X (est) and Y (ref), the cross-covariance S = Y^T X / N has
-    SVD U D V^T and the optimal rotation is R = U diag(1, det(U V^T)) V^T; t = mean(ref) - R mean(est).
-    Returns (R (2, 2), t (2,)) such that ``est_xy @ R.T + t`` is closest to ``ref_xy``.
-    """
-    x = _as_traj(est_xy, "est_xy")[:, :2]
-    y = _as_traj(ref_xy, "ref_xy")[:, :2]
-    if x.shape != y.shape:
-        raise ValueError(f"est_xy and ref_xy must have the same shape, got {x.shape} and {y.shape}")
-    mx, my = x.mean(axis=0), y.mean(axis=0)
-    s = (y - my).T @ (x - mx) / len(x)  # cross-covariance
-    u, _, vt = np.linalg.svd(s)
-    sign = np.sign(np.linalg.det(u @ vt)) or 1.0  # no reflections
-    rot = u @ np.diag([1.0, sign]) @ vt
-    return rot, my - rot @ mx
-
-
-@dataclass(frozen=True, slots=True)
-class ATEResult:
-    """Absolute trajectory error of positions [m]: RMSE, mean, median and max of the per-pose errors."""
-
-    rmse_m: float
-    mean_m: float
-    median_m: float
-    max_m: float
-    errors_m: FloatArray  # (N,) per-pose position error
-
-
-def ate(est: FloatArray, ref: FloatArray, *, align: bool = True) -> ATEResult:
-    """ATE of the positions of ``est`` (N, >=2) against ``ref`` (N, >=2) at the same timestamps.
-
-    ``align=True`` first applies the SE(2) Umeyama alignment (the usual definition, as in ``evo``);
-    ``align=False`` compares directly, which is meaningful here because the filter starts at the known
-    start pose in the shared world frame.
-    """
-    e = _as_traj(est, "est")[:, :2]
-    r = _as_traj(ref, "ref")[:, :2]
-    if e.shape != r.shape:
-        raise ValueError(f"est and ref must have the same length, got {len(e)} and {len(r)}")
-    if align and len(e) >= 2:
-        rot, t = align_se2(e, r)
-        e = e @ rot.T + t
-    err = np.linalg.norm(e - r, axis=1)
-    return ATEResult(
-        rmse_m=float(np.sqrt(np.mean(err**2))),
-        mean_m=float(np.mean(err)),
-        median_m=float(np.median(err)),
-        max_m=float(np.max(err)),
-        errors_m=err,
-    )
-
-
 def _relative(p: FloatArray, q: FloatArray) -> FloatArray:
     """Pose q expressed in the frame of pose p, row-wise: p^-1 (+) q."""
     c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
@@ -114,8 +55,8 @@ def rpe(est: FloatArray, ref: FloatArray, *, delta: int = 1) -> tuple[float, flo
     For each i, E_i = (ref_i^-1 ref_{i+delta})^-1 (est_i^-1 est_{i+delta}); independent of any global
     alignment, it measures local drift.
     """
-    e = _as_traj(est, "est", 3)
-    r = _as_traj(ref, "ref", 3)
+    e = as_trajectory(est, "est", 3)
+    r = as_trajectory(ref, "ref", 3)
     if e.shape[0] != r.shape[0]:
         raise ValueError(f"est and ref must have the same length, got {len(e)} and {len(r)}")
     if not isinstance(delta, int | np.integer) or delta < 1:
@@ -130,67 +71,13 @@ def rpe(est: FloatArray, ref: FloatArray, *, delta: int = 1) -> tuple[float, flo
 
 def final_drift(est: FloatArray, ref: FloatArray) -> tuple[float, float]:
     """(final position error [m], same as a percentage of the reference path length)."""
-    e = _as_traj(est, "est")
-    r = _as_traj(ref, "ref")
+    e = as_trajectory(est, "est")
+    r = as_trajectory(ref, "ref")
     if len(e) != len(r):
         raise ValueError(f"est and ref must have the same length, got {len(e)} and {len(r)}")
     d = float(np.linalg.norm(e[-1, :2] - r[-1, :2]))
     length = float(np.sum(np.linalg.norm(np.diff(r[:, :2], axis=0), axis=1)))
     return d, (100.0 * d / length if length > 0 else float("nan"))
-
-
-# ---------------------------------------------------------------------------------------- consistency
-RANK_TOL = 1e-9  # a covariance with eigenvalues below RANK_TOL * the largest is treated as singular
-
-
-def nees(err: FloatArray, cov: FloatArray, *, angle_index: int | None = 2) -> FloatArray:
-    """Normalised estimation error squared e^T P^-1 e, row-wise for err (N, n) and cov (N, n, n).
-
-    The component ``angle_index`` of the error is wrapped to (-pi, pi] first (None: no angle). Rows whose
-    covariance is singular or numerically rank-deficient (smallest eigenvalue <= ``RANK_TOL`` x largest)
-    give NaN: the NEES is undefined there. This happens right after the known start (zero covariance,
-    then one rank-2 wheel-noise step) and would otherwise report 1e16 for a 0.1 mm modelling error.
-    """
-    e = np.atleast_2d(np.asarray(err, dtype=np.float64)).copy()
-    p = np.asarray(cov, dtype=np.float64)
-    if p.ndim == 2:
-        p = p[None]
-    n = e.shape[1]
-    if p.shape != (len(e), n, n):
-        raise ValueError(f"cov must be (N, {n}, {n}) matching err (N={len(e)}), got {p.shape}")
-    if angle_index is not None:
-        if not 0 <= angle_index < n:
-            raise ValueError(f"angle_index must be in [0, {n}) or None, got {angle_index}")
-        e[:, angle_index] = wrap_angle(e[:, angle_index])
-    vals, vecs = np.linalg.eigh(0.5 * (p + np.swapaxes(p, 1, 2)))
-    ok = (vals[:, -1] > 0) & (vals[:, 0] > RANK_TOL * vals[:, -1])
-    proj = np.einsum("nij,ni->nj", vecs, e)  # e in the eigenbasis
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.sum(proj**2 / vals, axis=1)
-    return np.where(ok, out, np.nan)
-
-
-def chi2_band(dof: int, n_samples: int, prob: float = 0.95) -> tuple[float, float]:
-    """Two-sided ``prob`` band of the mean of ``n_samples`` independent chi-square(dof) variables.
-
-    n_samples * mean ~ chi2(n_samples * dof), so the band is chi2.ppf((1 -+ prob) / 2, N dof) / N.
-    For Monte-Carlo ANEES (Bar-Shalom) ``n_samples`` is the number of independent runs.
-    """
-    if dof < 1 or n_samples < 1:
-        raise ValueError(f"dof and n_samples must be >= 1, got {dof}, {n_samples}")
-    if not 0.0 < prob < 1.0:
-        raise ValueError(f"prob must be in (0, 1), got {prob}")
-    k = n_samples * dof
-    lo = stats.chi2.ppf((1.0 - prob) / 2.0, k) / n_samples
-    hi = stats.chi2.ppf((1.0 + prob) / 2.0, k) / n_samples
-    return float(lo), float(hi)
-
-
-def anees(nees_values: FloatArray) -> float:
-    """Average NEES (or NIS) over all finite entries; NaN if there are none."""
-    v = np.asarray(nees_values, dtype=np.float64).ravel()
-    v = v[np.isfinite(v)]
-    return float(np.mean(v)) if len(v) else float("nan")
 
 
 # ---------------------------------------------------------------------------------------- landmarks

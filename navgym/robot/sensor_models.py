@@ -77,6 +77,19 @@ class EncoderModel:
         return np.floor(self._reported / TICK_TO_RAD + 1e-9).astype(np.int64)
 
 
+# LDS-01 datasheet precision (ROBOTIS LDS-01 specification): +-10 mm for 0.12-0.499 m, +-3.5 % for 0.5-3.5 m,
+# read as 3-sigma bounds. The one copy of this model: the simulators draw from it, the landmark detector's R uses it.
+LDS01_PRECISION_SWITCH_M = 0.5
+LDS01_PRECISION_NEAR_M = 0.010
+LDS01_PRECISION_FAR_FRAC = 0.035
+
+
+def lds01_range_std_m(r: NDArray[np.float64] | float) -> NDArray[np.float64]:
+    """1-sigma LDS-01 range precision [m] at range r [m]: 10 mm / 3 below 0.5 m, 3.5 % x r / 3 from 0.5 m."""
+    rr = np.asarray(r, dtype=np.float64)
+    return np.where(rr < LDS01_PRECISION_SWITCH_M, LDS01_PRECISION_NEAR_M / 3.0, LDS01_PRECISION_FAR_FRAC * rr / 3.0)
+
+
 @dataclass(frozen=True, slots=True)
 class LidarConfig:
     """LDS-01 model. ``noise``: "lds01" uses the datasheet precision (+-10 mm below 0.5 m, +-3.5 %
@@ -116,7 +129,7 @@ class LidarConfig:
             return np.zeros_like(r)
         if self.noise == "gaussian":
             return np.full_like(r, self.gaussian_std_m)
-        return np.where(r < 0.5, 0.010 / 3.0, 0.035 * r / 3.0)
+        return lds01_range_std_m(r)
 
 
 def lidar_measure(

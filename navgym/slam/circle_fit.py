@@ -218,8 +218,7 @@ def accept_circles_nb(
     radius_tolerance_m: float,
     max_residual_m: float,
     max_inscribed_angle_rad: float,
-    range_noise_std_m: float,
-    range_noise_frac: float,
+    sigma_pts: FloatArray,
     min_line_chi2: float,
     refine: bool,
     offset_x_m: float,
@@ -229,7 +228,8 @@ def accept_circles_nb(
 ) -> FloatArray:
     """The fits and acceptance tests of :func:`navgym.slam.landmarks.extract_landmarks` after clustering.
 
-    Cluster k is ``pts[order[starts[k]:ends[k]]]`` (scan frame, ``ranges`` their measured ranges);
+    Cluster k is ``pts[order[starts[k]:ends[k]]]`` (scan frame, ``ranges`` their measured ranges,
+    ``sigma_pts`` their 1-sigma range noise);
     ``chi2_q[dof]`` the chi-square quantile of the fit test. One row per accepted cluster:
     (rho, phi, R00, R01, R10, R11, free-fit radius, point count, free-fit residual) in the robot frame.
     """
@@ -263,7 +263,7 @@ def accept_circles_nb(
         sigma_r = np.empty(n)
         var_mean = 0.0
         for i in range(n):
-            sigma_r[i] = max(range_noise_std_m, range_noise_frac * ranges[members[i]])  # sigma(r)
+            sigma_r[i] = sigma_pts[members[i]]  # sigma(r) of the sensor model
             var_mean += sigma_r[i] ** 2
         var_mean /= n
         kx, ky, k_res = fit_circle_known_radius_nb(cp, expected_radius_m, cx, cy, 20)

@@ -148,8 +148,7 @@ def is_silhouette_nb(
     last: int,
     closed: bool,
     margin_m: float,
-    noise_std_m: float,
-    noise_frac: float,
+    sigma_r: FloatArray,
 ) -> bool:
     """Both cluster ends are depth discontinuities: the beam just outside sees no return, or a range
     differing from the edge point's by more than the margin (background behind, or an occluder in
@@ -163,8 +162,8 @@ def is_silhouette_nb(
         if not closed and (nb < 0 or nb >= b):
             return False
         nb %= b
-        # margin + 3 sigma of the difference of two noisy ranges, sigma(r) = max(std, frac * r)
-        margin = margin_m + 3.0 * np.sqrt(2.0) * max(noise_std_m, noise_frac * r[edge])
+        # margin + 3 sigma of the difference of two noisy ranges (sigma_r: the range noise of each beam)
+        margin = margin_m + 3.0 * np.sqrt(2.0) * sigma_r[edge]
         if returned[nb] and abs(r[nb] - r[edge]) <= margin:
             return False
     return True
@@ -183,13 +182,13 @@ def silhouette_clusters_nb(
     max_gap_beams: int,
     min_points: int,
     margin_m: float,
-    noise_std_m: float,
-    noise_frac: float,
+    sigma_r: FloatArray,
 ) -> tuple[IntArray, IntArray, IntArray]:
     """(order, starts, ends) as :func:`cluster_bounds_nb` for the clusters that are silhouettes.
 
     ``pts`` (N, 2) / ``rng`` (N,) the points and ranges of the beams ``idx`` of the scan ``r`` (B,),
-    ``returned`` (B,) which beams have a point, ``angles`` (B,) the beam angles.
+    ``returned`` (B,) which beams have a point, ``angles`` (B,) the beam angles, ``sigma_r`` (B,) each beam's
+    1-sigma range noise.
     """
     closed = is_closed_nb(angles)
     order, starts, ends = cluster_bounds_nb(
@@ -198,5 +197,5 @@ def silhouette_clusters_nb(
     keep = np.zeros(starts.size, dtype=np.bool_)
     for k in range(starts.size):
         first, last = idx[order[starts[k]]], idx[order[ends[k] - 1]]
-        keep[k] = is_silhouette_nb(r, returned, first, last, closed, margin_m, noise_std_m, noise_frac)
+        keep[k] = is_silhouette_nb(r, returned, first, last, closed, margin_m, sigma_r)
     return order, starts[keep], ends[keep]

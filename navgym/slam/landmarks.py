@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from navgym.constants import LANDMARK_RADIUS_M, LIDAR_MAX_RANGE_M, SCAN_OFFSET_X_M
+from navgym.robot.sensor_models import lds01_range_std_m
 from navgym.slam.circle_fit import CircleFit, accept_circles_nb, fit_circle, fit_circle_known_radius
 from navgym.slam.clustering import scan_points, silhouette_clusters_nb, validate_scan
 from navgym.slam.types import Detection, FloatArray
@@ -63,10 +64,16 @@ __all__ = [
 class LandmarkConfig:
     """Clustering, fitting and acceptance parameters.
 
-    ``range_noise_std_m`` / ``range_noise_frac``: per-point 1-sigma range noise
-    sigma(r) = max(range_noise_std_m, range_noise_frac * r) (the LDS-01 precision, 3.5 % / 3 above
-    0.5 m), used for the detection covariance. ``range_floor_m`` / ``bearing_floor_rad`` are added
-    (in quadrature) to R so that it never collapses for clusters with many points.
+    ``range_noise``: per-point 1-sigma range noise sigma(r) of the fit tests and the detection covariance:
+    "lds01" is the datasheet precision, :func:`navgym.robot.sensor_models.lds01_range_std_m` (10 mm / 3
+    below 0.5 m, 3.5 % x r / 3 from 0.5 m; the same function the simulators draw from); "constant" is
+    ``range_noise_std_m`` at every range (an ablation matched to a Gaussian or exact simulated lidar).
+    Model-error floor of R (added in quadrature, so R never collapses for clusters with many points and
+    covers what the fit does not model): ``range_floor_m`` / ``bearing_floor_rad``; ``range_floor_frac``
+    x range for a range-scale error (the LDS-01 accuracy, +-1 % read as a uniform bound: 1 % / sqrt(3));
+    ``radius_prior_std_m`` for the pillar radius, a prior of ``expected_radius_m`` with this tolerance
+    (+-5 mm manufacturing tolerance read as a uniform bound: 5 mm / sqrt(3)): the known-radius centre
+    moves along the line of sight by the radius error, so its variance adds to the range variance.
     ``refine_with_expected_radius``: after the algebraic fit has passed the filters, re-estimate the
     centre by Gauss-Newton on the geometric distance with the radius fixed to ``expected_radius_m``
     (much better conditioned on short arcs; the free fit still decides acceptance).
@@ -84,10 +91,12 @@ class LandmarkConfig:
     radius_tolerance_m: float = 0.05
     max_residual_m: float = 0.03
     max_inscribed_angle_rad: float = np.deg2rad(160.0)
-    range_noise_std_m: float = 0.01 / 3.0
-    range_noise_frac: float = 0.035 / 3.0
+    range_noise: str = "lds01"
+    range_noise_std_m: float = 0.0
     range_floor_m: float = 0.002
     bearing_floor_rad: float = 0.002
+    range_floor_frac: float = 0.01 / np.sqrt(3.0)
+    radius_prior_std_m: float = 0.005 / np.sqrt(3.0)
     refine_with_expected_radius: bool = True
     sensor_offset_xy: tuple[float, float] = (SCAN_OFFSET_X_M, 0.0)
 
@@ -102,9 +111,10 @@ class LandmarkConfig:
             "silhouette_margin_m",
             "min_line_chi2",
             "range_noise_std_m",
-            "range_noise_frac",
             "range_floor_m",
             "bearing_floor_rad",
+            "range_floor_frac",
+            "radius_prior_std_m",
         )
         for name in nonneg:
             v = getattr(self, name)
@@ -120,8 +130,16 @@ class LandmarkConfig:
             raise ValueError(f"max_inscribed_angle_rad must be in [pi/2, pi], got {self.max_inscribed_angle_rad}")
         if len(self.sensor_offset_xy) != 2 or not np.all(np.isfinite(self.sensor_offset_xy)):
             raise ValueError(f"sensor_offset_xy must be a finite (x, y), got {self.sensor_offset_xy!r}")
-        if self.range_floor_m == 0 and self.range_noise_std_m == 0 and self.range_noise_frac == 0:
-            raise ValueError("range noise and floor are all 0: R would be singular")
+        if self.range_noise not in ("lds01", "constant"):
+            raise ValueError(f"range_noise must be 'lds01' or 'constant', got {self.range_noise!r}")
+        if self.range_noise == "constant" and self.range_noise_std_m == 0 and self.range_floor_m == 0:
+            raise ValueError("range_noise='constant' with range_noise_std_m = range_floor_m = 0: R is singular")
+
+    def range_std_m(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Per-point 1-sigma range noise [m] at measured ranges r (see ``range_noise``)."""
+        if self.range_noise == "lds01":
+            return lds01_range_std_m(r)
+        return np.full(np.shape(r), self.range_noise_std_m)
 
 
 # ---------------------------------------------------------------------------------------- pipeline
@@ -145,12 +163,13 @@ def extract_landmarks(
     ``ranges`` (B,) [m] with 0.0 = no return; beam i at ``angles_rad[i]`` (default i degrees CCW for
     B = 360). Each detection's z = (range, bearing) of the fitted centre shifted by
     ``config.sensor_offset_xy`` (scan frame -> base_footprint); R = G Sigma_c G^T + floors, with
-    Sigma_c from the linearised fit and G the Cartesian -> polar Jacobian.
+    Sigma_c from the linearised fit and G the Cartesian -> polar Jacobian; floors per :class:`LandmarkConfig`.
     """
     cfg = config or LandmarkConfig()
     r, returned, angles = validate_scan(ranges, valid, angles_rad)
     returned &= r <= cfg.max_range_m  # farther readings are not points (and cannot overflow)
     idx = np.flatnonzero(returned)
+    sigma_beam = np.ascontiguousarray(cfg.range_std_m(r), dtype=np.float64)  # the sensor model, per beam
     pts = scan_points(r[idx], angles[idx])
     rng = r[idx]
     order, starts, ends = silhouette_clusters_nb(
@@ -165,8 +184,7 @@ def extract_landmarks(
         int(cfg.max_gap_beams),
         int(cfg.min_points),
         float(cfg.silhouette_margin_m),
-        float(cfg.range_noise_std_m),
-        float(cfg.range_noise_frac),
+        sigma_beam,
     )
     rows = accept_circles_nb(
         pts,
@@ -179,8 +197,7 @@ def extract_landmarks(
         float(cfg.radius_tolerance_m),
         float(cfg.max_residual_m),
         float(cfg.max_inscribed_angle_rad),
-        float(cfg.range_noise_std_m),
-        float(cfg.range_noise_frac),
+        sigma_beam[idx],
         float(cfg.min_line_chi2),
         bool(cfg.refine_with_expected_radius),
         float(cfg.sensor_offset_xy[0]),
@@ -188,7 +205,9 @@ def extract_landmarks(
         float(cfg.range_floor_m),
         float(cfg.bearing_floor_rad),
     )
-    return [
-        Detection(row[0:2].copy(), row[2:6].reshape(2, 2).copy(), float(row[6]), int(row[7]), float(row[8]))
-        for row in rows
-    ]
+    out = []
+    for row in rows:
+        R = row[2:6].reshape(2, 2).copy()
+        R[0, 0] += (cfg.range_floor_frac * row[0]) ** 2 + cfg.radius_prior_std_m**2  # model-error floor
+        out.append(Detection(row[0:2].copy(), R, float(row[6]), int(row[7]), float(row[8])))
+    return out
