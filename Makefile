@@ -1,5 +1,8 @@
 # Every target sets itself up on a fresh machine: it creates .venv and installs what it needs.
-PYTHON ?= python3
+# pybullet ships Linux x86_64 wheels for CPython 3.10 and 3.11 only (pyproject's requires-python), so .venv is
+# made with the first of python3.11, python3.10, python3 that runs and is one of those; or `make PYTHON=...`.
+SUPPORTED_PY := import sys; v = sys.version_info; sys.exit(not 310 <= 100 * v[0] + v[1] <= 311)
+PYTHON ?= $(or $(firstword $(foreach p,python3.11 python3.10 python3,$(shell $(p) -c '$(SUPPORTED_PY)' >/dev/null 2>&1 && command -v $(p)))),python3)
 VENV   := .venv
 PY     := $(VENV)/bin/python
 CORE   := $(VENV)/.stamp-core
@@ -13,8 +16,11 @@ help:
 	@echo "make test   - run the test suite (installs the rl extra to test the SB3 baseline)"
 	@echo "make bench  - print the benchmark tables"
 	@echo "make lint   - ruff check + ruff format --check + mypy on the pure-math packages"
+	@echo ".venv is made with $(PYTHON) (CPython 3.10 or 3.11: pybullet has no wheel for 3.12+)"
 
 $(PY):
+	@$(PYTHON) -c '$(SUPPORTED_PY)' || { echo "navgym needs CPython 3.10 or 3.11 (pybullet has no wheel for 3.12+ on" \
+	  "Linux x86_64), but $(PYTHON) is $$($(PYTHON) --version 2>&1). Install python3.11, or make PYTHON=/path/to/it" >&2; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 
