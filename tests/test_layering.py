@@ -17,7 +17,7 @@ ALLOWED: dict[str, set[str]] = {
     "geometry": set(),
     "constants": set(),
     "assets": set(),
-    "worlds": BASE,
+    "worlds": BASE | {"robot", "slam"},  # a world from a map_server map reads it through slam.map_io
     "robot": BASE,
     "slam": BASE | {"robot"},
     "planners": BASE | {"robot", "slam"},

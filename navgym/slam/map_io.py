@@ -328,6 +328,12 @@ def _parse_yaml(yaml_path: Path) -> dict[str, Any]:
     return meta
 
 
+def read_map_yaml(yaml_path: str | Path) -> dict[str, Any]:
+    """The map YAML's mapping, read as :func:`load_map` reads it (size cap, no aliases, required keys
+    present), for callers that want its extra keys (e.g. a world's pillars)."""
+    return _parse_yaml(Path(yaml_path))
+
+
 def _finite(value: Any, key: str, src: Path) -> float:
     """A YAML int or float that is finite (bools and strings are refused)."""
     if isinstance(value, bool) or not isinstance(value, int | float):
