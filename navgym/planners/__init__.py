@@ -23,7 +23,7 @@ from navgym.planners.costmap import (
 )
 from navgym.planners.grid_search import AStarPlanner, DijkstraPlanner
 from navgym.planners.paths import densify, path_collides, path_length, resample_path
-from navgym.planners.rrt import RRTConfig, RRTPlanner, RRTStarPlanner
+from navgym.planners.rrt import RRTConfig, RRTConnectPlanner, RRTPlanner, RRTStarPlanner
 
 __all__ = [
     "AStarPlanner",
@@ -39,6 +39,7 @@ __all__ = [
     "Planner",
     "PlanningError",
     "RRTConfig",
+    "RRTConnectPlanner",
     "RRTPlanner",
     "RRTStarPlanner",
     "StartOccupiedError",

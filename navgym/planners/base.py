@@ -107,11 +107,17 @@ _COSTMAP_KEYS = {
     "cost_scaling_per_m",
     "gradient_weight",
 }
-_REGISTRY = {"astar": "AStarPlanner", "dijkstra": "DijkstraPlanner", "rrt": "RRTPlanner", "rrtstar": "RRTStarPlanner"}
+_REGISTRY = {
+    "astar": "AStarPlanner",
+    "dijkstra": "DijkstraPlanner",
+    "rrt": "RRTPlanner",
+    "rrtstar": "RRTStarPlanner",
+    "rrtconnect": "RRTConnectPlanner",
+}
 
 
 def make_planner(name: str, **kw: Any) -> Planner:
-    """``"astar"``, ``"dijkstra"``, ``"rrt"`` or ``"rrtstar"`` -> a planner built with ``**kw``."""
+    """``"astar"``, ``"dijkstra"``, ``"rrt"``, ``"rrtstar"`` or ``"rrtconnect"`` -> a planner built with ``**kw``."""
     key = name.lower().replace("*", "star").replace("-", "").replace("_", "")
     if key not in _REGISTRY:
         raise ValueError(f"unknown planner {name!r}; choose one of {sorted(_REGISTRY)}")

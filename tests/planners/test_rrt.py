@@ -1,5 +1,6 @@
-"""RRT (Algorithm 3): reproducible per seed, every edge collision-free, exact endpoints, success rate on
-seeded random maps, typed failures."""
+"""RRT (Algorithm 3), RRT* and RRT-Connect: reproducible per seed, the compiled loops grow the Python
+reference's tree, every edge collision-free, exact endpoints, success rate on seeded random maps, typed
+failures."""
 
 from __future__ import annotations
 
@@ -136,3 +137,120 @@ def test_rrt_star_never_worse_than_rrt_for_the_same_seed(seed: int, density: flo
     np.testing.assert_array_equal(
         refined.path, RRTStarPlanner(seed=seed % 97, refine_iterations=300).plan(grid, s, g).path
     )
+
+
+# ------------------------------------------------------------------ compiled loops vs the Python reference
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), density=st.sampled_from(DENSITIES), star=st.booleans())
+def test_compiled_rrt_grows_the_reference_tree(seed: int, density: float, star: bool) -> None:
+    """Same seed, same draws: the compiled RRT / RRT* (bucket-grid nearest neighbour, linked-list rewiring)
+    grows exactly the tree of the plain-Python reference (linear scan, Python lists)."""
+    from navgym.planners import RRTStarPlanner
+    from navgym.planners.rrt_reference import rrt_reference
+
+    grid, s, g = problem(seed, density)
+    kw = {"rewire_radius_m": 0.5, "refine_iterations": 200} if star else {}
+    planner = (RRTStarPlanner if star else RRTPlanner)(seed=seed % 1000, smooth=False, max_iterations=3000, **kw)
+    cm = planner.costmap(grid)
+    cfg = planner.config
+    nodes, parent, cost, links = rrt_reference(
+        cm,
+        s,
+        g,
+        np.random.default_rng(seed % 1000),
+        step_m=cfg.step_m,
+        goal_tolerance_m=cfg.goal_tolerance_m,
+        max_iterations=cfg.max_iterations,
+        goal_bias=cfg.goal_bias,
+        rewire_radius_m=planner.rewire_radius_m,
+        refine_iterations=planner.refine_iterations,
+    )
+    if not links:
+        with pytest.raises(BudgetExhaustedError):
+            planner.plan(cm, s, g)
+        return
+    res = planner.plan(cm, s, g)
+    assert res.expanded == len(nodes) + 1
+    last = min(links, key=lambda i: cost[i] + float(np.sqrt(((nodes[i] - g) ** 2).sum())))
+    chain = [last]
+    while parent[chain[-1]] >= 0:
+        chain.append(int(parent[chain[-1]]))
+    want = np.vstack([nodes[chain[::-1]], g])
+    np.testing.assert_array_equal(res.raw_path, want)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), density=st.sampled_from(DENSITIES), smooth=st.booleans())
+def test_rrt_connect_matches_reference_free_and_reproducible(seed: int, density: float, smooth: bool) -> None:
+    from navgym.planners import RRTConnectPlanner
+    from navgym.planners.rrt import connect_path
+    from navgym.planners.rrt_reference import rrt_connect_reference
+
+    grid, s, g = problem(seed, density)
+    planner = RRTConnectPlanner(seed=seed % 1000, smooth=smooth, max_iterations=3000)
+    cm = planner.costmap(grid)
+    ref = rrt_connect_reference(cm, s, g, np.random.default_rng(seed % 1000), step_m=0.25, max_iterations=3000)
+    if ref is None:
+        with pytest.raises(BudgetExhaustedError):
+            planner.plan(cm, s, g)
+        return
+    na, pa, nb, pb, ja, jb = ref
+    res = planner.plan(cm, s, g)
+    want = connect_path(np.array(na), np.array(pa), ja, np.array(nb), np.array(pb), jb)
+    np.testing.assert_array_equal(res.raw_path, want)
+    assert res.expanded == len(na) + len(nb)
+    again = RRTConnectPlanner(seed=seed % 1000, smooth=smooth, max_iterations=3000).plan(grid, s, g)
+    np.testing.assert_array_equal(res.path, again.path)
+    for p in (res.path, res.raw_path):
+        np.testing.assert_array_equal(p[[0, -1]], [s, g])
+        assert polyline_free_reference(cm.free, p, cm.resolution_m, cm.origin_xy)
+    steps = np.linalg.norm(np.diff(res.raw_path, axis=0), axis=1)
+    assert np.all(steps <= planner.config.step_m + 1e-12)  # every tree edge is one extend (eq. 5.2)
+    assert res.cost_m <= res.raw_cost_m + 1e-12
+    assert res.cost_m >= np.hypot(*(g - s)) - 1e-12
+
+
+def test_rrt_connect_success_rate_and_typed_failures() -> None:
+    from navgym.planners import RRTConnectPlanner
+    from navgym.slam.grid import OccupancyGrid
+
+    ok = total = 0
+    for density in DENSITIES:
+        for k in range(20):
+            grid, s, g = problem(2000 + k, density)
+            total += 1
+            try:
+                RRTConnectPlanner(seed=k).plan(grid, s, g)
+                ok += 1
+            except BudgetExhaustedError:
+                pass
+    assert ok == total, f"RRT-Connect solved {ok}/{total}"
+    v = np.zeros((30, 30), dtype=int)
+    v[10:21, 10] = v[10:21, 20] = v[10, 10:21] = v[20, 10:21] = 100
+    grid = OccupancyGrid.from_array(v, 0.05)
+    with pytest.raises(NoPathError, match="different free regions"):
+        RRTConnectPlanner().plan(grid, (0.1, 0.1), (0.775, 0.775))
+    with pytest.raises(BudgetExhaustedError, match="max_iterations=1"):
+        RRTConnectPlanner(max_iterations=1).plan(grid, (0.1, 0.1), (1.4, 1.4))
+    res = RRTConnectPlanner().plan(grid, (0.1, 0.1), (0.2, 0.15))  # within one step: direct
+    assert res.expanded == 3 and len(res.raw_path) == 2
+
+
+def test_nearest_neighbour_grid_equals_a_linear_scan() -> None:
+    """The bucket-grid nearest neighbour returns the linear argmin (lowest index on ties), for sparse and
+    dense trees and queries anywhere in the map."""
+    from navgym.planners.rrt_kernels import _insert, nearest
+
+    rng = np.random.default_rng(0)
+    for n, bin_m in ((1, 0.25), (5, 0.25), (60, 0.1), (3000, 0.25), (3000, 0.05)):
+        nodes = rng.random((n, 2)) * [4.0, 3.0]
+        nodes[n // 2] = nodes[0]  # a duplicate: ties go to the lower index
+        nbx, nby = int(np.ceil(4.0 / bin_m)), int(np.ceil(3.0 / bin_m))
+        head = np.full(nbx * nby, -1, dtype=np.int32)
+        nxt = np.empty(n, dtype=np.int32)
+        for i in range(n):
+            _insert(nodes, i, head, nxt, 0.0, 0.0, 1.0 / bin_m, nbx, nby)
+        for q in np.vstack([rng.random((200, 2)) * [4.0, 3.0], nodes[:3]]):
+            i, d2 = nearest(nodes, n, q[0], q[1], head, nxt, 0.0, 0.0, bin_m, nbx, nby)
+            dd = ((nodes - q) ** 2).sum(axis=1)
+            assert i == int(np.argmin(dd)) and d2 == dd[i]
