@@ -25,13 +25,13 @@ $(PY):
 	$(PY) -m pip install -q --upgrade pip
 
 $(CORE): pyproject.toml | $(PY)
-	$(PY) -m pip install -q -e ".[dev,real]"
+	$(PY) -m pip install -q -e ".[dev,real,ros]"
 	@touch $@
 
 # torch first, pinned to the CPU build on local disk; a bare `torch` pulls a multi-GB CUDA build.
 $(RL): $(CORE)
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e ".[dev,real,rl,ray]"
+	$(PY) -m pip install -q -e ".[dev,real,ros,rl,ray]"
 	@touch $@
 
 demo: $(CORE)
