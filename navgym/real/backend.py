@@ -17,6 +17,15 @@ registered with ``atexit``: zero velocity first, then torque off, then the heart
 process dies without closing, the firmware's 500 ms watchdog stops the wheels). ``reset()`` never
 teleports: it stops, optionally drives back to the session origin by odometry, and re-zeroes the ticks
 at the current pose.
+
+Faults noticed (detectors in :mod:`navgym.real.faults`, counts in :attr:`TurtleBot3Backend.fault_stats`
+and every frame's ``extras``): an OpenCR reboot (uptime backwards, or a tick jump the wheels cannot make)
+re-zeroes the tick baseline without integrating the jump and sets ``extras["opencr_reboot"]``; a wheel
+commanded to turn whose encoder stays still for more than ``stall_timeout_s`` raises WheelStallError;
+the battery (median of recent reads) warns below ``battery_low_v`` and refuses to drive below
+``battery_cutoff_v`` (BatteryLowError); a revolution far from 300 rpm raises LidarSpeedError; the same
+revolution ``frozen_scan_steps`` times in a row while odometry moves raises FrozenScanError. Each error
+stops the robot (the backend closes).
 """
 
 from __future__ import annotations
@@ -36,16 +45,26 @@ from numpy.typing import NDArray
 from navgym.constants import (
     FIRMWARE_MAX_ANGULAR_RADPS,
     FIRMWARE_MAX_LINEAR_MPS,
-    LIDAR_SCAN_PERIOD_S,
+    MAX_WHEEL_RADPS,
     ROBOT_RADIUS_M,
     SCAN_OFFSET_X_M,
 )
 from navgym.geometry import wrap_angle
+from navgym.real import control_table as ct
 from navgym.real.clock import Clock, MonotonicClock
-from navgym.real.errors import RealRobotError, StaleScanError
+from navgym.real.errors import (
+    BatteryLowError,
+    FrozenScanError,
+    RealRobotError,
+    StaleScanError,
+    WheelStallError,
+)
+from navgym.real.faults import BatteryMonitor, FaultStats, FrozenScanMonitor, StallMonitor, TickGuard
 from navgym.real.lds01 import LDS01, LDS01Config, LidarScan
-from navgym.real.opencr import OpenCR, OpenCRConfig, OpenCRState, wrap_tick_delta
+from navgym.real.opencr import OpenCR, OpenCRConfig, OpenCRState
 from navgym.robot.backend import SensorFrame, Twist
+from navgym.slam.deskew import beam_times, period_from_rpm
+from navgym.slam.deskew import deskew_scan as deskew_beams
 from navgym.slam.motion import dead_reckon
 
 log = logging.getLogger(__name__)
@@ -69,6 +88,15 @@ class TurtleBot3BackendConfig:
     home_tolerance_m: float = 0.05
     home_timeout_s: float = 60.0
     deskew_scan: bool = True  # move each beam from the pose it was measured at into the frame's pose
+    # a tick increment beyond this wheel speed over the elapsed time is a board reboot, not motion (2x the
+    # XL430's speed at its Velocity Limit: a push by hand or wheel slip still fits)
+    plausible_wheel_radps: float = 2.0 * MAX_WHEEL_RADPS
+    stall_timeout_s: float = 1.0  # a wheel commanded to turn whose encoder stays still this long has stalled
+    # OpenCR turtlebot3_ros2 firmware (turtlebot3_diagnosis.cpp): the low-battery LED below 11.1 V; below
+    # 11.0 V (its 1 s average) the firmware cuts the servos' power (and sounds the alarm)
+    battery_low_v: float = 11.1
+    battery_cutoff_v: float = 11.0
+    frozen_scan_steps: int | None = 3  # identical revolutions in a row while moving (None: no check)
 
     def __post_init__(self) -> None:
         if not 0 < self.max_linear_mps <= FIRMWARE_MAX_LINEAR_MPS + 1e-9:
@@ -85,6 +113,16 @@ class TurtleBot3BackendConfig:
             raise ValueError(f"collision_margin_m must be in [0, 0.5), got {self.collision_margin_m}")
         if not 1 <= self.collision_min_beams <= 360:
             raise ValueError(f"collision_min_beams must be in [1, 360], got {self.collision_min_beams}")
+        for name in ("plausible_wheel_radps", "stall_timeout_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v}")
+        if not 0 < self.battery_cutoff_v < self.battery_low_v < 12.6:  # a full 3S LiPo is 12.6 V
+            raise ValueError(
+                f"need 0 < battery_cutoff_v < battery_low_v < 12.6, got {self.battery_cutoff_v}, {self.battery_low_v}"
+            )
+        if self.frozen_scan_steps is not None and not 2 <= self.frozen_scan_steps <= 100:
+            raise ValueError(f"frozen_scan_steps must be None or in [2, 100], got {self.frozen_scan_steps}")
 
 
 def scan_collision(scan: LidarScan | SensorFrame, radius_m: float, min_beams: int) -> bool:
@@ -96,15 +134,6 @@ def scan_collision(scan: LidarScan | SensorFrame, radius_m: float, min_beams: in
     return int(np.count_nonzero(valid & (np.hypot(x, y) < radius_m))) >= min_beams
 
 
-def _pose_at(history: deque[tuple[float, NDArray[np.float64]]], t: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(len(t), 3) odometry poses at clock times ``t``, linear between the reads in ``history`` (stamp,
-    pose) and held constant outside them (theta interpolated on the shortest arc)."""
-    stamps = np.array([h[0] for h in history])
-    poses = np.array([h[1] for h in history])
-    th = poses[0, 2] + np.concatenate([[0.0], np.cumsum(wrap_angle(np.diff(poses[:, 2])))])  # unwrapped
-    return np.stack([np.interp(t, stamps, poses[:, 0]), np.interp(t, stamps, poses[:, 1]), np.interp(t, stamps, th)], 1)
-
-
 def deskew_scan(
     scan: LidarScan,
     history: deque[tuple[float, NDArray[np.float64]]],
@@ -112,33 +141,19 @@ def deskew_scan(
     min_range_m: float,
     max_range_m: float,
 ) -> LidarScan:
-    """The revolution as seen from the odometry pose at ``t_frame``: device sample n = 359 - i (beam i)
-    is measured at stamp - T + (n + 0.5) T / 360 (T = 60 / rpm), moved into the frame's base_scan and
-    binned to the nearest degree (the nearer return wins a shared bin; emptied bins read no return)."""
-    period = 60.0 / scan.rpm if 60.0 <= scan.rpm <= 600.0 else LIDAR_SCAN_PERIOD_S
-    n = 359 - np.arange(360)
-    t_beam = np.asarray(scan.stamp_s - period + (n + 0.5) * period / 360.0, dtype=np.float64)
-    poses = _pose_at(history, t_beam)
-    (frame,) = _pose_at(history, np.array([t_frame]))
-    if not np.any(poses != frame):  # no motion since the revolution began: nothing to move
+    """The revolution as seen from the odometry pose at ``t_frame`` (:func:`navgym.slam.deskew.deskew_scan`
+    with the LDS-01 timing: device sample n = 359 - i is beam i, measured at stamp - T + (n + 0.5) T / 360,
+    T = 60 / rpm); binned to the nearest degree, the nearer return wins a shared bin, emptied bins read no
+    return, intensities follow their beams."""
+    t_beam = beam_times(scan.stamp_s, 360, period_from_rpm(scan.rpm))
+    stamps, poses = np.array([h[0] for h in history]), np.array([h[1] for h in history])
+    out = deskew_beams(
+        scan.ranges_m, scan.valid, t_beam, stamps, poses, t_frame, min_range_m=min_range_m, max_range_m=max_range_m
+    )
+    if not out.moved:  # no motion since the revolution began: nothing to move
         return scan
-    r = np.asarray(scan.ranges_m, dtype=np.float64)
-    # beam end in base_footprint at its own pose -> odometry frame -> the frame pose's base_scan
-    bx, by = r * np.cos(_BEAM_ANGLES) + SCAN_OFFSET_X_M, r * np.sin(_BEAM_ANGLES)
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    wx, wy = poses[:, 0] + c * bx - s * by - frame[0], poses[:, 1] + s * bx + c * by - frame[1]
-    cf, sf = math.cos(frame[2]), math.sin(frame[2])
-    fx, fy = cf * wx + sf * wy - SCAN_OFFSET_X_M, -sf * wx + cf * wy
-    rng = np.hypot(fx, fy)
-    ok = np.flatnonzero(scan.valid & (rng >= min_range_m) & (rng <= max_range_m))
-    ok = ok[np.argsort(rng[ok], kind="stable")]  # near to far: np.unique keeps a bin's nearest return
-    bins, first = np.unique(np.rint(np.rad2deg(np.arctan2(fy[ok], fx[ok]))).astype(np.int64) % 360, return_index=True)
-    ok = ok[first]
-    ranges = np.zeros(360, dtype=np.float32)
-    intensity = np.zeros(360, dtype=np.uint16)
-    valid = np.zeros(360, dtype=bool)
-    ranges[bins], intensity[bins], valid[bins] = rng[ok], scan.intensities[ok], True
-    return dataclasses.replace(scan, ranges_m=ranges, valid=valid, intensities=intensity)
+    intensity = np.where(out.valid, scan.intensities[np.maximum(out.source_index, 0)], 0).astype(np.uint16)
+    return dataclasses.replace(scan, ranges_m=out.ranges_m.astype(np.float32), valid=out.valid, intensities=intensity)
 
 
 def _arc(pose: NDArray[np.float64], dticks: NDArray[np.int64]) -> NDArray[np.float64]:
@@ -160,7 +175,15 @@ class TurtleBot3Backend:
         self._connected = False
         self._closed = False
         self._t_reset = 0.0
-        self._raw_prev = np.zeros(2, dtype=np.int64)
+        c = self.config
+        self._tick_guard = TickGuard(c.plausible_wheel_radps)
+        self._stall = StallMonitor(c.stall_timeout_s)
+        self._battery = BatteryMonitor(c.battery_low_v, c.battery_cutoff_v)
+        self._frozen = FrozenScanMonitor(c.frozen_scan_steps) if c.frozen_scan_steps is not None else None
+        self.fault_stats = FaultStats()
+        self._reboot_in_frame = False
+        self._moving_since = math.inf  # clock time the current wheel-turning command was first sent
+        self._last_read_t = 0.0
         self._ticks = np.zeros(2, dtype=np.int64)  # cumulative since reset
         self._session_pose = np.zeros(3)  # odometry since connect (for drive home)
         self._pose_history: deque[tuple[float, NDArray[np.float64]]] = deque(maxlen=32)  # (stamp, session pose)
@@ -190,12 +213,15 @@ class TurtleBot3Backend:
             self._send(0.0, 0.0)
             if opts.get("drive_home", self.config.drive_home_on_reset):
                 self.drive_home()
-            newest = self.lidar.latest()
-            scan = self.lidar.wait_scan(-1 if newest is None else newest.seq, self.config.first_scan_timeout_s)
+            scan = self._first_scan()
             state = self._read()
+            self._check_battery(driving=True)  # an episode is about to drive
             scan = self._deskewed(scan, state)
             self._t_reset = state.stamp_s
             self._ticks = np.zeros(2, dtype=np.int64)  # odometry re-zeroed at the current pose
+            self._stall.clear()
+            if self._frozen is not None:
+                self._frozen.clear()
             return self._frame(state, scan, collision=False)
         except BaseException:
             self.close()
@@ -253,20 +279,68 @@ class TurtleBot3Backend:
         state = self.opencr.read_state()
         if state.device_status == -1:
             log.warning("OpenCR device_status = -1: the wheel motors are not connected")
-        self._raw_prev = state.ticks.copy()
+        self._tick_guard.reset(state.stamp_s, state.millis, state.ticks, state.request_s)
+        self._last_read_t = state.stamp_s
+        self._battery.update(state.battery_v)
         self._connected = True
 
     def _send(self, v: float, w: float) -> None:
         c = self.config
         v = float(np.clip(v, -c.max_linear_mps, c.max_linear_mps))
         w = float(np.clip(w, -c.max_angular_radps, c.max_angular_radps))
+        was_moving = bool(np.any(self._commanded_wheels()))
+        if v != 0.0 or w != 0.0:
+            self._check_battery(driving=True)
         self.opencr.set_velocity(v, w)
         self.last_command = Twist(v, w)
+        if not was_moving and np.any(self._commanded_wheels()):
+            self._moving_since = self.clock.now()
+
+    def _commanded_wheels(self) -> NDArray[np.bool_]:
+        """Which wheels the latched command makes turn noticeably (>= 4 velocity units = 62 ticks/s)."""
+        raw = self.opencr.last_velocity_raw
+        if raw is None or raw == (0, 0):
+            return np.zeros(2, dtype=bool)
+        units = ct.wheel_goal_units(*ct.latched_command(*raw))
+        return np.abs(np.asarray(units)) >= 4
+
+    def _check_battery(self, *, driving: bool) -> None:
+        b, st = self._battery, self.fault_stats
+        if b.low and not st.battery_low:
+            log.warning(
+                "OpenCR battery %.2f V is below the low-battery level %.1f V: charge it soon", b.voltage_v, b.low_v
+            )
+        st.battery_low = b.low
+        if b.below_cutoff and driving:
+            raise BatteryLowError(
+                f"OpenCR on {self.config.opencr.port}: battery {b.voltage_v:.2f} V is below the "
+                f"{b.cutoff_v:.1f} V cut-off (the firmware cuts servo power there); refusing to drive - "
+                "charge or replace the 11.1 V LiPo"
+            )
 
     def _read(self) -> OpenCRState:
         state = self.opencr.read_state()
-        d = wrap_tick_delta(state.ticks, self._raw_prev)
-        self._raw_prev = state.ticks.copy()
+        d, reboot = self._tick_guard.update(state.stamp_s, state.millis, state.ticks, state.request_s)
+        t_start, self._last_read_t = self._last_read_t, state.stamp_s
+        self._battery.update(state.battery_v)
+        if reboot is not None:
+            self.fault_stats.reboots += 1
+            self.fault_stats.note(f"reboot: {reboot}")
+            self._reboot_in_frame = True
+            self._stall.clear()
+            log.warning("OpenCR rebooted (%s): tick baseline re-zeroed, nothing integrated", reboot)
+        else:
+            moving = self._commanded_wheels()
+            stall = self._stall.update(max(t_start, self._moving_since), state.stamp_s, moving, d)
+            if stall is not None:
+                self.fault_stats.stalls += 1
+                self.fault_stats.note(f"stall: {stall}")
+                raw = self.opencr.last_velocity_raw
+                raise WheelStallError(
+                    f"OpenCR on {self.config.opencr.port}: {stall} under the command {raw[0] if raw else 0} x 0.01 "
+                    f"m/s, {raw[1] if raw else 0} x 0.01 rad/s (jammed wheel, servo torque lost or unpowered?); "
+                    "robot stopped"
+                )
         self._ticks = self._ticks + d
         self._session_pose = _arc(self._session_pose, d)
         self._pose_history.append((state.stamp_s, self._session_pose.copy()))
@@ -281,7 +355,35 @@ class TurtleBot3Backend:
                 f"LDS-01 on {self.config.lidar.port}: newest revolution is {age:.2f} s old "
                 f"(limit {self.config.stale_scan_s} s); robot stopped. Lidar stats: {self.lidar.stats}"
             )
+        self.config.lidar.check_rpm(scan)
         return scan
+
+    def _first_scan(self) -> LidarScan:
+        """A new revolution at the nominal speed (the motor may still be spinning up); LidarSpeedError naming
+        the last rpm if none comes within ``first_scan_timeout_s``."""
+        lid = self.config.lidar
+        deadline = self.clock.now() + self.config.first_scan_timeout_s
+        newest = self.lidar.latest()
+        scan = self.lidar.wait_scan(-1 if newest is None else newest.seq, self.config.first_scan_timeout_s)
+        while not lid.rpm_ok(scan.rpm):
+            left = deadline - self.clock.now()
+            if left <= 0:
+                lid.check_rpm(scan)
+            try:
+                scan = self.lidar.wait_scan(scan.seq, max(left, 0.0))
+            except StaleScanError:
+                lid.check_rpm(scan)
+                raise
+        return scan
+
+    def _check_frozen(self, scan: LidarScan) -> None:
+        if self._frozen is None or not self._frozen.update(scan.seq, scan.ranges_m, scan.valid, self._session_pose):
+            return
+        self.fault_stats.frozen_scans += 1
+        raise FrozenScanError(
+            f"LDS-01 on {self.config.lidar.port}: the identical revolution came {self._frozen.count + 1} times in a "
+            f"row while odometry moved (hung lidar firmware?); robot stopped. Lidar stats: {self.lidar.stats}"
+        )
 
     def _deskewed(self, scan: LidarScan, state: OpenCRState) -> LidarScan:
         if not self.config.deskew_scan:
@@ -297,7 +399,10 @@ class TurtleBot3Backend:
             self._read()  # the pose where the command changes, for the scan deskew
         self.clock.sleep(t0 + duration_s - self.clock.now())
         state = self._read()
-        scan = self._deskewed(self._fresh_scan(), state)
+        self._check_battery(driving=bool(np.any(self._commanded_wheels())))
+        raw_scan = self._fresh_scan()
+        self._check_frozen(raw_scan)
+        scan = self._deskewed(raw_scan, state)
         collision = scan_collision(scan, ROBOT_RADIUS_M + c.collision_margin_m, c.collision_min_beams)
         if collision and c.stop_on_collision:
             self._send(0.0, 0.0)
@@ -306,6 +411,7 @@ class TurtleBot3Backend:
 
     def _frame(self, state: OpenCRState, scan: LidarScan, *, collision: bool) -> SensorFrame:
         self.last_scan = scan
+        reboot, self._reboot_in_frame = self._reboot_in_frame, False
         return SensorFrame(
             ticks=self._ticks.copy(),
             scan=scan.ranges_m.copy(),
@@ -325,6 +431,10 @@ class TurtleBot3Backend:
                 "command_sent": self.last_command,
                 "lidar_dropped_packets": self.lidar.stats.packets_dropped,
                 "opencr_retries": self.opencr.stats.retries,
+                "opencr_data_glitches": self.opencr.stats.data_glitches,
+                "opencr_reboot": reboot,  # the board rebooted since the previous frame (odometry re-zeroed)
+                "opencr_reboots": self.fault_stats.reboots,
+                "battery_low": self.fault_stats.battery_low,
             },
         )
 

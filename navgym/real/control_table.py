@@ -8,7 +8,15 @@ from __future__ import annotations
 
 import math
 
-from navgym.constants import TICKS_PER_REV, WHEEL_RADIUS_M, XL430_VELOCITY_UNIT_RPM
+from navgym.constants import (
+    FIRMWARE_MAX_ANGULAR_RADPS,
+    FIRMWARE_MAX_LINEAR_MPS,
+    HALF_TRACK_M,
+    TICKS_PER_REV,
+    WHEEL_RADIUS_M,
+    XL430_VELOCITY_LIMIT_UNITS,
+    XL430_VELOCITY_UNIT_RPM,
+)
 
 DEVICE_ID = 200
 MODEL_NUMBER = 0x5000
@@ -68,6 +76,24 @@ FIRMWARE_WHEEL_CLAMP_UNITS = 337  # firmware clamp on each wheel command
 TICKS_PER_WHEEL_UNIT_S = XL430_VELOCITY_UNIT_RPM / 60.0 * TICKS_PER_REV  # ticks/s per velocity LSB
 HEARTBEAT_TIMEOUT_S = 0.5  # firmware HEARTBEAT_TIMEOUT_MS
 FIRMWARE_CONTROL_PERIOD_S = 0.02  # firmware loop: commands + sensor refresh every 20 ms
+
+
+def latched_command(linear_raw: int, angular_raw: int) -> tuple[float, float]:
+    """The firmware's goal (m/s, rad/s) after a cmd_vel write of raw hundredths: scaled and clamped."""
+    v = min(max(linear_raw * CMD_LINEAR_UNIT_MPS, -FIRMWARE_MAX_LINEAR_MPS), FIRMWARE_MAX_LINEAR_MPS)
+    w = min(max(angular_raw * CMD_ANGULAR_UNIT_RADPS, -FIRMWARE_MAX_ANGULAR_RADPS), FIRMWARE_MAX_ANGULAR_RADPS)
+    return v, w
+
+
+def wheel_goal_units(v_mps: float, omega_radps: float) -> tuple[int, int]:
+    """(left, right) Goal Velocity units the firmware sends for a goal twist: v -+ omega * 0.080, x 1263.63,
+    truncated, clamped to +-337, then by the XL430's Velocity Limit (fact sheet 3.5)."""
+    out = []
+    for vw in (v_mps - omega_radps * HALF_TRACK_M, v_mps + omega_radps * HALF_TRACK_M):
+        u = int(min(max(vw * MPS_TO_WHEEL_UNITS, -FIRMWARE_WHEEL_CLAMP_UNITS), FIRMWARE_WHEEL_CLAMP_UNITS))
+        out.append(min(max(u, -XL430_VELOCITY_LIMIT_UNITS), XL430_VELOCITY_LIMIT_UNITS))
+    return out[0], out[1]
+
 
 # Status-packet error numbers (Protocol 2.0, low 7 bits of ERR); bit 7 is the hardware alert.
 ERR_RESULT_FAIL = 1

@@ -42,12 +42,28 @@ class OpenCRDataError(OpenCRError):
     """A well-formed status packet carried values outside their physical range."""
 
 
+class WheelStallError(OpenCRError):
+    """Motion was commanded but a wheel encoder did not move (jammed wheel, servo torque lost)."""
+
+
+class BatteryLowError(OpenCRError):
+    """The battery is below the cut-off voltage: the robot refuses to drive."""
+
+
 class LidarError(RealRobotError):
     """Base class of the LDS-01's failures."""
 
 
 class StaleScanError(LidarError):
     """No complete revolution arrived within the allowed age."""
+
+
+class LidarSpeedError(LidarError):
+    """The motor speed reported by the LDS-01 is far from its nominal 300 rpm (or 0: not spinning)."""
+
+
+class FrozenScanError(LidarError):
+    """The lidar keeps sending one identical revolution while the robot moves (hung sensor firmware)."""
 
 
 # ---------------------------------------------------------------- port checks shared by both drivers

@@ -7,8 +7,10 @@ checksum bytes. 60 packets make one revolution. :class:`LDSDecoder` is the pure 
 
 Robustness rules: a packet is accepted only if it is framed (``FA`` + valid index, followed directly
 by the next packet's ``FA``) or, once the XV-11-style checksum has been seen to match on a whole
-revolution, if its checksum matches (ROBOTIS never checks it, so it is only enforced when the unit
-demonstrably uses it). A revolution is published only when packets 0..59 arrived consecutively; any
+revolution, if its checksum matches (ROBOTIS never checks it, so in ``"auto"`` it is enforced from the
+first complete revolution whose 60 checksums all match; revolutions with mismatches before that, such as
+a corrupted packet at start, only postpone the decision, and a unit that never matches is decoded by
+framing alone). A revolution is published only when packets 0..59 arrived consecutively; any
 gap, repeat or out-of-order index discards the partial revolution and counts the lost packets.
 Sample n = 6p + k goes to beam 359 - n (counter-clockwise, as the ROBOTIS driver), range 0 = no return.
 """
@@ -25,7 +27,14 @@ from numpy.typing import NDArray
 
 from navgym.constants import LIDAR_BEAMS, LIDAR_MAX_RANGE_M, LIDAR_MIN_RANGE_M
 from navgym.real.clock import Clock, MonotonicClock
-from navgym.real.errors import DeviceDisconnectedError, LidarError, StaleScanError, check_port, port_error
+from navgym.real.errors import (
+    DeviceDisconnectedError,
+    LidarError,
+    LidarSpeedError,
+    StaleScanError,
+    check_port,
+    port_error,
+)
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +64,8 @@ class LDS01Config:
     checksum: Literal["auto", "on", "off"] = "auto"
     read_timeout_s: float = 0.02
     send_start: bool = True  # write 'b' on start (units since Oct 2017 spin on power-up anyway)
+    nominal_rpm: float = 300.0  # e-manual: 300 +- 10 rpm
+    rpm_tolerance: float = 30.0  # |rpm - nominal| beyond this is a fault (3x the spec's spread)
 
     def __post_init__(self) -> None:
         if self.baudrate <= 0:
@@ -65,6 +76,23 @@ class LDS01Config:
             raise ValueError(f"checksum must be 'auto', 'on' or 'off', got {self.checksum!r}")
         if not 0 < self.read_timeout_s <= 1.0:
             raise ValueError(f"read_timeout_s must be in (0, 1], got {self.read_timeout_s}")
+        if not (60.0 <= self.nominal_rpm <= 600.0 and 0.0 < self.rpm_tolerance < self.nominal_rpm):
+            raise ValueError(
+                f"need 60 <= nominal_rpm <= 600 and 0 < rpm_tolerance < nominal_rpm, got "
+                f"{self.nominal_rpm}, {self.rpm_tolerance}"
+            )
+
+    def rpm_ok(self, rpm: float) -> bool:
+        return abs(rpm - self.nominal_rpm) <= self.rpm_tolerance
+
+    def check_rpm(self, scan: LidarScan) -> None:
+        """LidarSpeedError naming the rpm if the revolution's motor speed is off nominal."""
+        if not self.rpm_ok(scan.rpm):
+            raise LidarSpeedError(
+                f"LDS-01 on {self.port}: motor at {scan.rpm:.1f} rpm (expected {self.nominal_rpm:.0f} +- "
+                f"{self.rpm_tolerance:.0f} rpm){' - not spinning' if scan.rpm == 0 else ''}; robot stopped "
+                "(check the lidar's motor and its 5 V supply)"
+            )
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,7 +132,7 @@ class LDSDecoder:
         self._rev: list[bytes] = []
         self._seq = 0
         self._checksum_on = self.config.checksum == "on"
-        self._votes = [0, 0]  # checksum (matches, mismatches) while deciding in "auto"
+        self._rev_matches = 0  # packets of the current revolution whose checksum matched ("auto")
 
     @property
     def checksum_enforced(self) -> bool:
@@ -158,23 +186,22 @@ class LDSDecoder:
         p = pkt[1] - INDEX_FIRST
         if p == 0:
             self._drop_partial()
+            self._rev_matches = 0
         elif p != len(self._rev):
             if self._rev:
                 self.stats.out_of_order += 1
             self._drop_partial(extra=1)  # a packet outside a revolution is dropped as well
             return None
         self._rev.append(pkt)
-        if self.config.checksum == "auto" and not self._checksum_on:
-            self._votes[0 if chk_ok else 1] += 1
+        self._rev_matches += chk_ok
         if len(self._rev) < PACKETS_PER_REV:
             return None
         rev, self._rev = self._rev, []
-        if self.config.checksum == "auto" and not self._checksum_on:
-            if self._votes[1] == 0 and self._votes[0] >= PACKETS_PER_REV:
-                self._checksum_on = True
-                log.info("LDS-01 checksums match on a full revolution: enforcing them from now on")
-            elif self._votes[1] > PACKETS_PER_REV:
-                self._votes[0] = -(10**9)  # this unit does not use the XV-11 checksum: never enforce
+        # one complete revolution of 60 matching checksums (chance: 2^-900 for a unit without them) switches
+        # enforcement on; a revolution with mismatches decides nothing, so a bad packet cannot disable it
+        if self.config.checksum == "auto" and not self._checksum_on and self._rev_matches == PACKETS_PER_REV:
+            self._checksum_on = True
+            log.info("LDS-01 checksums match on a full revolution: enforcing them from now on")
         return self._assemble(rev, stamp_s)
 
     def _assemble(self, rev: list[bytes], stamp_s: float) -> LidarScan:

@@ -6,7 +6,11 @@ Uses ROBOTIS' own ``PortHandler`` / ``PacketHandler``. One :meth:`OpenCR.read_st
 0.01 rad/s), as ``turtlebot3_node`` does. A background thread writes a changing heartbeat byte
 (addr 19) every 100 ms: the firmware zeroes the command 500 ms after the byte stops changing, so the
 robot stops if this process dies. Every transaction holds one lock (the SDK's port is not
-thread-safe) and is retried a bounded number of times before :class:`OpenCRCommError`.
+thread-safe) and is retried a bounded number of times before :class:`OpenCRCommError`; between attempts
+the driver waits for a late reply *without* the lock, so the heartbeat keeps its 100 ms period while a
+transaction fails, and each transaction starts by discarding unsolicited bytes (Protocol 2.0 slaves only
+answer). A state block with a value outside its physical range is read again (counted in
+``stats.data_glitches``); only ``max_data_retries + 1`` bad reads in a row raise :class:`OpenCRDataError`.
 """
 
 from __future__ import annotations
@@ -54,6 +58,7 @@ class OpenCRConfig:
     expected_model: int = ct.MODEL_NUMBER
     heartbeat_period_s: float = 0.1
     max_retries: int = 3
+    max_data_retries: int = 2  # extra state reads after an out-of-range value (isolated glitches)
     rx_timeout_ms: float = 50.0
     calibrate_imu: bool = False  # the ROS node writes addr 59 and waits 5 s at start-up
     max_linear_mps: float = 0.22  # |command| accepted by set_velocity (the firmware clamps lower)
@@ -73,6 +78,8 @@ class OpenCRConfig:
             )
         if not 0 <= self.max_retries <= 20:
             raise ValueError(f"max_retries must be in [0, 20], got {self.max_retries}")
+        if not 0 <= self.max_data_retries <= 20:
+            raise ValueError(f"max_data_retries must be in [0, 20], got {self.max_data_retries}")
         if not 1.0 <= self.rx_timeout_ms <= 2000.0:
             raise ValueError(f"rx_timeout_ms must be in [1, 2000], got {self.rx_timeout_ms}")
         if not (self.max_linear_mps > 0 and self.max_angular_radps > 0):
@@ -99,6 +106,7 @@ class OpenCRState:
     orientation_wxyz: NDArray[np.float64]  # (4,)
     wheel_velocity_units: NDArray[np.int64]  # (2,) 0.229 rpm
     ticks: NDArray[np.int64]  # (2,)
+    request_s: float = math.nan  # host clock just before the (first attempt of the) read went out
 
     @property
     def wheel_speed_mps(self) -> NDArray[np.float64]:
@@ -129,6 +137,7 @@ class CommStats:
     heartbeats: int = 0
     heartbeat_failures: int = 0
     command_timeouts: int = 0  # non-zero commands zeroed by the host-side command timeout
+    data_glitches: int = 0  # state blocks with an out-of-range value, read again
     log: list[str] = field(default_factory=list)
 
 
@@ -261,6 +270,24 @@ class OpenCR:
         return lin, ang
 
     def read_state(self) -> OpenCRState:
+        """One state block. A block with an out-of-range value is read again (an isolated glitch on the
+        link or in the firmware's refresh); OpenCRDataError only when ``max_data_retries + 1`` reads in a
+        row are bad."""
+        n = self.config.max_data_retries + 1
+        problem: str | None = None
+        for attempt in range(n):
+            st = self._read_state_once()
+            problem = _validate(st)
+            if problem is None:
+                return st
+            self.stats.data_glitches += 1
+            self.stats.log.append(f"state block: {problem}")
+            del self.stats.log[:-50]
+            log.warning("OpenCR on %s: %s (read %d of %d)", self.config.port, problem, attempt + 1, n)
+        raise OpenCRDataError(f"OpenCR on {self.config.port}: {problem} on {n} reads in a row (not an isolated glitch)")
+
+    def _read_state_once(self) -> OpenCRState:
+        request = self.clock.now()
         raw = self._read_bytes(ct.STATE_BLOCK_ADDR, ct.STATE_BLOCK_LEN, what="state block")
         stamp = self.clock.now()
 
@@ -280,8 +307,8 @@ class OpenCR:
             orientation_wxyz=quat,
             wheel_velocity_units=np.array(at(ct.ADDR_PRESENT_VELOCITY, "<2i"), dtype=np.int64),
             ticks=np.array(at(ct.ADDR_PRESENT_POSITION, "<2i"), dtype=np.int64),
+            request_s=request,
         )
-        _validate(st, self.config.port)
         return st
 
     def read_firmware(self) -> FirmwareInfo:
@@ -325,6 +352,8 @@ class OpenCR:
                 if attempt:
                     self.stats.retries += 1
                 try:
+                    # the board only answers: anything already waiting is a late reply to an earlier attempt
+                    self._port.clearPort()
                     result, comm, err = op()
                 except Exception as e:  # pyserial raises SerialException / OSError when the device vanishes
                     self._port.is_using = False
@@ -352,21 +381,13 @@ class OpenCR:
                     self.stats.other_failures += 1
                 last = self._ph.getTxRxResult(comm)
             if comm == sdk.COMM_RX_TIMEOUT or comm == sdk.COMM_RX_CORRUPT:
-                self._drain()  # a late reply to this attempt must not answer the next one
+                # let a late reply to this attempt arrive (the next transaction discards it); without the
+                # lock, so the heartbeat thread is not held up by a failing transaction
+                time.sleep(c.rx_timeout_ms / 2000.0)
             self.stats.log.append(f"{what}: {last}")
             del self.stats.log[:-50]
             log.debug("OpenCR %s attempt %d failed: %s", what, attempt + 1, last)
         raise OpenCRCommError(f"OpenCR: {what} failed {c.max_retries + 1} times on {c.port}: {last}")
-
-    def _drain(self) -> None:
-        with self._lock:
-            if self._port is None:
-                return
-            time.sleep(self.config.rx_timeout_ms / 2000.0)
-            try:
-                self._port.clearPort()
-            except Exception as e:
-                log.debug("clearPort: %s", e)
 
     # ------------------------------------------------------------------ heartbeat
     def _heartbeat_once(self) -> None:
@@ -400,18 +421,20 @@ class OpenCR:
             next_t = max(next_t, self.clock.now())
 
 
-def _validate(st: OpenCRState, port: str) -> None:
+def _validate(st: OpenCRState) -> str | None:
+    """What is physically impossible in a state block (None if nothing)."""
     q = st.orientation_wxyz
     if not (np.all(np.isfinite(st.gyro_radps)) and np.all(np.isfinite(q))):
-        raise OpenCRDataError(f"OpenCR on {port}: non-finite IMU values gyro={st.gyro_radps} q={q}")
+        return f"non-finite IMU values gyro={st.gyro_radps.tolist()} q={q.tolist()}"
     if not 0.9 <= float(np.linalg.norm(q)) <= 1.1:
-        raise OpenCRDataError(f"OpenCR on {port}: IMU orientation {q} is not a unit quaternion")
+        return f"IMU orientation {q.tolist()} is not a unit quaternion"
     if np.any(np.abs(st.gyro_radps) > 40.0):  # +-2000 deg/s full scale = 34.9 rad/s
-        raise OpenCRDataError(f"OpenCR on {port}: gyro {st.gyro_radps} rad/s beyond the sensor's range")
-    if not 0.0 <= st.battery_v <= 20.0:
-        raise OpenCRDataError(f"OpenCR on {port}: battery voltage {st.battery_v} V out of range [0, 20]")
-    if np.any(np.abs(st.wheel_velocity_units) > 1023):
-        raise OpenCRDataError(f"OpenCR on {port}: wheel velocity {st.wheel_velocity_units} beyond the servo's range")
+        return f"gyro {st.gyro_radps.tolist()} rad/s beyond the sensor's range +-40"
+    if not 0.0 <= st.battery_v <= 20.0:  # a 3S LiPo is 12.6 V full
+        return f"battery voltage {st.battery_v:.2f} V out of range [0, 20]"
+    if np.any(np.abs(st.wheel_velocity_units) > 1023):  # the XL430's Present Velocity range
+        return f"wheel velocity {st.wheel_velocity_units.tolist()} units beyond the servo's range +-1023"
+    return None
 
 
 def wrap_tick_delta(now: NDArray[np.int64], before: NDArray[np.int64]) -> NDArray[np.int64]:

@@ -169,7 +169,8 @@ def test_keyboard_interrupt_in_a_step_stops_then_disables_torque(clock: ScaledCl
 def test_drive_home_returns_to_the_session_origin(clock: ScaledClock) -> None:
     fast = ScaledClock(4.0)
     with EmulatedTurtleBot3(clock=fast) as rig:
-        b = TurtleBot3Backend(rig.backend_config(home_tolerance_m=0.02), clock=fast)
+        # the fixed-scan plant's lidar sees one scan wherever the robot goes: a frozen lidar by design
+        b = TurtleBot3Backend(rig.backend_config(home_tolerance_m=0.02, frozen_scan_steps=None), clock=fast)
         try:
             b.reset()
             for cmd in [Twist(0.2, 0.0)] * 5 + [Twist(0.0, 1.5)] * 3:
@@ -196,3 +197,55 @@ def test_comm_timeout_mid_episode_stops_the_robot_and_raises(
     last = rig.opencr.last_command
     assert last is not None and (last.linear_raw, last.angular_raw) == (0, 0)
     assert rig.opencr.torque_log[-1][1] is False and backend.closed
+
+
+def test_default_config_zeroes_a_stale_command_after_one_second(clock: ScaledClock) -> None:
+    import dataclasses
+
+    from navgym.real.backend import TurtleBot3BackendConfig
+
+    with EmulatedTurtleBot3(clock=clock) as rig:
+        default = TurtleBot3BackendConfig()  # only the ports and the link timing of the emulator changed
+        emu_link = rig.backend_config().opencr
+        cfg = dataclasses.replace(
+            default,
+            opencr=dataclasses.replace(
+                default.opencr, port=emu_link.port, rx_timeout_ms=emu_link.rx_timeout_ms, max_retries=5
+            ),
+            lidar=dataclasses.replace(default.lidar, port=rig.lds.port),
+        )
+        b = TurtleBot3Backend(cfg, clock=clock)
+        try:
+            b.reset()
+            b.step(Twist(0.1, 0.0), 0.2)  # then the host stops stepping (a stalled agent)
+            sent = rig.opencr.last_command
+            assert sent is not None and sent.linear_raw == 10
+            clock.sleep(2.0)
+            zero = rig.opencr.last_command
+            assert zero is not None and (zero.linear_raw, zero.angular_raw) == (0, 0)
+            waited = zero.t_s - sent.t_s
+            # never before the 1 s timeout; after it within the heartbeat period (0.1 s) plus scheduling slack
+            assert 1.0 <= waited <= 1.45, waited
+            assert b.opencr.stats.command_timeouts == 1 and not b.closed
+        finally:
+            b.close()
+
+
+@pytest.mark.parametrize("min_beams", [1, 2, 5])
+def test_scan_collision_needs_exactly_min_beams_inside_the_radius(min_beams: int) -> None:
+    from navgym.real.backend import scan_collision
+    from navgym.real.lds01 import LidarScan
+
+    radius = 0.125
+    inside_r = radius - SCAN_OFFSET_X_M - 0.005  # beam 0 points forward: base_footprint distance = r + offset
+    for n, expect in ((min_beams - 1, False), (min_beams, True)):
+        r = np.full(360, 2.0, dtype=np.float32)
+        r[:n] = inside_r
+        scan = LidarScan(r, np.ones(360, bool), np.zeros(360, np.uint16), 300.0, 0.0, 0)
+        assert scan_collision(scan, radius, min_beams) is expect, (n, min_beams)
+    # an invalid (no-return) beam never counts
+    r = np.full(360, 2.0, dtype=np.float32)
+    r[:min_beams] = inside_r
+    valid = np.ones(360, bool)
+    valid[0] = False
+    assert not scan_collision(LidarScan(r, valid, np.zeros(360, np.uint16), 300.0, 0.0, 0), radius, min_beams)

@@ -285,3 +285,63 @@ def test_host_side_command_timeout_zeroes_a_stale_command(opencr_emu: OpenCREmul
         d.close()
     with pytest.raises(ValueError, match="command_timeout_s"):
         OpenCRConfig(command_timeout_s=0.1)
+
+
+@pytest.mark.parametrize("fault", ["drop", "truncate"])
+def test_failing_transactions_do_not_starve_the_heartbeat(fault: str) -> None:
+    # wall-clock rate 1: a dropped reply costs rx_timeout_ms of real time, as on the robot
+    clock = ScaledClock(1.0)
+    emu = OpenCREmulator(clock=clock, plant=FixedScanPlant()).start()
+    d = OpenCR(OpenCRConfig(port=emu.port, rx_timeout_ms=50.0, max_retries=8), clock=clock)
+    try:
+        d.connect()
+        clock.sleep(0.3)
+        emu.inject_reply_fault(fault, d.config.max_retries + 1)  # ~0.7 s of failing read attempts
+        t0 = clock.now()
+        with pytest.raises(OpenCRCommError, match="failed 9 times"):
+            d.read_state()
+        t1 = clock.now()
+        clock.sleep(0.2)
+        beats = [t for t, _ in emu.heartbeat_log if t0 - 0.2 <= t <= t1 + 0.2]
+        gaps = np.diff(beats)
+        assert t1 - t0 > 0.5 and len(beats) >= 3
+        # the heartbeat runs between the attempts (period 0.1 s; one attempt holds the port <= 50 ms):
+        # a gap of 0.4 s is 2x the worst case and still inside the firmware's 0.5 s watchdog
+        assert float(gaps.max()) < 0.4, gaps
+        assert emu.watchdog_trips == []
+    finally:
+        d.close()
+        emu.stop()
+
+
+@pytest.mark.parametrize(
+    ("before", "now", "delta"),
+    [
+        (2**31 - 10, -(2**31) + 5, 15),  # forward across +2^31 - 1
+        (-(2**31) + 5, 2**31 - 10, -15),  # backward across -2^31
+        (100, -50, -150),
+        (-(2**31), 2**31 - 1, -1),
+    ],
+)
+def test_tick_delta_wraps_at_int32(before: int, now: int, delta: int) -> None:
+    got = wrap_tick_delta(np.array([now, before]), np.array([before, now]))
+    assert got.tolist() == [delta, -delta]
+
+
+def test_backend_odometry_crosses_the_int32_tick_wrap(clock: ScaledClock) -> None:
+    from navgym.real.backend import TurtleBot3Backend
+    from navgym.real.emulators.rig import EmulatedTurtleBot3
+    from navgym.robot.backend import Twist
+
+    with EmulatedTurtleBot3(clock=clock) as rig:
+        rig.opencr.set_ticks(2**31 - 300, 2**31 - 300)  # 300 ticks below the counter's top
+        b = TurtleBot3Backend(rig.backend_config(frozen_scan_steps=None), clock=clock)  # fixed-scan plant
+        try:
+            b.reset()
+            for _ in range(4):
+                f = b.step(Twist(0.1, 0.0), 0.2)
+            raw = rig.opencr.ticks
+            assert np.all(((raw + 2**31) % 2**32) - 2**31 < 0)  # the board's int32 counters wrapped negative
+            assert np.all(f.ticks > 300) and np.all(f.ticks < 2000)  # ~0.08 m = ~1600 ticks, all counted
+        finally:
+            b.close()

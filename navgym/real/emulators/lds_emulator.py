@@ -8,6 +8,8 @@ chunks, each encoded from a ``scan_source`` snapshot taken at the end of its tim
 that moves during a revolution yields a skewed scan, as the real LDS-01 does. It waits for 'b' before
 spinning (unless ``spin_on_power``) and stops on 'e'. ``corrupt`` (tests) may rewrite a revolution's
 bytes before they are sent; such a revolution is encoded from one snapshot taken at its start.
+Faults for tests: ``reported_rpm`` overrides the speed field (a failing motor or encoder), :meth:`freeze`
+makes the unit replay its last revolution forever (a hung firmware), :meth:`unplug` closes the pty.
 """
 
 from __future__ import annotations
@@ -77,6 +79,23 @@ class LDS01Emulator(PtyDevice):
         self.commands: list[bytes] = []
         self.sent: list[tuple[int, NDArray[np.float32], NDArray[np.bool_], bool]] = []  # (rev, scan, valid, touched)
         self.revolutions_sent = 0
+        self.reported_rpm: float | None = None  # the speed field sent, if not the true rpm
+        self._frozen: tuple[NDArray[np.float32], NDArray[np.bool_]] | None = None
+
+    def freeze(self) -> None:
+        """From the next revolution on, send the last complete revolution again and again."""
+        if not self.sent:
+            raise RuntimeError("no revolution sent yet: nothing to replay")
+        _, ranges, valid, _ = self.sent[-1]
+        self._frozen = (ranges.copy(), valid.copy())
+
+    def _snapshot(self) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+        frozen = self._frozen
+        return (frozen[0].copy(), frozen[1].copy()) if frozen is not None else self.scan_source()
+
+    @property
+    def _speed_rpm(self) -> float:
+        return self.rpm if self.reported_rpm is None else self.reported_rpm
 
     @property
     def spinning(self) -> bool:
@@ -128,12 +147,12 @@ class LDS01Emulator(PtyDevice):
             self._wait_until(t0 + period * (j + 1) / n_chunks, rate)
             if self._stop.is_set():
                 return False
-            scan, ok = self.scan_source()
+            scan, ok = self._snapshot()
             p0, p1 = int(bounds[j]), int(bounds[j + 1])
             beams = 359 - np.arange(READINGS_PER_PACKET * p0, READINGS_PER_PACKET * p1)
             ranges[beams], valid[beams] = np.asarray(scan, np.float32)[beams], np.asarray(ok, bool)[beams]
             try:
-                self._link.write(encode_packets(scan, ok, p0, p1, self.rpm))
+                self._link.write(encode_packets(scan, ok, p0, p1, self._speed_rpm))
             except OSError:
                 return False
             if not self._poll_commands(0.0):
@@ -147,8 +166,8 @@ class LDS01Emulator(PtyDevice):
     def _send_corruptible_revolution(self, period: float, rate: float, n_chunks: int) -> bool:
         """One revolution from one snapshot, rewritten by ``corrupt``, spread over its period."""
         t0 = self.clock.now()
-        scan, valid = self.scan_source()
-        data = encode_revolution(scan, valid, self.rpm)
+        scan, valid = self._snapshot()
+        data = encode_revolution(scan, valid, self._speed_rpm)
         new = self.corrupt(self.revolutions_sent, data) if self.corrupt is not None else data
         touched, data = new != data, new
         self.sent.append((self.revolutions_sent, np.asarray(scan, np.float32), np.asarray(valid, bool), touched))

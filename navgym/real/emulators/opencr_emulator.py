@@ -7,8 +7,10 @@ Goal Velocity units (x 1263.63, clamped to +-337 and to the XL430 Velocity Limit
 heartbeat watchdog that zeroes the latched command, and present positions integrated from the wheel
 speeds. The firmware loop runs on 20 ms ticks of the emulator's clock and is caught up tick by tick
 from the clock, so a late-scheduled thread still stops the wheels at the tick the firmware would.
-Faults for tests: :meth:`inject_reply_fault` corrupts the next status packets, :meth:`unplug`
-closes the pty.
+Faults for tests: :meth:`inject_reply_fault` corrupts the next status packets, :meth:`inject_value`
+makes the next state reads carry a wrong value (a glitch), :meth:`reboot` restarts the firmware (uptime
+and encoders from 0), :meth:`jam` stalls wheels, :meth:`lose_torque` drops servo torque behind the host's
+back, :meth:`set_battery` changes the battery voltage, :meth:`unplug` closes the pty.
 """
 
 from __future__ import annotations
@@ -100,8 +102,12 @@ class OpenCREmulator(PtyDevice):
         self._table = bytearray(ct.TABLE_SIZE)
         self._lock = threading.RLock()
         self._faults: deque[tuple[ReplyFault, int | None]] = deque()
+        self._value_glitches: deque[tuple[int, bytes]] = deque()  # (addr, bytes) for the next state reads
         # firmware state
         self._t_fw = self.clock.now()
+        self._boot_t = 0.0  # firmware time of the last boot: millis counts from here
+        self._battery_v = self.config.battery_v
+        self._jammed = np.zeros(2, dtype=bool)  # wheels held mechanically (they do not turn)
         self._connected = False
         self._hb_change_t = self._t_fw
         self._goal = (0.0, 0.0)  # latched cmd_vel (m/s, rad/s) after the firmware clamps
@@ -120,6 +126,7 @@ class OpenCREmulator(PtyDevice):
         self.heartbeat_log: list[tuple[float, int]] = []
         self.wheel_stop_times: list[float] = []
         self.faults_applied = 0
+        self.reboots: list[float] = []
         self.crc_errors = 0
         self._init_table()
 
@@ -138,6 +145,45 @@ class OpenCREmulator(PtyDevice):
             raise ValueError(f"unknown fault {kind!r}")
         with self._lock:
             self._faults.extend([(kind, instruction)] * count)
+
+    def inject_value(self, addr: int, data: bytes, count: int = 1) -> None:
+        """The next ``count`` reads that cover ``addr`` return ``data`` there (an out-of-range glitch)."""
+        if not (0 <= addr and addr + len(data) <= ct.TABLE_SIZE and count >= 1):
+            raise ValueError(f"bad glitch: addr {addr}, {len(data)} bytes, count {count}")
+        with self._lock:
+            self._value_glitches.extend([(addr, bytes(data))] * count)
+
+    def reboot(self) -> None:
+        """A board reset (brown-out, USB power glitch): uptime and wheel encoders restart at 0, the host link
+        is disconnected (latched command zeroed) and torque is enabled again, as at boot."""
+        with self._lock:
+            self._advance(self.clock.now())
+            self._flush_plant()
+            self._boot_t = self._t_fw
+            self._tick_offset = -self._source_ticks()
+            self._connected = False
+            self._goal = (0.0, 0.0)
+            self._units = np.zeros(2, dtype=np.int64)
+            self._torque = True
+            self._table[ct.ADDR_HEARTBEAT] = 0
+            self.reboots.append(self._t_fw)
+
+    def jam(self, left: bool = True, right: bool = True) -> None:
+        """Hold the wheels: a jammed wheel reads zero velocity and its encoder stops (``jam(False, False)``
+        frees them)."""
+        with self._lock:
+            self._advance(self.clock.now())
+            self._jammed = np.array([left, right], dtype=bool)
+
+    def lose_torque(self) -> None:
+        """The servos drop torque (overload shutdown) without the host writing addr 149."""
+        with self._lock:
+            self._advance(self.clock.now())
+            self._torque = False
+
+    def set_battery(self, volts: float) -> None:
+        with self._lock:
+            self._battery_v = float(volts)
 
     def set_ticks(self, left: int, right: int) -> None:
         """Make the present positions read (left, right) now (they keep integrating from there)."""
@@ -213,11 +259,12 @@ class OpenCREmulator(PtyDevice):
 
     def _refresh_table(self) -> None:
         self._flush_plant()
-        t, c = self._table, self.config
-        struct.pack_into("<I", t, ct.ADDR_MILLIS, int(self._t_fw * 1000.0) & 0xFFFFFFFF)
+        t = self._table
+        struct.pack_into("<I", t, ct.ADDR_MILLIS, round((self._t_fw - self._boot_t) * 1000.0) & 0xFFFFFFFF)
         struct.pack_into("<b", t, ct.ADDR_DEVICE_STATUS, 0)
-        pct = (c.battery_v - 10.5) / (12.3 - 10.5) * 100.0
-        struct.pack_into("<II", t, ct.ADDR_BATTERY_VOLTAGE, round(c.battery_v * 100), max(0, round(pct * 100)))
+        volts = self._battery_v
+        pct = (volts - 10.5) / (12.3 - 10.5) * 100.0
+        struct.pack_into("<II", t, ct.ADDR_BATTERY_VOLTAGE, max(0, round(volts * 100)), max(0, round(pct * 100)))
         struct.pack_into("<3f", t, ct.ADDR_IMU_GYRO, 0.0, 0.0, self._omega)
         struct.pack_into("<3f", t, ct.ADDR_IMU_ACCEL, 0.0, 0.0, 9.80665)
         yaw = self._yaw if self.plant is None else float(self.plant.pose[2])
@@ -249,6 +296,7 @@ class OpenCREmulator(PtyDevice):
                         )
                     )
                     units[i] = int(np.clip(u, -XL430_VELOCITY_LIMIT_UNITS, XL430_VELOCITY_LIMIT_UNITS))
+            units[self._jammed] = 0  # a held wheel does not turn, whatever the servo is told
             if np.any(self._units != 0) and not np.any(units != 0):
                 self.wheel_stop_times.append(t)
             self._units = units
@@ -333,7 +381,11 @@ class OpenCREmulator(PtyDevice):
             if n == 0 or addr + n > ct.TABLE_SIZE:
                 return p2.encode_status(dev, ct.ERR_ACCESS)
             self._refresh_table()
-            return p2.encode_status(dev, 0, bytes(self._table[addr : addr + n]))
+            out = bytearray(self._table[addr : addr + n])
+            if self._value_glitches and addr <= self._value_glitches[0][0] < addr + n:
+                g_addr, g_data = self._value_glitches.popleft()
+                out[g_addr - addr : g_addr - addr + len(g_data)] = g_data
+            return p2.encode_status(dev, 0, bytes(out))
         if pkt.instruction == p2.INST_WRITE:
             if len(prm) < 3:
                 return p2.encode_status(dev, ct.ERR_DATA_LENGTH)
