@@ -1,5 +1,6 @@
-"""Recorded robot logs: readers for the classic 2D-SLAM log formats into one typed :class:`RobotLog`
-(laser geometry like ``sensor_msgs/LaserScan``, scans with the odometry pose at each scan). Pure numpy."""
+"""Recorded robot logs into one typed :class:`RobotLog` (laser geometry like ``sensor_msgs/LaserScan``,
+scans with the odometry pose at each scan): rosbag2 / ROS 1 bags (``read_rosbag``, the ``ros`` extra),
+CARMEN, and the Mines and CMU Wean logs. Pure numpy apart from the bag reader's ``rosbags``."""
 
 from navgym.replay.logs import LogScan, RobotLog, read_carmen, read_cmu_wean, read_log, read_mines
 

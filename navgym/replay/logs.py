@@ -241,8 +241,13 @@ def read_carmen(path: str | Path, laser: str = "FLASER") -> RobotLog:
 
 
 def read_log(path: str | Path) -> RobotLog:
-    """Pick the reader by content: Mines ``.dat``, CMU Wean ``O``/``L`` logs, or CARMEN (FLASER, else ROBOTLASER1)."""
+    """Pick the reader: a rosbag2 folder, ``.mcap``, ``.db3`` or ROS 1 ``.bag`` (:func:`read_rosbag` with its
+    defaults), else by content: Mines ``.dat``, CMU Wean ``O``/``L`` logs, or CARMEN (FLASER, else ROBOTLASER1)."""
     p = Path(path)
+    if p.is_dir() or p.suffix in (".bag", ".mcap", ".db3"):
+        from navgym.replay.rosbag import read_rosbag
+
+        return read_rosbag(p)
     for _n, f in _lines(p):
         head = f[0]
         break
