@@ -2,6 +2,14 @@
 
 Every PyBullet call in navgym goes through a :class:`BulletClient`, which passes its own
 ``physicsClientId``; two backends in one process therefore never share bodies or settings.
+
+Memory (``benchmarks/bench_soak.py``): PyBullet keeps a process-wide cache of every mesh *file* it
+loads, keyed by file name and never emptied (measured: +0.29 MB per distinct world mesh, kept after
+``disconnect``). navgym loads its world meshes from temporary OBJ files (see ``navgym.sim.scene``), so
+:func:`connect` switches that cache off for every client (``enableFileCaching=0``); with it off a
+connect / build / disconnect cycle leaves nothing behind. Collision shapes are freed only by
+``resetSimulation`` or ``disconnect``, never by ``removeBody``: :func:`reset_client` is how a client
+is emptied for reuse.
 """
 
 from __future__ import annotations
@@ -86,10 +94,25 @@ def connect(gui: bool = False) -> BulletClient:
     """A new physics server: DIRECT (headless) or GUI."""
     with quiet_c_stdout():
         client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
+    _disable_file_cache(client)
     if gui:
         client.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0)
     logger.debug("connected pybullet client %d (gui=%s)", client._client, gui)
     return client
+
+
+def _disable_file_cache(client: BulletClient) -> None:
+    # PyBullet's mesh-file cache is global and keyed by file name: with it on, every distinct world
+    # would stay in memory for the life of the process (see the module docstring).
+    client.setPhysicsEngineParameter(enableFileCaching=0)
+
+
+def reset_client(client: BulletClient) -> None:
+    """Remove every body, collision/visual shape and saved state from ``client`` (``resetSimulation``;
+    the only call besides ``disconnect`` that frees collision shapes). Engine parameters must be applied
+    again afterwards (:meth:`Stepper.apply`)."""
+    client.resetSimulation()
+    _disable_file_cache(client)
 
 
 class Stepper:
@@ -100,12 +123,18 @@ class Stepper:
         self.client = client
         self.config = config
         self._block = 0
-        client.setGravity(0.0, 0.0, -config.gravity_mps2)
-        client.setPhysicsEngineParameter(
-            numSolverIterations=config.solver_iterations,
-            enableConeFriction=int(config.cone_friction),
+        self.apply()
+
+    def apply(self) -> None:
+        """(Re)apply gravity and the engine parameters (after construction and after :func:`reset_client`)."""
+        cfg = self.config
+        self.client.setGravity(0.0, 0.0, -cfg.gravity_mps2)
+        self.client.setPhysicsEngineParameter(
+            numSolverIterations=cfg.solver_iterations,
+            enableConeFriction=int(cfg.cone_friction),
             deterministicOverlappingPairs=1,
         )
+        self._block = 0
         self._set_block(1)
 
     def _set_block(self, k: int) -> None:

@@ -14,10 +14,21 @@ midway between the prism's apothem and vertex radius (radial error <= ``cylinder
 
 Collision filter groups: rays are cast with ``SCENE_GROUP`` as their mask, so they see the
 obstacles only (not the robot's own body nor the floor); physics contacts are unaffected.
+
+Meshes are handed to PyBullet as a temporary Wavefront OBJ file, not as ``vertices=`` / ``indices=``
+lists. Workaround for PyBullet 3.2.7 itself (``benchmarks/bench_soak.py``, issue 16): a shape created
+from in-memory vertex lists is never freed, not by ``removeBody``, ``resetSimulation`` nor
+``disconnect``: +1.45 MB per ``createCollisionShape`` of the turtlebot3_world mesh (3564 vertices,
+7048 triangles), i.e. per env made. The same mesh loaded from a file is freed with its client
+(+0.001 MB per connect / build / disconnect cycle, with the file cache off as ``connect`` sets it).
+Ray ranges against the file-loaded mesh differ from the vertex-list one by <= 1.4e-6 m (67k beams from
+200 random poses in turtlebot3_world, no hit/miss change), far below the lidar's 1 mm quantisation.
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
 from dataclasses import dataclass
 from typing import Literal
 
@@ -116,6 +127,40 @@ def _world_mesh(world: World, segments: int) -> tuple[FloatArray, NDArray[np.int
     return prism_mesh(polys, heights)
 
 
+def write_obj(path: str, verts: FloatArray, indices: NDArray[np.int32]) -> None:
+    """Write a triangle mesh (vertices (V, 3), flat indices (3T,)) as a Wavefront OBJ (1-based faces);
+    vertices at 17 significant digits, i.e. exactly the float64 values."""
+    v = np.asarray(verts, dtype=np.float64).reshape(-1, 3)
+    tris = np.asarray(indices, dtype=np.int64).reshape(-1, 3) + 1
+    with open(path, "w", encoding="ascii") as f:
+        f.write(("v %.17g %.17g %.17g\n" * len(v)) % tuple(v.ravel().tolist()))
+        f.write(("f %d %d %d\n" * len(tris)) % tuple(tris.ravel().tolist()))
+
+
+def _mesh_shapes(
+    client: BulletClient,
+    tmp_dir: str,
+    verts: FloatArray,
+    indices: NDArray[np.int32],
+    *,
+    concave: bool,
+    visual: bool,
+    rgba: tuple[float, float, float, float] = (0.85, 0.85, 0.85, 1.0),
+) -> tuple[int, int]:
+    """(collision, visual or -1) shape ids of a mesh loaded from an OBJ file written in ``tmp_dir`` (see the
+    module docstring for why not from vertex lists). ``concave``: Bullet's BVH triangle mesh, else the
+    convex hull. The file must outlive ``createMultiBody``: PyBullet's renderer reads it again there."""
+    fd, path = tempfile.mkstemp(suffix=".obj", dir=tmp_dir)
+    os.close(fd)
+    write_obj(path, verts, indices)
+    flags = pb.GEOM_FORCE_CONCAVE_TRIMESH if concave else 0
+    shape = client.createCollisionShape(pb.GEOM_MESH, fileName=path, flags=flags)
+    vis = client.createVisualShape(pb.GEOM_MESH, fileName=path, rgbaColor=list(rgba)) if visual else -1
+    if shape < 0 or (visual and vis < 0):
+        raise RuntimeError(f"PyBullet could not load the scene mesh {path} ({len(verts)} vertices)")
+    return shape, vis
+
+
 def _set_group(client: BulletClient, body: int, link: int, group: int) -> None:
     client.setCollisionFilterGroupMask(body, link, group, ALL_GROUPS)
 
@@ -130,37 +175,32 @@ def build_scene(
     _set_group(client, ground, -1, GROUND_GROUP)
     if not world.polygons and not len(world.cylinders):
         return Scene(world, ground, (), cfg)
-    if cfg.representation == "mesh":
-        ids = (_build_mesh(client, world, cfg, visual),)
-    else:
-        ids = (_build_primitive(client, world, visual),)
+    with tempfile.TemporaryDirectory(prefix="navgym-scene-") as tmp:
+        if cfg.representation == "mesh":
+            ids = (_build_mesh(client, tmp, world, cfg, visual),)
+        else:
+            ids = (_build_primitive(client, tmp, world, visual),)
     return Scene(world, ground, ids, cfg)
 
 
-def _build_mesh(client: BulletClient, world: World, cfg: SceneConfig, visual: bool) -> int:
+def _build_mesh(client: BulletClient, tmp_dir: str, world: World, cfg: SceneConfig, visual: bool) -> int:
     verts, idx = _world_mesh(world, cfg.cylinder_segments)
-    vlist, ilist = verts.tolist(), idx.tolist()
-    shape = client.createCollisionShape(pb.GEOM_MESH, vertices=vlist, indices=ilist)
-    vis = -1
-    if visual:
-        vis = client.createVisualShape(pb.GEOM_MESH, vertices=vlist, indices=ilist, rgbaColor=[0.85, 0.85, 0.85, 1])
+    shape, vis = _mesh_shapes(client, tmp_dir, verts, idx, concave=True, visual=visual)
     body = client.createMultiBody(0, shape, vis)
     _set_group(client, body, -1, SCENE_GROUP)
     return body
 
 
-def _build_primitive(client: BulletClient, world: World, visual: bool) -> int:
+def _build_primitive(client: BulletClient, tmp_dir: str, world: World, visual: bool) -> int:
     """One static multibody: a link per polygon (convex hull) and per cylinder (Bullet cylinder)."""
     shapes: list[int] = []
     visuals: list[int] = []
     positions: list[list[float]] = []
     for p in world.polygons:
-        v = np.zeros((2 * len(p), 3))
-        v[: len(p), :2] = p
-        v[len(p) :, :2] = p
-        v[len(p) :, 2] = world.wall_height_m
-        shapes.append(client.createCollisionShape(pb.GEOM_MESH, vertices=v.tolist()))
-        visuals.append(client.createVisualShape(pb.GEOM_MESH, vertices=v.tolist()) if visual else -1)
+        v, idx = prism_mesh([np.asarray(p)], [world.wall_height_m])
+        shape, vis = _mesh_shapes(client, tmp_dir, v, idx, concave=False, visual=visual)
+        shapes.append(shape)
+        visuals.append(vis)
         positions.append([0.0, 0.0, 0.0])
     h = world.cylinder_height_m
     for x, y, r in world.cylinders:

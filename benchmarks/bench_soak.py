@@ -1,0 +1,275 @@
+"""Soak: nothing grows with the number of envs made, episodes run or steps taken (issue 16).
+
+Table 1, per backend: resident memory (RSS), open file descriptors and live threads before and after N
+``gym.make(...); reset(); step(); close()`` cycles that follow a warm-up, and the growth per cycle.
+Table 2: one env stepped for many steps with a reset whenever an episode ends (growth per 10k steps).
+Table 3: ``gymnasium.make_vec(..., vectorization_mode="async")`` over many short episodes: the workers'
+RSS, and the parent's fds/threads/child processes before ``make_vec`` and after ``close()``.
+
+Memory is read from ``/proc/self/status`` (VmRSS; Linux). Each reading follows ``gc.collect()`` and glibc's
+``malloc_trim(0)``, so it counts memory still allocated, not free pages the allocator keeps for reuse
+(those plateau: without the trim the PyBullet cycle rises ~3 MB over its first ~40 cycles, then stays flat).
+"Threads" is the kernel's count for the process (``Threads:`` in /proc/self/status), so native threads
+(BLAS, numba, pybullet) count as well as Python ones.
+
+Targets: <= 0.05 MB per make/close cycle; no growth per 10k steps (PASS below 0.5 MB per 10k steps: one
+measurement's page/arena noise); no fd, thread or child process left after ``close()``.
+
+Run: ``.venv/bin/python -m benchmarks soak``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import gc
+import os
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+import navgym  # noqa: F401  (registers the ids)
+
+CYCLE_TARGET_MB = 0.05
+STEP_TARGET_MB_PER_10K = 0.5
+
+try:
+    _LIBC: ctypes.CDLL | None = ctypes.CDLL("libc.so.6")
+except OSError:  # not glibc: readings include the allocator's free pages
+    _LIBC = None
+
+
+@dataclass(frozen=True)
+class Probe:
+    rss_mb: float
+    fds: int
+    threads: int
+    py_threads: int
+
+    @staticmethod
+    def now() -> Probe:
+        gc.collect()
+        if _LIBC is not None:
+            _LIBC.malloc_trim(0)
+        return Probe(
+            _status_kb("VmRSS") / 1024.0,
+            len(os.listdir("/proc/self/fd")),
+            _status_kb("Threads"),
+            threading.active_count(),
+        )
+
+
+def _status_kb(key: str, pid: int | str = "self") -> int:
+    with open(f"/proc/{pid}/status", encoding="ascii") as f:
+        for line in f:
+            if line.startswith(key + ":"):
+                return int(line.split()[1])
+    raise KeyError(key)
+
+
+def _settle(before: Probe, timeout_s: float = 2.0) -> Probe:
+    """A probe once the thread count is back to ``before`` (threads that were told to stop may take a
+    moment to exit), or after ``timeout_s``."""
+    t_end = time.perf_counter() + timeout_s
+    p = Probe.now()
+    while (p.threads > before.threads or p.py_threads > before.py_threads) and time.perf_counter() < t_end:
+        time.sleep(0.05)
+        p = Probe.now()
+    return p
+
+
+def _action(env: gym.Env) -> np.ndarray:
+    return np.array([0.1, 0.3], dtype=np.float32) if env.action_space.shape == (2,) else env.action_space.sample()
+
+
+def _sim_cycle(env_id: str, **kw: object) -> Callable[[], None]:
+    def cycle() -> None:
+        env = gym.make(env_id, **kw)
+        env.reset(seed=0)
+        env.step(_action(env))
+        env.close()
+
+    return cycle
+
+
+def _real_cycle() -> Callable[[], None]:
+    """TurtleBot3Real-v0 on a fresh emulated robot (OpenCR + LDS-01 on ptys); the rig stops after close()."""
+    from navgym.envs.emulated import emulated_robot
+    from navgym.real.clock import ScaledClock
+
+    def cycle() -> None:
+        rig = emulated_robot("turtlebot3_world", start=(-2.0, -0.5, 0.0), clock=ScaledClock(4.0)).start()
+        try:
+            env = gym.make("TurtleBot3Real-v0", backend_config=rig.backend_config(), clock=rig.clock, goal=(1.0, 0.0))
+            env.reset(seed=0)
+            env.step(np.array([0.1, 0.0], dtype=np.float32))
+            env.close()
+        finally:
+            rig.stop()
+
+    return cycle
+
+
+def _cycles(cycle: Callable[[], None], warmup: int, n: int) -> tuple[Probe, Probe, float]:
+    for _ in range(warmup):
+        cycle()
+    before = Probe.now()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        cycle()
+    spent = time.perf_counter() - t0
+    return before, _settle(before), spent / n
+
+
+def _verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def _cycle_table() -> list[bool]:
+    cases: list[tuple[str, Callable[[], None], int, int]] = [
+        ("TurtleBot3Nav-v0 (pybullet)", _sim_cycle("TurtleBot3Nav-v0"), 20, 100),
+        ("EKFNav-v0 (pybullet)", _sim_cycle("EKFNav-v0"), 20, 60),
+        ("TurtleBot3Nav-v0 (kinematic)", _sim_cycle("TurtleBot3Nav-v0", backend="kinematic"), 20, 100),
+        ("EKFNavFast-v0 (kinematic)", _sim_cycle("EKFNavFast-v0"), 20, 60),
+        ("TurtleBot3Real-v0 (emulators)", _real_cycle(), 3, 15),
+    ]
+    print("Table 1: make/reset/step/close cycles after a warm-up")
+    print(
+        f"| {'env (backend)':30s} | warm-up | N   | RSS before/after [MB] | MB/cycle | fds b/a | threads b/a "
+        "| s/cycle | verdict |"
+    )
+    print("|" + "|".join(["-" * 32, "-" * 9, "-" * 5, "-" * 23, "-" * 10, "-" * 9, "-" * 13, "-" * 9, "-" * 9]) + "|")
+    results = []
+    for name, cycle, warmup, n in cases:
+        b, a, s = _cycles(cycle, warmup, n)
+        growth = (a.rss_mb - b.rss_mb) / n
+        ok = growth <= CYCLE_TARGET_MB and a.fds <= b.fds and a.threads <= b.threads and a.py_threads <= b.py_threads
+        results.append(ok)
+        print(
+            f"| {name:30s} | {warmup:7d} | {n:3d} | {b.rss_mb:9.1f} / {a.rss_mb:9.1f} | {growth:+8.4f} | "
+            f"{b.fds:3d}/{a.fds:3d} | {b.threads:4d}/{a.threads:4d}  | {s:7.3f} | {_verdict(ok):7s} |"
+        )
+    return results
+
+
+def _stepping_run(env: gym.Env, warmup: int, n: int) -> tuple[Probe, Probe, int, int]:
+    """Random actions; a reset whenever an episode ends. Probes are taken right after a reset (the first
+    one after ``warmup`` steps, the first one after ``warmup + n``), so an episode's own state (the EKF's
+    landmarks, the path drawn so far) is not counted as growth. Returns (before, after, steps, episodes)."""
+    rng = np.random.default_rng(0)
+    lo, hi = env.action_space.low, env.action_space.high
+    env.reset(seed=0)
+    before: Probe | None = None
+    k = k0 = episodes = 0
+    while True:
+        _, _, term, trunc, _ = env.step((lo + rng.random(2) * (hi - lo)).astype(np.float32))
+        k += 1
+        if term or trunc:
+            env.reset()
+            if before is None and k >= warmup:
+                before, k0 = Probe.now(), k
+            elif before is not None:
+                episodes += 1
+                if k - k0 >= n:
+                    return before, Probe.now(), k - k0, episodes
+
+
+def _stepping_table() -> list[bool]:
+    cases = [
+        ("TurtleBot3Nav-v0 (pybullet)", "TurtleBot3Nav-v0", {}, 1000, 10_000),
+        ("EKFNav-v0 (pybullet)", "EKFNav-v0", {}, 500, 3_000),
+        ("TurtleBot3Nav-v0 (kinematic)", "TurtleBot3Nav-v0", {"backend": "kinematic"}, 1000, 10_000),
+        ("EKFNavFast-v0 (kinematic)", "EKFNavFast-v0", {}, 500, 3_000),
+    ]
+    print("\nTable 2: one env, random actions, reset when an episode ends (max 600 steps); probes after a reset")
+    print(
+        f"| {'env (backend)':30s} | warm-up | steps  | episodes | RSS before/after [MB] | MB per 10k steps | verdict |"
+    )
+    print("|" + "|".join(["-" * 32, "-" * 9, "-" * 8, "-" * 10, "-" * 23, "-" * 18, "-" * 9]) + "|")
+    results = []
+    for name, env_id, kw, warmup, n in cases:
+        env = gym.make(env_id, **kw)
+        try:
+            b, a, n, episodes = _stepping_run(env, warmup, n)
+        finally:
+            env.close()
+        per10k = (a.rss_mb - b.rss_mb) * 10_000 / n
+        ok = per10k <= STEP_TARGET_MB_PER_10K
+        results.append(ok)
+        print(
+            f"| {name:30s} | {warmup:7d} | {n:6d} | {episodes:8d} | {b.rss_mb:9.1f} / {a.rss_mb:9.1f} | "
+            f"{per10k:+16.3f} | {_verdict(ok):7s} |"
+        )
+    return results
+
+
+def _children() -> set[int]:
+    path = f"/proc/{os.getpid()}/task/{os.getpid()}/children"
+    with open(path, encoding="ascii") as f:
+        return {int(p) for p in f.read().split()}
+
+
+def _vector_table() -> list[bool]:
+    cases = [
+        ("TurtleBot3Nav-v0 (pybullet)", {}, 2, 1500),
+        ("TurtleBot3Nav-v0 (kinematic)", {"backend": "kinematic"}, 2, 1500),
+    ]
+    episode_steps = 25
+    print(f"\nTable 3: make_vec(vectorization_mode='async'), {episode_steps}-step episodes, autoreset")
+    print(
+        f"| {'env (backend)':30s} | workers | steps | episodes | worker RSS after warm-up / end [MB] "
+        "| MB per 10k steps | parent fds b/a | threads b/a | children b/a | verdict |"
+    )
+    print(
+        "|"
+        + "|".join(["-" * 32, "-" * 9, "-" * 7, "-" * 10, "-" * 37, "-" * 18, "-" * 16, "-" * 13, "-" * 14, "-" * 9])
+        + "|"
+    )
+    results = []
+    for name, kw, num_envs, n in cases:
+        # multiprocessing keeps one shared-memory heap arena per process (2 fds, reused by every later
+        # make_vec): make it exist before the baseline
+        gym.make_vec("TurtleBot3Nav-v0", num_envs=1, vectorization_mode="async", **kw).close()
+        before, kids0 = Probe.now(), _children()
+        venv = gym.make_vec(
+            "TurtleBot3Nav-v0", num_envs=num_envs, vectorization_mode="async", max_episode_steps=episode_steps, **kw
+        )
+        try:
+            pids = [p.pid for p in venv.unwrapped.processes]  # type: ignore[attr-defined]
+            venv.reset(seed=0)
+            actions = np.tile(np.array([0.15, 0.5], dtype=np.float32), (num_envs, 1))
+            warmup = n // 5
+            for _ in range(warmup):
+                venv.step(actions)
+            rss0 = [_status_kb("VmRSS", p) / 1024.0 for p in pids]
+            for _ in range(n):
+                venv.step(actions)
+            rss1 = [_status_kb("VmRSS", p) / 1024.0 for p in pids]
+        finally:
+            venv.close()
+        del venv  # gymnasium 1.4's closed AsyncVectorEnv holds 6 pipe fds until it is collected
+        after, kids1 = _settle(before), _children()
+        per10k = max(b - a for a, b in zip(rss0, rss1, strict=True)) * 10_000 / n
+        ok = per10k <= STEP_TARGET_MB_PER_10K and after.fds <= before.fds and after.threads <= before.threads
+        ok = ok and kids1 <= kids0
+        results.append(ok)
+        episodes = num_envs * (warmup + n) // episode_steps
+        rss = " ".join(f"{a:.1f}/{b:.1f}" for a, b in zip(rss0, rss1, strict=True))
+        print(
+            f"| {name:30s} | {num_envs:7d} | {n:5d} | {episodes:8d} | {rss:35s} | {per10k:+16.3f} | "
+            f"{before.fds:6d}/{after.fds:<7d} | {before.threads:4d}/{after.threads:<6d} | "
+            f"{len(kids0):5d}/{len(kids1):<6d} | {_verdict(ok):7s} |"
+        )
+    return results
+
+
+def main() -> None:
+    results = _cycle_table() + _stepping_table() + _vector_table()
+    print(f"\n{sum(results)}/{len(results)} rows PASS")
+
+
+if __name__ == "__main__":
+    main()
