@@ -174,9 +174,10 @@ def test_low_battery_warns_and_below_cutoff_the_robot_refuses_to_drive(
 
 def test_battery_monitor_uses_the_median_so_one_dip_or_spike_decides_nothing() -> None:
     mon = BatteryMonitor(low_v=11.1, cutoff_v=11.0, window=5)
-    for v in (12.0, 12.0, 10.2, 12.0):  # a dip under load
+    for v in (12.0, 12.0, 10.2):  # a dip under load
         mon.update(v)
-    assert not mon.below_cutoff and not mon.low
+        assert not mon.below_cutoff and not mon.low
+    mon.update(12.0)
     for v in (10.9, 10.9, 10.9):
         mon.update(v)
     assert mon.below_cutoff and mon.low and mon.voltage_v == pytest.approx(10.9)

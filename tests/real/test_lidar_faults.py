@@ -10,17 +10,15 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from navgym.envs.emulated import emulated_robot
+from navgym.constants import SCAN_OFFSET_X_M
 from navgym.real.backend import TurtleBot3Backend
 from navgym.real.clock import ScaledClock
 from navgym.real.emulators.lds_emulator import encode_revolution
+from navgym.real.emulators.plant import FixedScanPlant
 from navgym.real.emulators.rig import EmulatedTurtleBot3
 from navgym.real.errors import FrozenScanError, LidarSpeedError
 from navgym.real.lds01 import LDS01Config, LDSDecoder, packet_checksum
 from navgym.robot.backend import Twist
-from navgym.robot.sensor_models import LidarConfig
-
-START = (-2.0, -0.5, 0.0)
 
 
 def _stopped(rig: EmulatedTurtleBot3) -> bool:
@@ -71,9 +69,25 @@ def test_rpm_within_tolerance_is_accepted(clock: ScaledClock) -> None:
 
 
 # ---------------------------------------------------------------- frozen lidar
+class _BoxRoomPlant(FixedScanPlant):
+    """The lidar sees the walls of a 4 m x 4 m room from the dead-reckoned pose (so motion changes the scan)."""
+
+    def scan(self) -> tuple[np.ndarray, np.ndarray]:
+        x, y, th = self.pose
+        ox, oy = x + SCAN_OFFSET_X_M * np.cos(th), y + SCAN_OFFSET_X_M * np.sin(th)
+        a = th + np.deg2rad(np.arange(360.0))
+        c, s = np.cos(a), np.sin(a)
+        with np.errstate(divide="ignore"):
+            tx = np.where(c > 0, (2.0 - ox) / c, np.where(c < 0, (-2.0 - ox) / c, np.inf))
+            ty = np.where(s > 0, (2.0 - oy) / s, np.where(s < 0, (-2.0 - oy) / s, np.inf))
+        r = np.minimum(tx, ty)
+        r = np.where(r <= 3.5, np.round(r, 3), 0.0).astype(np.float32)
+        return r, r > 0
+
+
 @pytest.fixture
 def world_rig(clock: ScaledClock) -> Iterator[EmulatedTurtleBot3]:
-    r = emulated_robot("turtlebot3_world", start=START, clock=clock, lidar=LidarConfig(noise="none")).start()
+    r = EmulatedTurtleBot3(_BoxRoomPlant(start=(-1.0, 0.0, 0.0)), clock=clock).start()
     yield r
     r.stop()
 
@@ -153,8 +167,14 @@ def test_a_unit_without_the_checksum_is_decoded_by_framing_and_never_enforced() 
 #   (2400 + 683360) & 0x7FFF = 685760 - 20 * 32768 = 30400 = 0x76C0 -> bytes C0 76
 # Packet B: the same readings in packet 59 (index 0xDB): w0 = 0xDBFA = 56314.
 #   chk >> 15 = 56314 * 16 + 24000 = 925024; (2400 + 925024) - 28 * 32768 = 9920 = 0x26C0 -> bytes C0 26
+# Packet C: packet 1 (index 0xA1): w0 = 0xA1FA = 41466; chk >> 15 = 41466 * 16 + 24000 = 687456;
+#   (2400 + 687456) - 21 * 32768 = 1728 = 0x06C0 (a 16-bit mask would leave 34496: bit 15 must be folded away)
 _BODY = struct.pack("<H", 3000) + bytes(30) + struct.pack("<HHH", 100, 1000, 0)
-VECTORS = [(bytes([0xFA, 0xA0]) + _BODY, 30400), (bytes([0xFA, 0xDB]) + _BODY, 9920)]
+VECTORS = [
+    (bytes([0xFA, 0xA0]) + _BODY, 30400),
+    (bytes([0xFA, 0xDB]) + _BODY, 9920),
+    (bytes([0xFA, 0xA1]) + _BODY, 1728),
+]
 
 
 @pytest.mark.parametrize(("body", "expected"), VECTORS)

@@ -321,6 +321,7 @@ def test_failing_transactions_do_not_starve_the_heartbeat(fault: str) -> None:
         (-(2**31) + 5, 2**31 - 10, -15),  # backward across -2^31
         (100, -50, -150),
         (-(2**31), 2**31 - 1, -1),
+        (0, 2**30 + 5, 2**30 + 5),  # any int32 difference below 2^31 is kept (not a wrap at 2^30)
     ],
 )
 def test_tick_delta_wraps_at_int32(before: int, now: int, delta: int) -> None:
