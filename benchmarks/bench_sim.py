@@ -99,10 +99,14 @@ def _speed_table() -> None:
         return
     from navgym.sim.kinematic import KinematicBackend
 
-    kin = KinematicBackend(world)
+    kin = KinematicBackend(world)  # the default sensing profile ("datasheet")
     kr = _backend_rate(kin, N_STEPS * 10)
     kin.close()
     print(f"\n(d) KinematicBackend: {kr:.0f} steps/s = {kr / pyb_rate:.1f}x the PyBullet backend (target >= 10x)")
+    kin = KinematicBackend(world, sensing="ideal")
+    ki = _backend_rate(kin, N_STEPS * 10)
+    kin.close()
+    print(f'    sensing="ideal": {ki:.0f} steps/s; the default "datasheet" profile costs {ki / kr:.2f}x')
 
 
 def _representation_table() -> None:
@@ -164,13 +168,13 @@ def _representation_table() -> None:
 
 
 def dead_reckoning_drift(
-    odometry: OdometryNoiseConfig, seed: int, minutes: float = 3.0, **backend_kw: Any
+    odometry: OdometryNoiseConfig, seed: int, minutes: float = 3.0, sensing: str = "ideal", **backend_kw: Any
 ) -> tuple[float, float, float]:
     """Drive a smooth random-looking path in an empty world for ``minutes``; integrate the encoder
     ticks with the nominal radius and track (eq. 3.19, 3.21). Returns (distance travelled [m], final
     position error [m], final heading error [rad])."""
     empty = World("empty", (), np.zeros((0, 3)), (-50.0, -50.0, 50.0, 50.0))
-    b = PyBulletBackend(empty, odometry=odometry, **backend_kw)
+    b = PyBulletBackend(empty, odometry=odometry, sensing=sensing, **backend_kw)
     try:
         f = b.reset(seed=seed)
         odo = np.array(f.pose_true, dtype=np.float64)
@@ -208,11 +212,13 @@ def _drift_table() -> None:
     print(" final heading error, mean / max [deg] |")
     print("|---|---|---|---|---|")
     seeds = (0, 1, 2, 3)
-    for label, cfg in (
-        ("none (physics only)", OdometryNoiseConfig(enabled=False)),
-        ("default OdometryNoiseConfig()", OdometryNoiseConfig()),
+    for label, cfg, sensing in (
+        ("none (physics only)", OdometryNoiseConfig(enabled=False), "ideal"),
+        ('default OdometryNoiseConfig(), sensing="ideal"', OdometryNoiseConfig(), "ideal"),
+        ('sensing="datasheet"', OdometryNoiseConfig(), "datasheet"),
+        ('sensing="harsh"', OdometryNoiseConfig(), "harsh"),
     ):
-        res = np.array([dead_reckoning_drift(cfg, s) for s in seeds])
+        res = np.array([dead_reckoning_drift(cfg, s, sensing=sensing) for s in seeds])
         pct = 100 * res[:, 1] / res[:, 0]
         hdg = np.degrees(np.abs(res[:, 2]))
         print(

@@ -33,6 +33,10 @@ class SensorFrame:
     marks the beams with a return. ``pose_true`` is ground truth (world frame) where the backend has
     it (simulation) and None otherwise; ``collision`` is the backend's own contact judgement (sim:
     contact points; real robot: an obstacle inside the robot radius plus a margin in the scan).
+    ``imu_yaw_rate_radps`` is the gyro's mean yaw rate over the control period [rad/s] (+ =
+    counter-clockwise; the simulators model its bias and noise, see :mod:`navgym.robot.sensing`), None
+    where the backend does not report one. The scan is stamped at the end of its revolution
+    (``extras["scan_stamp_s"]``); a rotating lidar measured its beams over the revolution before it.
     """
 
     ticks: NDArray[np.int64]
@@ -41,6 +45,7 @@ class SensorFrame:
     stamp_s: float
     collision: bool = False
     pose_true: NDArray[np.float64] | None = None
+    imu_yaw_rate_radps: float | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
 
 

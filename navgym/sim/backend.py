@@ -4,11 +4,15 @@ One control period = ``duration_s * physics_hz`` physics steps. While the wheel 
 the commanded speeds (bounded acceleration) the backend steps one physics step at a time and updates
 the setpoints every step; once they reach the target it lets Bullet run ``substep_block`` steps per
 call (same 1/physics_hz integration). Collisions are read from contact points between the robot and
-the obstacles after every call; the lidar is cast once, at the end of the period.
+the obstacles after every call. The lidar is cast at the end of the period; under a sensing profile
+with rotation skew (:mod:`navgym.robot.sensing`) each beam is cast from the pose at its own acquisition
+time, interpolated along the planar poses recorded after every physics call (the same
+:class:`~navgym.robot.sensing_models.SimulatedSensors` as the kinematic backend then applies the errors).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Mapping
@@ -19,9 +23,11 @@ from numpy.typing import NDArray
 
 from navgym.constants import MAX_WHEEL_ACCEL_RADPS2
 from navgym.robot.backend import SensorFrame, Twist
-from navgym.robot.sensor_models import EncoderModel, LidarConfig, OdometryNoiseConfig
+from navgym.robot.sensing import SensingProfile, SensingTruth
+from navgym.robot.sensing_models import SimulatedSensors
+from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.sim.client import PhysicsConfig, Stepper, connect, steps_per_period
-from navgym.sim.lidar import SCAN_ORIGIN_M, PyBulletLidar
+from navgym.sim.lidar import SCAN_ORIGIN_M, PyBulletLidar, correct_pillar_ranges
 from navgym.sim.reset_options import check_world, parse_reset_options, start_pose
 from navgym.sim.robot import TurtleBot3, ramp_toward, twist_to_wheel_speeds
 from navgym.sim.scene import Scene, SceneConfig, build_scene, remove_scene
@@ -40,7 +46,10 @@ class PyBulletBackend:
 
     ``physics_hz`` physics rate; ``control_period_s`` the default step duration (both durations must
     be integer multiples of 1/physics_hz, else ValueError). ``physics`` / ``scene`` tune the engine
-    and the scene representation (defaults measured in ``benchmarks/bench_sim.py``).
+    and the scene representation (defaults measured in ``benchmarks/bench_sim.py``). ``sensing`` picks
+    the error profile ("datasheet" by default, "ideal", "harsh" or a SensingProfile); ``sensing_truth``
+    holds what it drew for the episode (ground truth, for evaluation only). Drawn pillar radii reach the
+    lidar only: contacts use the nominal pillars.
     """
 
     has_ground_truth: bool = True
@@ -51,6 +60,7 @@ class PyBulletBackend:
         *,
         lidar: LidarConfig | None = None,
         odometry: OdometryNoiseConfig | None = None,
+        sensing: str | SensingProfile = "datasheet",
         physics_hz: float = 240.0,
         control_period_s: float = 0.2,
         gui: bool = False,
@@ -71,6 +81,7 @@ class PyBulletBackend:
         self.control_period_s = float(control_period_s)
         self.lidar_config = lidar or LidarConfig()
         self.odometry = odometry or OdometryNoiseConfig()
+        self.sensors = SimulatedSensors(sensing, self.lidar_config, self.odometry)
         self.scene_config = scene or SceneConfig()
         self.gui = bool(gui)
         self._merge = merge_fixed_links
@@ -83,7 +94,6 @@ class PyBulletBackend:
         try:
             self._stepper = Stepper(self._client, self.physics)
             self._lidar = PyBulletLidar(self._client, self.lidar_config)
-            self._encoders = EncoderModel(self.odometry)
             self._build(world)
         except BaseException:
             self.close()  # do not leave a physics server running behind a half-built backend
@@ -92,6 +102,7 @@ class PyBulletBackend:
         self._gt_enabled = True
         self._target = np.zeros(2)
         self._ticks = np.zeros(2, dtype=np.int64)
+        self._imu = 0.0
         self._stamp_s = 0.0
 
     def _build(self, world: World) -> None:
@@ -117,6 +128,21 @@ class PyBulletBackend:
     def set_ground_truth_enabled(self, flag: bool) -> None:
         """With False, frames carry ``pose_true=None`` (to prove nothing downstream needs it)."""
         self._gt_enabled = bool(flag)
+
+    @property
+    def sensing_truth(self) -> SensingTruth:
+        """This episode's drawn sensor errors and pillar radii. GROUND TRUTH: for evaluation only."""
+        return self.sensors.truth
+
+    @property
+    def world_true(self) -> World:
+        """The world as the lidar sees it this episode (drawn pillar radii). GROUND TRUTH: evaluation only."""
+        radii = self.sensors.truth.pillar_radii_m
+        if np.array_equal(radii, self.world.cylinders[:, 2]):
+            return self.world
+        cyl = self.world.cylinders.copy()
+        cyl[:, 2] = radii
+        return dataclasses.replace(self.world, cylinders=cyl)
 
     @property
     def pose(self) -> FloatArray:
@@ -151,7 +177,10 @@ class PyBulletBackend:
         for _ in range(SETTLE_STEPS):
             self._stepper.step_block(1)
         self._stamp_s = 0.0
-        self._ticks = self._encoders.reset(self._robot.wheel_angles(), self._rng)
+        self._imu = 0.0
+        self._ticks = self.sensors.reset(
+            self._rng, self.world.cylinders[:, 2], 0.0, robot.pose2d(), robot.wheel_angles()
+        )
         self._ready = True
         return self._frame(collision=self._in_contact())
 
@@ -168,6 +197,9 @@ class PyBulletBackend:
         block = self.physics.substep_block
         collided = False
         done = 0
+        dt = self.physics.dt_s
+        yaw0 = float(robot.pose2d()[2])
+        times, poses = [], []
         while done < n:
             cur = robot.wheel_command
             if np.any(cur != self._target):
@@ -178,8 +210,17 @@ class PyBulletBackend:
             self._stepper.step_block(k)
             done += k
             collided = collided or self._in_contact()
+            times.append(self._stamp_s + done * dt)
+            poses.append(robot.pose2d())
+        track = np.array(poses)
+        dyaw = np.remainder(np.diff(track[:, 2], prepend=yaw0) + np.pi, 2.0 * np.pi) - np.pi
+        track[:, 2] = yaw0 + np.cumsum(dyaw)  # unwrapped: the yaw turned, however far
+        if self.sensors.skewed:
+            self.sensors.track.extend(np.array(times), track)
         self._stamp_s += duration
-        self._ticks = self._encoders.update(robot.wheel_angles(), self._rng)
+        self._ticks, self._imu = self.sensors.step_odometry(
+            robot.wheel_angles(), float(track[-1, 2] - yaw0), duration, self._rng
+        )
         return self._frame(collision=collided)
 
     def close(self) -> None:
@@ -218,10 +259,32 @@ class PyBulletBackend:
                 return True
         return False
 
+    def _true_scan_ranges(self, p: FloatArray, r: FloatArray) -> FloatArray:
+        """True range of every beam as the profile takes it: each from its own pose (rotation skew) or all
+        from the end pose, against this episode's pillar radii."""
+        poses = self.sensors.beam_poses(self._stamp_s)
+        lid = self._lidar
+        if poses is None and self.sensors.profile.pillar_radius_bound_m == 0.0:
+            return lid.true_ranges(p, r)
+        if poses is None:
+            yaw = math.atan2(r[1, 0], r[0, 0])
+            poses = np.broadcast_to(np.array([p[0], p[1], yaw]), (self.lidar_config.beams, 3))
+        fr, to = lid.beam_rays(poses, p, r)
+        ranges = lid.cast(fr, to)
+        cyl = self.world.cylinders
+        if len(cyl) and not np.array_equal(self.sensors.truth.pillar_radii_m, cyl[:, 2]):
+            ranges = correct_pillar_ranges(
+                ranges, fr, to, cyl, self.sensors.truth.pillar_radii_m, lid.cast, self.lidar_config.max_range_m
+            )
+        return ranges
+
     def _frame(self, *, collision: bool) -> SensorFrame:
         robot = self._require_robot()
         p, r = robot.base_frame()
-        scan, valid = self._lidar.scan(p, r, self._rng)
+        if self.sensors.profile.lidar is None and self.sensors.profile.pillar_radius_bound_m == 0.0:
+            scan, valid = self._lidar.scan(p, r, self._rng)  # the ideal model, exactly as before profiles
+        else:
+            scan, valid = self.sensors.scan(self._true_scan_ranges(p, r), self._rng)
         pose = np.array([p[0], p[1], math.atan2(r[1, 0], r[0, 0])]) if self._gt_enabled else None
         return SensorFrame(
             ticks=self._ticks.copy(),
@@ -230,6 +293,8 @@ class PyBulletBackend:
             stamp_s=self._stamp_s,
             collision=collision,
             pose_true=pose,
+            imu_yaw_rate_radps=self._imu,
+            extras={"scan_stamp_s": self._stamp_s, "ground_truth_sensing": self.sensors.truth},
         )
 
     def _require_open(self) -> None:

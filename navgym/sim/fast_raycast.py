@@ -7,6 +7,7 @@ precomputed segment/cylinder arrays, after culling every segment and cylinder th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -111,6 +112,139 @@ def _cast_kernel(
 
 
 @numba.njit(cache=True)
+def _cast_multi_kernel(
+    ox: FloatArray,
+    oy: FloatArray,
+    dx: FloatArray,
+    dy: FloatArray,
+    max_range: float,
+    seg: FloatArray,
+    seg_poly: NDArray[np.int64],
+    n_poly: int,
+    cyl: FloatArray,
+) -> FloatArray:
+    """Ray i from (ox[i], oy[i]) along (dx[i], dy[i]): the formulas of ``_cast_kernel``, with culling that
+    holds for every origin: all origins lie within ``spread`` of their centroid, so an edge is culled as
+    back-facing only when the centroid is more than ``spread`` inside its line and the polygon is seen from
+    outside by all of them (some edge has the centroid more than ``spread`` beyond its line), and an edge
+    or cylinder as out of range only when it is more than max_range + spread from the centroid."""
+    nb = dx.shape[0]
+    ns = seg.shape[0]
+    cx0 = 0.0
+    cy0 = 0.0
+    for i in range(nb):
+        cx0 += ox[i]
+        cy0 += oy[i]
+    cx0 /= max(nb, 1)
+    cy0 /= max(nb, 1)
+    spread = 0.0
+    for i in range(nb):
+        spread = max(spread, math.sqrt((ox[i] - cx0) ** 2 + (oy[i] - cy0) ** 2))
+    outside = np.zeros(n_poly, dtype=np.bool_)
+    sd = np.empty(ns)
+    for j in range(ns):
+        ex = seg[j, 2] - seg[j, 0]
+        ey = seg[j, 3] - seg[j, 1]
+        el = max(math.sqrt(ex * ex + ey * ey), 1e-12)
+        sd[j] = (ex * (cy0 - seg[j, 1]) - ey * (cx0 - seg[j, 0])) / el  # signed distance, > 0 inner side
+        if sd[j] < -spread:
+            outside[seg_poly[j]] = True
+    active = np.empty(ns, dtype=np.int64)
+    na = 0
+    reach = max_range + spread
+    for j in range(ns):
+        if sd[j] > spread and outside[seg_poly[j]]:
+            continue
+        ax = seg[j, 0]
+        ay = seg[j, 1]
+        ex = seg[j, 2] - ax
+        ey = seg[j, 3] - ay
+        ee = max(ex * ex + ey * ey, 1e-18)
+        u = min(max(((cx0 - ax) * ex + (cy0 - ay) * ey) / ee, 0.0), 1.0)
+        qx = ax + u * ex - cx0
+        qy = ay + u * ey - cy0
+        if qx * qx + qy * qy > reach * reach:
+            continue
+        active[na] = j
+        na += 1
+    nc = cyl.shape[0]
+    cact = np.empty(nc, dtype=np.int64)
+    nca = 0
+    for k in range(nc):
+        if math.sqrt((cyl[k, 0] - cx0) ** 2 + (cyl[k, 1] - cy0) ** 2) - cyl[k, 2] <= reach:
+            cact[nca] = k
+            nca += 1
+    out = np.empty(nb)
+    for i in range(nb):
+        px = ox[i]
+        py = oy[i]
+        bx = dx[i]
+        by = dy[i]
+        best = np.inf
+        for m in range(na):
+            j = active[m]
+            ax = seg[j, 0]
+            ay = seg[j, 1]
+            ex = seg[j, 2] - ax
+            ey = seg[j, 3] - ay
+            denom = bx * ey - by * ex
+            if abs(denom) <= 1e-12:
+                continue
+            aox = ax - px
+            aoy = ay - py
+            t = (aox * ey - aoy * ex) / denom
+            s = (aox * by - aoy * bx) / denom
+            if t >= 0.0 and s >= 0.0 and s <= 1.0 and t < best:
+                best = t
+        for m in range(nca):
+            k = cact[m]
+            cx = cyl[k, 0] - px
+            cy = cyl[k, 1] - py
+            r = cyl[k, 2]
+            b = bx * cx + by * cy
+            cc = (cx * cx + cy * cy) - r * r
+            disc = b * b - cc
+            if disc < 0.0:
+                continue
+            sq = math.sqrt(disc)
+            t1 = b - sq
+            t2 = b + sq
+            t = t1 if t1 >= 0.0 else (t2 if t2 >= 0.0 else np.inf)
+            if t < best:
+                best = t
+        out[i] = best if best <= max_range else np.inf
+    return out
+
+
+@numba.njit(cache=True)
+def _cast_poses_kernel(
+    poses: FloatArray,
+    beam_angles: FloatArray,
+    offset_x: float,
+    max_range: float,
+    seg: FloatArray,
+    seg_poly: NDArray[np.int64],
+    n_poly: int,
+    cyl: FloatArray,
+) -> FloatArray:
+    """Beam i cast from the sensor at ``poses[i] (+) (offset_x, 0)`` along theta_i + beam_angles[i]."""
+    nb = poses.shape[0]
+    ox = np.empty(nb)
+    oy = np.empty(nb)
+    dx = np.empty(nb)
+    dy = np.empty(nb)
+    for i in range(nb):
+        c = math.cos(poses[i, 2])
+        s = math.sin(poses[i, 2])
+        ox[i] = poses[i, 0] + c * offset_x
+        oy[i] = poses[i, 1] + s * offset_x
+        a = poses[i, 2] + beam_angles[i]
+        dx[i] = math.cos(a)
+        dy[i] = math.sin(a)
+    return _cast_multi_kernel(ox, oy, dx, dy, max_range, seg, seg_poly, n_poly, cyl)
+
+
+@numba.njit(cache=True)
 def clearance_kernel(
     px: float, py: float, seg: FloatArray, seg_poly: NDArray[np.int64], n_poly: int, cyl: FloatArray
 ) -> float:
@@ -166,6 +300,51 @@ class FastRayCaster:
         return _cast_kernel(
             ox, oy, cos_a, sin_a, float(max_range_m), self._seg, self._seg_poly, self._n_poly, self._cyl
         )
+
+    def ray_cast_multi(
+        self, ox: FloatArray, oy: FloatArray, cos_a: FloatArray, sin_a: FloatArray, max_range_m: float
+    ) -> FloatArray:
+        """Ray i from its own origin (ox[i], oy[i]) along (cos_a[i], sin_a[i]); inf beyond ``max_range_m``."""
+        return _cast_multi_kernel(
+            np.ascontiguousarray(ox, dtype=np.float64),
+            np.ascontiguousarray(oy, dtype=np.float64),
+            np.ascontiguousarray(cos_a, dtype=np.float64),
+            np.ascontiguousarray(sin_a, dtype=np.float64),
+            float(max_range_m),
+            self._seg,
+            self._seg_poly,
+            self._n_poly,
+            self._cyl,
+        )
+
+    def ray_cast_poses(
+        self, poses: FloatArray, beam_angles_rad: FloatArray, offset_x_m: float, max_range_m: float
+    ) -> FloatArray:
+        """Beam i from a sensor ``offset_x_m`` ahead of ``poses[i]`` (x, y, theta) at ``beam_angles_rad[i]``
+        from its heading; inf beyond ``max_range_m``."""
+        return _cast_poses_kernel(
+            np.ascontiguousarray(poses, dtype=np.float64),
+            np.ascontiguousarray(beam_angles_rad, dtype=np.float64),
+            float(offset_x_m),
+            float(max_range_m),
+            self._seg,
+            self._seg_poly,
+            self._n_poly,
+            self._cyl,
+        )
+
+    def with_cylinder_radii(self, radii_m: FloatArray) -> FastRayCaster:
+        """A caster of the same world with each cylinder's radius replaced (its ``world`` updated too)."""
+        r = np.asarray(radii_m, dtype=np.float64).reshape(-1)
+        if r.shape != (len(self._cyl),) or not np.all(np.isfinite(r) & (r > 0)):
+            raise ValueError(f"need {len(self._cyl)} finite radii > 0, got {radii_m!r}")
+        cyl = self._cyl.copy()
+        cyl[:, 2] = r
+        out = FastRayCaster.__new__(FastRayCaster)
+        out.world = dataclasses.replace(self.world, cylinders=cyl)
+        out._seg, out._seg_poly, out._n_poly = self._seg, self._seg_poly, self._n_poly
+        out._cyl = np.ascontiguousarray(cyl)
+        return out
 
     def clearance(self, xy: Any) -> float:
         """Signed distance [m] from one point to the nearest obstacle surface (negative inside)."""

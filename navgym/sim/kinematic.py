@@ -13,8 +13,11 @@ contact (bisection), the wheels stop and the frame reports ``collision=True``.
 
 Lidar: :class:`FastRayCaster` gives the same distances as :meth:`World.ray_cast` (same formulas, float64)
 from precomputed segment/cylinder arrays in a numba kernel, after culling every segment and cylinder that
-is out of range or (for a convex polygon seen from outside) back-facing; ``lidar_measure`` then applies
-the LDS-01 model.
+is out of range or (for a convex polygon seen from outside) back-facing. Under a sensing profile with
+rotation skew (:mod:`navgym.robot.sensing`) each beam is cast from the pose at its own acquisition time,
+read exactly off the integrator's arcs (the pose between two recorded pieces is the arc joining them);
+:class:`~navgym.robot.sensing_models.SimulatedSensors` then applies the profile's error model, the same
+object the PyBullet backend uses.
 """
 
 from __future__ import annotations
@@ -40,7 +43,9 @@ from navgym.constants import (
 )
 from navgym.geometry import wrap_angle
 from navgym.robot.backend import SensorFrame, Twist
-from navgym.robot.sensor_models import EncoderModel, LidarConfig, OdometryNoiseConfig, lidar_measure
+from navgym.robot.sensing import SensingProfile, SensingTruth
+from navgym.robot.sensing_models import SimulatedSensors
+from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.sim.fast_raycast import FastRayCaster, clearance_kernel
 from navgym.sim.reset_options import check_world, parse_reset_options, start_pose
 from navgym.slam.motion import arc_pose
@@ -98,22 +103,32 @@ def _integrate_kernel(
     seg_poly: NDArray[np.int64],
     n_poly: int,
     cyl: FloatArray,
-) -> tuple[float, float, float, float, float, float, float, bool]:
-    """``n`` substeps of ``dt`` toward the wheel targets (tl, tr): pose, rates, angles, collided."""
-    for _ in range(n):
+    track: FloatArray,
+) -> tuple[float, float, float, float, float, float, float, bool, int]:
+    """``n`` substeps of ``dt`` toward the wheel targets (tl, tr): pose, rates, angles, collided, and the
+    number of rows written to ``track`` ((n * _RAMP_PIECES + 1, 4): time since the step began, x, y,
+    theta at the end of every constant-twist piece, so the pose between rows is the arc joining them)."""
+    m = 0
+    for k in range(n):
+        m0 = m
         if rl == tl and rr == tr:  # wheels at speed: one exact arc
             nrl, nrr, dl, dr = rl, rr, rl * dt, rr * dt
             nx, ny, nth = arc_pose(x, y, th, dl, dr)
+            track[m, 0], track[m, 1], track[m, 2], track[m, 3] = (k + 1) * dt, nx, ny, nth
+            m += 1
         else:  # accelerating: the twist varies, integrate in pieces (error ~ piece^2)
             nrl, nrr, dl, dr, nx, ny, nth = rl, rr, 0.0, 0.0, x, y, th
-            for _ in range(_RAMP_PIECES):
+            for j in range(_RAMP_PIECES):
                 nrl, pl = ramp_wheel(nrl, tl, MAX_WHEEL_ACCEL_RADPS2, dt / _RAMP_PIECES)
                 nrr, pr = ramp_wheel(nrr, tr, MAX_WHEEL_ACCEL_RADPS2, dt / _RAMP_PIECES)
                 nx, ny, nth = arc_pose(nx, ny, nth, pl, pr)
                 dl, dr = dl + pl, dr + pr
+                track[m, 0], track[m, 1], track[m, 2], track[m, 3] = (k + (j + 1) / _RAMP_PIECES) * dt, nx, ny, nth
+                m += 1
         if clearance_kernel(nx, ny, seg, seg_poly, n_poly, cyl) >= ROBOT_RADIUS_M:
             x, y, th, rl, rr, al, ar = nx, ny, nth, nrl, nrr, al + dl, ar + dr
             continue
+        m = m0  # the substep is cut at the contact: its pieces are replaced by the contact pose
         # contact inside this substep: keep the largest collision-free fraction of it
         lo, hi = 0.0, 1.0
         for _ in range(_CONTACT_BISECTIONS):
@@ -124,8 +139,9 @@ def _integrate_kernel(
             else:
                 hi = mid
         x, y, th = arc_pose(x, y, th, lo * dl, lo * dr)
-        return x, y, th, 0.0, 0.0, al + lo * dl, ar + lo * dr, True  # the robot stops at contact
-    return x, y, th, rl, rr, al, ar, False
+        track[m, 0], track[m, 1], track[m, 2], track[m, 3] = (k + lo) * dt, x, y, th
+        return x, y, th, 0.0, 0.0, al + lo * dl, ar + lo * dr, True, m + 1  # the robot stops at contact
+    return x, y, th, rl, rr, al, ar, False, m
 
 
 # ----------------------------------------------------------------------------- backend
@@ -133,8 +149,10 @@ class KinematicBackend:
     """RobotBackend with exact diff-drive kinematics and an analytic lidar (no physics engine).
 
     ``substep_s`` is the integration step (acceleration limits and collisions are resolved at it);
-    ``control_period_s`` is the default step duration. Frames carry ``pose_true`` unless
-    :meth:`set_ground_truth_enabled` turned it off.
+    ``control_period_s`` is the default step duration. ``sensing`` picks the error profile
+    (:mod:`navgym.robot.sensing`: "datasheet" by default, "ideal", "harsh" or a SensingProfile);
+    ``sensing_truth`` holds what it drew for the episode (ground truth, for evaluation only). Frames
+    carry ``pose_true`` unless :meth:`set_ground_truth_enabled` turned it off.
     """
 
     has_ground_truth: bool = True
@@ -145,6 +163,7 @@ class KinematicBackend:
         *,
         lidar: LidarConfig | None = None,
         odometry: OdometryNoiseConfig | None = None,
+        sensing: str | SensingProfile = "datasheet",
         control_period_s: float = 0.2,
         substep_s: float = 0.02,
     ) -> None:
@@ -155,29 +174,42 @@ class KinematicBackend:
             raise ValueError(f"substep_s must be in (0, control_period_s={control_period_s}], got {substep_s}")
         self.lidar = lidar or LidarConfig()
         self.odometry = odometry or OdometryNoiseConfig()
+        self.sensors = SimulatedSensors(sensing, self.lidar, self.odometry)
         self.control_period_s = float(control_period_s)
         self.substep_s = float(substep_s)
         self._set_world(world)
-        self._encoders = EncoderModel(self.odometry)
         self._rng = np.random.default_rng()
         self._gt_enabled = True
         self._pose = np.zeros(3)
         self._rates = np.zeros(2)  # true wheel rates (left, right) [rad/s]
         self._angles = np.zeros(2)  # true wheel angles [rad]
         self._ticks = np.zeros(2, dtype=np.int64)
+        self._imu = 0.0
         self._stamp_s = 0.0
         self._ready = False
         ang = self.lidar.angles_rad
+        self._beam_angles = ang
         self._beam_cos, self._beam_sin = np.cos(ang), np.sin(ang)
 
     def _set_world(self, world: World) -> None:
         self.world = world
         self.caster = FastRayCaster(world)
+        self._true_caster = self.caster  # the world with this episode's pillar radii
 
     # -------------------------------------------------------------- protocol
     def set_ground_truth_enabled(self, flag: bool) -> None:
         """With False, frames carry ``pose_true=None`` (to prove nothing downstream needs it)."""
         self._gt_enabled = bool(flag)
+
+    @property
+    def sensing_truth(self) -> SensingTruth:
+        """This episode's drawn sensor errors and pillar radii. GROUND TRUTH: for evaluation only."""
+        return self.sensors.truth
+
+    @property
+    def world_true(self) -> World:
+        """The world as simulated this episode (pillar radii as drawn). GROUND TRUTH: for evaluation only."""
+        return self._true_caster.world
 
     @property
     def pose(self) -> FloatArray:
@@ -200,7 +232,11 @@ class KinematicBackend:
         self._rates = np.zeros(2)
         self._angles = np.zeros(2)
         self._stamp_s = 0.0
-        self._ticks = self._encoders.reset(self._angles, self._rng)
+        self._imu = 0.0
+        self._ticks = self.sensors.reset(self._rng, self.world.cylinders[:, 2], 0.0, self._pose, self._angles)
+        radii = self.sensors.truth.pillar_radii_m
+        same = np.array_equal(radii, self.world.cylinders[:, 2])
+        self._true_caster = self.caster if same else self.caster.with_cylinder_radii(radii)
         self._ready = True
         return self._frame(collision=False)
 
@@ -216,15 +252,22 @@ class KinematicBackend:
         tl, tr = clamp_command(v, w)
         n = max(1, round(duration / self.substep_s))
         dt = duration / n
-        c = self.caster
-        x, y, th, rl, rr, al, ar, collided = _integrate_kernel(  # type: ignore[call-arg]
-            *self._pose, *self._rates, *self._angles, tl, tr, dt, n, c._seg, c._seg_poly, c._n_poly, c._cyl
+        c = self._true_caster
+        track = np.empty((n * _RAMP_PIECES + 1, 4))
+        x, y, th, rl, rr, al, ar, collided, m = _integrate_kernel(  # type: ignore[call-arg]
+            *self._pose, *self._rates, *self._angles, tl, tr, dt, n, c._seg, c._seg_poly, c._n_poly, c._cyl, track
         )
+        dtheta = th - self._pose[2]  # theta is unwrapped inside the kernel
+        if self.sensors.skewed:
+            rows = track[:m]
+            self.sensors.track.extend(self._stamp_s + rows[:, 0], rows[:, 1:])
+            if collided:  # at rest from the contact to the end of the period
+                self.sensors.track.extend(np.array([self._stamp_s + duration]), np.array([[x, y, th]]))
         self._pose = np.array([x, y, wrap_angle(th)])
         self._rates = np.array([rl, rr])
         self._angles = np.array([al, ar])
         self._stamp_s += duration
-        self._ticks = self._encoders.update(self._angles, self._rng)
+        self._ticks, self._imu = self.sensors.step_odometry(self._angles, dtheta, duration, self._rng)
         return self._frame(collision=collided)
 
     def close(self) -> None:
@@ -237,15 +280,22 @@ class KinematicBackend:
         return np.array([self._pose[0] + c * SCAN_OFFSET_X_M, self._pose[1] + s * SCAN_OFFSET_X_M])
 
     def true_ranges(self) -> FloatArray:
-        """Exact distances of every beam from base_scan (inf beyond max range)."""
+        """Exact distances of every beam from base_scan at the current pose (inf beyond max range), in the
+        world as simulated this episode."""
         c, s = math.cos(self._pose[2]), math.sin(self._pose[2])
         # beam direction = R(theta) (cos a_i, sin a_i)
         dx = c * self._beam_cos - s * self._beam_sin
         dy = s * self._beam_cos + c * self._beam_sin
-        return self.caster.ray_cast_dirs(self.scan_origin(), dx, dy, self.lidar.max_range_m)
+        return self._true_caster.ray_cast_dirs(self.scan_origin(), dx, dy, self.lidar.max_range_m)
+
+    def skewed_true_ranges(self, beam_poses: FloatArray) -> FloatArray:
+        """Exact distance of beam i from base_scan at ``beam_poses[i]`` (x, y, theta of base_footprint)."""
+        return self._true_caster.ray_cast_poses(beam_poses, self._beam_angles, SCAN_OFFSET_X_M, self.lidar.max_range_m)
 
     def _frame(self, *, collision: bool) -> SensorFrame:
-        scan, valid = lidar_measure(self.true_ranges(), self._rng, self.lidar)
+        poses = self.sensors.beam_poses(self._stamp_s)
+        ranges = self.true_ranges() if poses is None else self.skewed_true_ranges(poses)
+        scan, valid = self.sensors.scan(ranges, self._rng)
         return SensorFrame(
             ticks=self._ticks.copy(),
             scan=scan,
@@ -253,4 +303,6 @@ class KinematicBackend:
             stamp_s=self._stamp_s,
             collision=collision,
             pose_true=self._pose.copy() if self._gt_enabled else None,
+            imu_yaw_rate_radps=self._imu,
+            extras={"scan_stamp_s": self._stamp_s, "ground_truth_sensing": self.sensors.truth},
         )

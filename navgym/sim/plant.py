@@ -30,6 +30,7 @@ class KinematicPlant:
             world,
             lidar=lidar if lidar is not None else LidarConfig(),
             odometry=OdometryNoiseConfig(enabled=False),
+            sensing="ideal",  # the device emulators model what the wire carries; the plant stays exact
             control_period_s=0.02,
         )
         start = tuple(world.default_start) if start is None else start

@@ -1,7 +1,14 @@
-"""The built-in worlds: ``turtlebot3_world`` (Gazebo's arena), ``stage`` (the 4.7 m DQN square with
-4 cylinders) and seeded ``random`` rooms, plus start/goal sampling that guarantees reachability."""
+"""The built-in worlds, plus start/goal sampling that guarantees reachability.
+
+By name (:func:`make_world`): ``turtlebot3_world`` (Gazebo's arena, 9 pillars), ``stage`` (the 4.7 m
+DQN square with 4 cylinders), ``office`` (a 12 x 8 m floor of six rooms off a corridor, no pillars:
+walls, doors and corners for scan matching), seeded ``random`` rooms (``random-<seed>``, and
+``random-<seed>-p<k>`` with k pillars, k = 0 allowed), and ``<name>-nopillars`` for turtlebot3_world
+and stage with every cylinder removed (the same walls, nothing for a landmark detector)."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 from scipy import ndimage
@@ -9,7 +16,8 @@ from scipy import ndimage
 from navgym.constants import LANDMARK_RADIUS_M, ROBOT_RADIUS_M
 from navgym.worlds.world import FloatArray, World
 
-WORLD_NAMES = ("turtlebot3_world", "stage", "random")
+WORLD_NAMES = ("turtlebot3_world", "stage", "office", "random")
+NO_PILLARS_SUFFIX = "-nopillars"
 
 
 def _hexagon(cx: float, cy: float, circumradius: float) -> FloatArray:
@@ -98,7 +106,7 @@ def random_world(seed: int, *, n_cylinders: int = 8, n_walls: int = 3, size_m: f
         cyl.append((float(x), float(y), LANDMARK_RADIUS_M))
     start = (0.0, 0.0, float(rng.uniform(-np.pi, np.pi)))
     world = World(
-        f"random-{seed}",
+        f"random-{seed}" if n_cylinders == 8 else f"random-{seed}-p{n_cylinders}",
         tuple(polys),
         np.array(cyl).reshape(-1, 3),
         bounds=(-h - t, -h - t, h + t, h + t),
@@ -106,21 +114,113 @@ def random_world(seed: int, *, n_cylinders: int = 8, n_walls: int = 3, size_m: f
     )
     if not world.is_free(start[:2], ROBOT_RADIUS_M):
         # an interior wall landed on the start: move it by reseeding deterministically
-        return random_world(seed + 1_000_003, n_cylinders=n_cylinders, n_walls=n_walls, size_m=size_m)
+        moved = random_world(seed + 1_000_003, n_cylinders=n_cylinders, n_walls=n_walls, size_m=size_m)
+        return dataclasses.replace(moved, name=world.name)  # named as asked for
     return world
 
 
+def _wall_x(x0: float, x1: float, y: float, t: float, doors: tuple[tuple[float, float], ...] = ()) -> list[FloatArray]:
+    """A wall along x from x0 to x1 centred on y, ``t`` thick, with door gaps (centre x, width)."""
+    out, a = [], x0
+    for c, w in sorted(doors):
+        if c - w / 2 > a:
+            out.append(_box(a, y - t / 2, c - w / 2, y + t / 2))
+        a = c + w / 2
+    if x1 > a:
+        out.append(_box(a, y - t / 2, x1, y + t / 2))
+    return out
+
+
+def _wall_y(y0: float, y1: float, x: float, t: float, doors: tuple[tuple[float, float], ...] = ()) -> list[FloatArray]:
+    """A wall along y from y0 to y1 centred on x, ``t`` thick, with door gaps (centre y, width)."""
+    return [b[:, ::-1].copy() for b in _wall_x(y0, y1, x, t, doors)]  # (along, across) -> (x, y)
+
+
+OFFICE_DOOR_M = 0.9  # door width (a common interior door leaf is 0.8-0.9 m)
+
+
+def office_world() -> World:
+    """A small office floor, 12 x 8 m inside 0.15 m outer walls, no pillars: a 1.6 m corridor along
+    y = 0 with three rooms north (dividers at x = -2, 2) and three south (dividers at x = -1, 3, offset
+    so that the floor is not symmetric), each entered by a 0.9 m door from the corridor, a second door
+    between the two western north rooms (a loop), and three furniture blocks. Interior walls are 0.1 m."""
+    hx, hy, t, w, d = 6.0, 4.0, 0.15, 0.1, OFFICE_DOOR_M
+    polys = [
+        _box(-hx - t, -hy - t, hx + t, -hy),
+        _box(-hx - t, hy, hx + t, hy + t),
+        _box(-hx - t, -hy, -hx, hy),
+        _box(hx, -hy, hx + t, hy),
+    ]
+    cy = 0.8 + w / 2  # corridor walls at y = +-0.85 (clear corridor |y| < 0.8)
+    polys += _wall_x(-hx, hx, cy, w, ((-4.0, d), (0.5, d), (4.5, d)))
+    polys += _wall_x(-hx, hx, -cy, w, ((-3.5, d), (1.2, d), (4.8, d)))
+    polys += _wall_y(cy, hy, -2.0, w, ((3.0, d),))
+    polys += _wall_y(cy, hy, 2.0, w)
+    polys += _wall_y(-hy, -cy, -1.0, w)
+    polys += _wall_y(-hy, -cy, 3.0, w)
+    polys += [
+        _box(3.5, 2.6, 4.7, 3.4),  # a desk in the north-east room
+        _box(-5.9, -3.9, -5.3, -2.5),  # a cabinet against the west wall, south-west room
+        _box(0.0, -3.0, 1.5, -2.2),  # a table in the south-middle room
+    ]
+    return World(
+        "office",
+        tuple(polys),
+        np.zeros((0, 3)),
+        bounds=(-hx - t, -hy - t, hx + t, hy + t),
+        default_start=(-5.0, 0.0, 0.0),
+    )
+
+
+def without_pillars(world: World) -> World:
+    """``world`` with every cylinder removed, named ``<name>-nopillars``."""
+    return World(
+        world.name + NO_PILLARS_SUFFIX,
+        world.polygons,
+        np.zeros((0, 3)),
+        bounds=world.bounds,
+        default_start=world.default_start,
+        wall_height_m=world.wall_height_m,
+        cylinder_height_m=world.cylinder_height_m,
+    )
+
+
+def _parse_random(rest: str) -> tuple[int, int | None] | None:
+    """'<seed>' or '<seed>-p<k>' -> (seed, k or None); None when it is neither."""
+    seed, sep, pillars = rest.partition("-p")
+    if not seed.isdigit() or (sep and not pillars.isdigit()):
+        return None
+    return int(seed), (int(pillars) if sep else None)
+
+
 def make_world(name: str, seed: int = 0) -> World:
-    """``turtlebot3_world``, ``stage``, ``random`` (uses ``seed``) or ``random-<seed>``."""
+    """A world by name: ``turtlebot3_world``, ``stage``, ``office``, ``random`` (uses ``seed``),
+    ``random-<seed>``, ``random-<seed>-p<k>``, or ``turtlebot3_world-nopillars`` / ``stage-nopillars``.
+
+    ``random-<seed>-p<k>`` is ``random-<seed>`` (same walls and start) keeping its first k pillars, for
+    k up to the 8 it has (k = 0: none); a larger k places up to k pillars in a room drawn for that count."""
     if name == "turtlebot3_world":
         return turtlebot3_world()
     if name == "stage":
         return stage_world()
+    if name == "office":
+        return office_world()
     if name == "random":
         return random_world(seed)
-    if name.startswith("random-") and name[7:].isdigit():
-        return random_world(int(name[7:]))
-    raise ValueError(f"unknown world {name!r}; choose one of {WORLD_NAMES} or 'random-<seed>'")
+    if name.endswith(NO_PILLARS_SUFFIX) and name[: -len(NO_PILLARS_SUFFIX)] in ("turtlebot3_world", "stage"):
+        return without_pillars(make_world(name[: -len(NO_PILLARS_SUFFIX)]))
+    if name.startswith("random-") and (parsed := _parse_random(name[7:])) is not None:
+        s, k = parsed
+        base = random_world(s)
+        if k is None:
+            return base
+        if k <= len(base.cylinders):  # the same room, walls and start as random-<seed>: a paired comparison
+            return dataclasses.replace(base, name=f"random-{s}-p{k}", cylinders=base.cylinders[:k].copy())
+        return random_world(s, n_cylinders=k)
+    raise ValueError(
+        f"unknown world {name!r}; choose one of {WORLD_NAMES}, 'random-<seed>', 'random-<seed>-p<pillars>', "
+        f"'turtlebot3_world{NO_PILLARS_SUFFIX}' or 'stage{NO_PILLARS_SUFFIX}'"
+    )
 
 
 def free_space_mask(

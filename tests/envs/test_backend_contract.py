@@ -165,7 +165,7 @@ def test_kinematic_and_pybullet_see_the_same_scan(pose: tuple[float, float, floa
     lds = LidarConfig()
     scans = {}
     for name in ("kinematic", "pybullet"):
-        b = make_backend(name, world, lidar=exact, odometry=OdometryNoiseConfig(enabled=False))
+        b = make_backend(name, world, lidar=exact, odometry=OdometryNoiseConfig(enabled=False), sensing="ideal")
         try:
             f = b.reset(seed=0, options={"start": pose})
             assert f.pose_true is not None

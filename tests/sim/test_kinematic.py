@@ -79,7 +79,9 @@ def test_clearance_matches_world_clearance(name: str) -> None:
 
 # ------------------------------------------------------------------------------ motion
 def _backend(world: World | None = None, **kw: object) -> KinematicBackend:
-    return KinematicBackend(world or stage_world(), lidar=kw.pop("lidar", EXACT_LIDAR), odometry=NO_ODOM_NOISE, **kw)  # type: ignore[arg-type]
+    return KinematicBackend(
+        world or stage_world(), lidar=kw.pop("lidar", EXACT_LIDAR), odometry=NO_ODOM_NOISE, sensing="ideal", **kw
+    )  # type: ignore[arg-type]
 
 
 def _wheel_rate(target: float, t: np.ndarray | float) -> np.ndarray | float:
@@ -171,7 +173,9 @@ def test_ticks_over_a_straight_run_equal_distance_over_circumference() -> None:
 
 def test_encoder_error_model_is_the_shared_one() -> None:
     # With slip noise the ticks differ from the true angle, by the EncoderModel's statistics.
-    b = KinematicBackend(stage_world(), odometry=OdometryNoiseConfig(wheel_scale_std=0.0, slip_std=0.05))
+    b = KinematicBackend(
+        stage_world(), odometry=OdometryNoiseConfig(wheel_scale_std=0.0, slip_std=0.05), sensing="ideal"
+    )
     f = b.reset(seed=4, options={"start": (-1.5, -1.6, 0.0)})
     errs = []
     for _ in range(40):
@@ -235,7 +239,7 @@ def test_exact_scan_equals_world_ray_cast_from_base_scan() -> None:
 def test_noisy_scan_is_ground_truth_within_noise() -> None:
     w = turtlebot3_world()
     cfg = LidarConfig()  # LDS-01 datasheet noise, millimetre quantisation
-    b = KinematicBackend(w, lidar=cfg, odometry=NO_ODOM_NOISE)
+    b = KinematicBackend(w, lidar=cfg, odometry=NO_ODOM_NOISE, sensing="ideal")
     z = []
     for seed in range(20):
         pose = np.array([-2.0, -0.5, 0.1 * seed])

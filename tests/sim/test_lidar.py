@@ -123,7 +123,7 @@ def test_robot_body_is_not_seen() -> None:
     """With the robot in the scene, beams start inside its lidar housing and still see only obstacles."""
     from navgym.sim.backend import PyBulletBackend
 
-    b = PyBulletBackend(WORLD, lidar=LidarConfig(noise="none"))
+    b = PyBulletBackend(WORLD, lidar=LidarConfig(noise="none"), sensing="ideal")
     try:
         b.reset(seed=0, options={"start": (-2.0, -0.5, 0.0)})
         ref = WORLD.ray_cast(b.scan_origin()[:2], LidarConfig().angles_rad + b.pose[2], 3.5)

@@ -21,7 +21,7 @@ from navgym.sim.backend import PyBulletBackend
 from navgym.sim.robot import ramp_toward, twist_to_wheel_speeds
 from navgym.worlds import stage_world, turtlebot3_world
 
-EXACT = {"lidar": LidarConfig(noise="none"), "odometry": OdometryNoiseConfig(enabled=False)}
+EXACT = {"lidar": LidarConfig(noise="none"), "odometry": OdometryNoiseConfig(enabled=False), "sensing": "ideal"}
 DT = 1.0 / 240.0
 
 
