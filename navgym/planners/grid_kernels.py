@@ -3,8 +3,9 @@ heuristics (Algorithm 2 / eq. 5.1 and Algorithm 4 / eq. 5.3).
 
 8-connected grid, step cost ``res`` (orthogonal) or ``sqrt(2) res`` (diagonal), times
 ``1 + w (p_a + p_b) / 2`` when the costmap's cost gradient is on; a diagonal step is allowed only if
-both orthogonal cells beside it are free (no corner cutting). A* uses the Euclidean heuristic
-h(n) = res ||n - goal|| (admissible and consistent, since every step costs at least its length);
+both orthogonal cells beside it are free (no corner cutting). A* uses the octile heuristic
+h(n) = res (max(|dr|, |dc|) + (sqrt 2 - 1) min(|dr|, |dc|)) (the exact cost on an empty grid: admissible
+and consistent, and tighter than the Euclidean one, which expanded ~1.6x more cells on the random map);
 Dijkstra is the same search with h = 0. The inner loop is compiled with numba and works on flat arrays over
 the grid padded with one blocked cell per side (no bounds test per neighbour), int32 node ids and
 parents, and one g array that also encodes the cell state (BLOCKED = -2 on blocked cells, CLOSED = -1 once
@@ -16,7 +17,11 @@ The open set pops the exact minimum of (f, -g) (ties on f broken toward larger g
 - h = 0 and no gradient (Dijkstra on two step lengths): two FIFO queues, one per step length. Nodes leave
   in nondecreasing g, so each queue receives nondecreasing keys g + step and the smaller head is the
   exact minimum.
-- otherwise: a bucket queue over f with a binary heap for the current bucket. Bucket b holds the entries
+- octile h and no gradient (A*): the increase f(m) - f(n) of a push takes one of six values, so six FIFO
+  queues (linked lists over the slot arrays) replace the heap by the same argument; ties between heads go
+  to the larger g. ~4-6x faster than the heap below on the benchmark maps.
+- otherwise (the cost gradient on): a bucket queue over f with a binary heap for the current bucket.
+  Bucket b holds the entries
   with floor(f / delta) = b; a push whose bucket is at most the current one goes into the heap, later ones
   into their bucket's list, moved into the heap when the heap runs dry. Every heap entry then has
   f < (cur + 1) delta <= every bucketed f, so the heap top is the global minimum whatever delta is (delta
@@ -51,8 +56,18 @@ class SearchStatus(IntEnum):
 FOUND, EXHAUSTED, BUDGET, OVERFLOW = (int(s) for s in SearchStatus)  # plain ints inside the kernels
 CLOSED, BLOCKED = -1.0, -2.0  # g of closed / blocked cells: below every g, so `ng < g[m]` rejects both
 RING_BUCKETS = 1 << 14  # largest bucket ring; delta grows past it for very large step costs
-BUCKETS_PER_CELL_H = 1024.0  # delta = res / this with the heuristic (A*): ~1 entry per bucket
+BUCKETS_PER_CELL_H = 16.0  # delta = res / this with the heuristic (A*)
 BUCKETS_PER_CELL_G = 64.0  # delta = res / this with h = 0 and the gradient: a wider g front per unit of cost
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _octile(res: float, dr: int, dc: int) -> float:
+    """h(n) = res (max(|dr|, |dc|) + (sqrt 2 - 1) min(|dr|, |dc|)): the exact cost on an empty 8-connected grid,
+    so admissible and consistent (every step costs at least its octile length) and tighter than Euclidean."""
+    a, b = abs(dr), abs(dc)
+    if a < b:
+        a, b = b, a
+    return res * (a + (_SQRT2 - 1.0) * b)
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
@@ -127,6 +142,106 @@ def _two_fifo(
     return EXHAUSTED, np.inf, expanded
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _octile_ab(dr: int, dc: int) -> tuple[int, int]:
+    """Octile h / res as integers (a, b) with h = res (a + b sqrt 2): a = max - min, b = min of |dr|, |dc|."""
+    x, y = abs(dr), abs(dc)
+    if x < y:
+        x, y = y, x
+    return x - y, y
+
+
+# f(m) - f(n) = step + h(m) - h(n) on a plain grid with the octile h takes six values (a + b sqrt 2) res:
+# (0, 0), (2, -1), (-2, 2), (0, 1), (2, 0), (0, 2); row (da + 2), column (db + 1) -> FIFO index
+_DELTA_CLASS = np.array(
+    ((-1, -1, -1, 2), (-1, -1, -1, -1), (-1, 0, 3, 5), (-1, -1, -1, -1), (1, 4, -1, -1)), dtype=np.int64
+)
+_DELTA_AB = np.array(((0, 0), (2, -1), (-2, 2), (0, 1), (2, 0), (0, 2)), dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _astar_fifos(
+    gs: NDArray[np.float64],
+    parent: NDArray[np.int32],
+    sf: NDArray[np.float64],
+    sg: NDArray[np.float64],
+    sn: NDArray[np.int32],
+    snext: NDArray[np.int32],
+    wp: int,
+    start: int,
+    goal: int,
+    res: float,
+    max_expansions: int,
+) -> tuple[int, float, int]:
+    """A* on the plain grid (two step lengths, octile h, eq. 5.1) with six FIFO queues instead of a heap: the
+    increase f(m) - f(n) of a push takes one of six values, so a node popped in nondecreasing f sends each
+    queue nondecreasing keys f(n) + delta_k, and the smallest head (ties: larger g) is the exact minimum of
+    (f, -g) over the queues' heads. Queues are linked lists over the slot arrays. Returns (status, cost,
+    expanded)."""
+    off = np.array((wp, -wp, 1, -1, wp + 1, wp - 1, -wp + 1, -wp - 1))  # 8 neighbours; 4..7 are diagonal
+    d_r = np.array((1, -1, 0, 0, 1, 1, -1, -1))
+    d_c = np.array((0, 0, 1, -1, 1, -1, 1, -1))  # a diagonal n -> m passes the side cells n + d_c, m - d_c
+    step_d = _SQRT2 * res
+    delta = np.empty(6)
+    for k in range(6):
+        delta[k] = res * (_DELTA_AB[k, 0] + _DELTA_AB[k, 1] * _SQRT2)
+    qhead = np.full(6, -1, dtype=np.int64)
+    qtail = np.full(6, -1, dtype=np.int64)
+    cap = sf.shape[0]
+    gr, gc = goal // wp, goal % wp
+    sr, sc = start // wp, start % wp
+    a0, b0 = _octile_ab(sr - gr, sc - gc)
+    sf[0], sg[0], sn[0], snext[0] = res * (a0 + b0 * _SQRT2), 0.0, start, -1
+    qhead[0] = qtail[0] = 0
+    n_slots = 1
+    expanded = 0
+    while True:
+        best, bf, bg = -1, np.inf, 0.0
+        for k in range(6):
+            e = qhead[k]
+            if e >= 0 and (sf[e] < bf or (sf[e] == bf and sg[e] > bg)):
+                best, bf, bg = k, sf[e], sg[e]
+        if best < 0:
+            return EXHAUSTED, np.inf, expanded
+        e = qhead[best]
+        qhead[best] = snext[e]
+        if snext[e] < 0:
+            qtail[best] = -1
+        gn, n = sg[e], sn[e]
+        if gn != gs[n]:
+            continue  # stale or closed entry (lazy deletion)
+        expanded += 1
+        if n == goal:
+            return FOUND, gn, expanded
+        if max_expansions > 0 and expanded >= max_expansions:
+            return BUDGET, np.inf, expanded
+        gs[n] = CLOSED
+        r, c = n // wp, n % wp
+        an, bn = _octile_ab(r - gr, c - gc)
+        for k in range(8):  # Algorithm 2 line 14: each 8-connected neighbour
+            m = n + off[k]
+            ng = gn + (res if k < 4 else step_d)  # tentative g (line 15)
+            if not ng < gs[m]:
+                continue  # blocked, closed, or no better
+            if k >= 4 and not (gs[m - d_c[k]] >= CLOSED and gs[n + d_c[k]] >= CLOSED):
+                continue  # no corner cutting: both orthogonal cells beside a diagonal step must be free
+            gs[m], parent[m] = ng, n
+            am, bm = _octile_ab(r + d_r[k] - gr, c + d_c[k] - gc)
+            if k < 4:
+                q = _DELTA_CLASS[am - an + 1 + 2, bm - bn + 1]
+            else:
+                q = _DELTA_CLASS[am - an + 2, bm - bn + 1 + 1]
+            if n_slots == cap:
+                return OVERFLOW, np.inf, expanded
+            sf[n_slots], sg[n_slots], sn[n_slots], snext[n_slots] = bf + delta[q], ng, m, -1
+            if qtail[q] >= 0:
+                snext[qtail[q]] = n_slots
+            else:
+                qhead[q] = n_slots
+            qtail[q] = n_slots
+            n_slots += 1
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def _best_first(
     arrays: SearchArrays,
@@ -140,7 +255,7 @@ def _best_first(
     pmax: float,
     max_expansions: int,
 ) -> tuple[int, float, int]:
-    """A* (Euclidean h) or Dijkstra with the gradient (h = 0; ``pp`` None compiles the plain-step version):
+    """A* (octile h) or Dijkstra (h = 0) with the gradient (``pp`` None compiles the plain-step version):
     bucket queue over f, heap (qf, qg, qn) for the current bucket, list slots (sf, sg, sn, snext) for
     later buckets, ring heads ``head``. Returns (status, cost, expanded)."""
     gs, _, parent, qf, qg, qn, sf, sg, sn, snext, head = arrays
@@ -159,7 +274,7 @@ def _best_first(
         head[i] = -1
     gr, gc = goal // wp, goal % wp
     sr, sc = start // wp, start % wp
-    f0 = res * math.sqrt((sr - gr) ** 2 + (sc - gc) ** 2) if use_heuristic else 0.0  # f = g + h (5.1)
+    f0 = _octile(res, sr - gr, sc - gc) if use_heuristic else 0.0  # f = g + h (5.1)
     cur = int(f0 * inv_delta)
     size = _heap_push(qf, qg, qn, 0, f0, 0.0, start)
     pending, n_slots = 0, 0
@@ -220,7 +335,7 @@ def _best_first(
             f = ng
             if use_heuristic:
                 dr, dc = r + d_r[k] - gr, c + d_c[k] - gc
-                f += res * math.sqrt(dr * dr + dc * dc)  # f = g + h (5.1)
+                f += _octile(res, dr, dc)  # f = g + h (5.1)
             bucket = int(f * inv_delta)
             if bucket > cur:
                 if n_slots == scap or bucket - cur >= n_ring:
@@ -278,6 +393,9 @@ def _search(
     gs[start] = 0.0
     if penalty is None and not use_heuristic:
         status, cost, expanded = _two_fifo(gs, parent, qg, qn, sg, sn, wp, start, goal, res, max_expansions)
+    elif penalty is None:
+        sf, snext = arrays.slot_f, arrays.slot_next
+        status, cost, expanded = _astar_fifos(gs, parent, sf, sg, sn, snext, wp, start, goal, res, max_expansions)
     else:
         pen, w, pmax = _pad_penalty(penalty, pp, wp, weight)
         status, cost, expanded = _best_first(arrays, pen, wp, start, goal, res, use_heuristic, w, pmax, max_expansions)
