@@ -195,15 +195,21 @@ def deskew_points(
     off = np.asarray(sensor_offset_xy, dtype=np.float64)
     if off.shape != (2,) or not np.all(np.isfinite(off)) or not math.isfinite(t_ref_s):
         raise ValueError(f"need a finite t_ref_s and sensor_offset_xy (x, y), got {t_ref_s!r}, {sensor_offset_xy!r}")
-    beam_pose = interpolate_poses(stamps_s, poses, t)
-    (ref,) = interpolate_poses(stamps_s, poses, np.array([t_ref_s]))
+    both = interpolate_poses(stamps_s, poses, np.append(t, t_ref_s))
+    return _move(r, ok, a, both[:-1], both[-1], off), ok
+
+
+def _move(
+    r: FloatArray, ok: BoolArray, a: FloatArray, beam_pose: FloatArray, ref: FloatArray, off: FloatArray
+) -> FloatArray:
+    """Beam end points from the sensor at their own poses into base_footprint at ``ref`` (NaN where not ok)."""
     rr = np.where(ok, r, np.nan)
     bx, by = rr * np.cos(a) + off[0], rr * np.sin(a) + off[1]  # base_footprint at the beam's own pose
     c, s = np.cos(beam_pose[:, 2]), np.sin(beam_pose[:, 2])
     wx = beam_pose[:, 0] + c * bx - s * by - ref[0]  # eq. 4.7 at t_i, minus the reference position
     wy = beam_pose[:, 1] + s * bx + c * by - ref[1]
     cf, sf = math.cos(ref[2]), math.sin(ref[2])
-    return np.stack([cf * wx + sf * wy, -sf * wx + cf * wy], axis=1), ok  # R(theta_ref)^T (p - t_ref)
+    return np.stack([cf * wx + sf * wy, -sf * wx + cf * wy], axis=1)  # R(theta_ref)^T (p - t_ref)
 
 
 def deskew_scan(
@@ -238,17 +244,18 @@ def deskew_scan(
         raise ValueError(f"need n_bins >= 1 and a finite bin_increment_rad > 0, got {n_bins}, {bin_increment_rad}")
     if not (0.0 <= min_range_m < max_range_m):
         raise ValueError(f"need 0 <= min_range_m < max_range_m, got {min_range_m}, {max_range_m}")
-    beam_pose = interpolate_poses(stamps_s, poses, t)
-    ref = interpolate_poses(stamps_s, poses, np.array([t_ref_s]))
-    if not np.any(beam_pose != ref):  # no motion over the revolution: nothing to move
+    if not math.isfinite(t_ref_s):
+        raise ValueError(f"t_ref_s must be finite, got {t_ref_s!r}")
+    both = interpolate_poses(stamps_s, poses, np.append(t, t_ref_s))
+    if not np.any(both[:-1] != both[-1]):  # no motion over the revolution: nothing to move
         if nb != r.size:
             raise ValueError(f"an unmoved scan of {r.size} beams cannot fill {nb} bins; pass n_bins=None")
         v = np.asarray(valid, dtype=bool)
         return DeskewedScan(np.where(v, r, 0.0), v.copy(), np.where(v, np.arange(r.size), -1), False)
-    pts, ok = deskew_points(
-        ranges_m, valid, t_beam_s, stamps_s, poses, t_ref_s, angles_rad=a, sensor_offset_xy=sensor_offset_xy
-    )
     off = np.asarray(sensor_offset_xy, dtype=np.float64)
+    if off.shape != (2,) or not np.all(np.isfinite(off)):
+        raise ValueError(f"sensor_offset_xy must be a finite (x, y), got {sensor_offset_xy!r}")
+    pts = _move(r, ok, a, both[:-1], both[-1], off)
     fx, fy = pts[:, 0] - off[0], pts[:, 1] - off[1]  # base_footprint -> the reference sensor frame
     rng = np.hypot(fx, fy)
     with np.errstate(invalid="ignore"):

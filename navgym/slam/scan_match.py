@@ -98,24 +98,31 @@ class MatchMap:
         self.origin_xy = (float(grid.origin_xy[0]), float(grid.origin_xy[1]))
         lo = np.asarray(grid.log_odds, dtype=np.float64)
         self.known: NDArray[np.bool_] = np.ascontiguousarray(grid.observed & np.isfinite(lo))
-        occupied = self.known & (np.nan_to_num(lo, nan=-np.inf) > cfg.occupied_min_logodds)
+        occupied = self.known & (lo > cfg.occupied_min_logodds)  # NaN compares False: never occupied
         self.n_occupied = int(occupied.sum())
         cap = cfg.max_distance_m
-        if self.n_occupied:
-            d = ndimage.distance_transform_edt(~occupied) * self.resolution_m
-            d = np.minimum(d, cap)
-        else:
-            d = np.full(lo.shape, cap)
-        self.d2: FloatArray = np.ascontiguousarray(d * d)
         self.log_outlier = math.log(cfg.outlier_prob)
         self.log_unknown = math.log(cfg.unknown_prob)
         # Olson's smoothed table for the lattice: sigma blurred to at least one cell, so the lattice cannot
-        # step over the peak; unknown cells floored at log(u)
+        # step over the peak; unknown cells floored at log(u). Far from every occupied cell (d = cap) it is
+        # one constant per known/unknown, so only the observed part (+ the cap) is computed.
         sc = max(cfg.sigma_m, self.resolution_m)
-        coarse = np.log((1.0 - cfg.outlier_prob) * np.exp(-self.d2 / (2.0 * sc * sc)) + cfg.outlier_prob)
-        self.coarse: FloatArray = np.ascontiguousarray(
-            np.where(self.known, coarse, np.maximum(coarse, self.log_unknown))
-        )
+
+        def coarse_of(d2: FloatArray, known: NDArray[np.bool_]) -> FloatArray:
+            c = np.log((1.0 - cfg.outlier_prob) * np.exp(-d2 / (2.0 * sc * sc)) + cfg.outlier_prob)
+            return np.where(known, c, np.maximum(c, self.log_unknown))
+
+        self.d2: FloatArray = np.full(lo.shape, cap * cap)
+        far = coarse_of(np.full((1, 2), cap * cap), np.array([[True, False]]))[0]  # (known, unknown) at d = cap
+        self.coarse: FloatArray = np.where(self.known, far[0], far[1])
+        if self.n_occupied:
+            rows, cols = np.flatnonzero(occupied.any(axis=1)), np.flatnonzero(occupied.any(axis=0))
+            m = math.ceil(cap / self.resolution_m) + 2
+            r0, r1 = max(rows[0] - m, 0), min(rows[-1] + m + 1, lo.shape[0])
+            c0, c1 = max(cols[0] - m, 0), min(cols[-1] + m + 1, lo.shape[1])
+            d = np.minimum(ndimage.distance_transform_edt(~occupied[r0:r1, c0:c1]) * self.resolution_m, cap)
+            self.d2[r0:r1, c0:c1] = d * d
+            self.coarse[r0:r1, c0:c1] = coarse_of(d * d, self.known[r0:r1, c0:c1])
 
     def point_scores(self, points_world: FloatArray) -> FloatArray:
         """Per-point log-likelihood s_i (N,) of map-frame points (the score ``match_scan`` maximises)."""

@@ -150,3 +150,20 @@ def test_scan_points_and_bad_input() -> None:
         ScanMatchConfig(outlier_prob=0.2, unknown_prob=0.1)
     with pytest.raises(ValueError, match="sigma_m"):
         ScanMatchConfig(sigma_m=0.0)
+
+
+def test_distance_field_equals_a_full_grid_distance_transform(room: tuple[OccupancyGrid, list]) -> None:
+    """The field is computed on the occupied cells' bounding box (+ the cap) only; it must equal the
+    transform of the whole grid, capped."""
+    from scipy import ndimage
+
+    grid, _ = room
+    big = OccupancyGrid.from_array(np.pad(grid.to_ros().astype(np.int64), 40, constant_values=-1), 0.05, (-5.0, -4.5))
+    cfg = ScanMatchConfig()
+    mmap = MatchMap(big, cfg)
+    occupied = big.observed & (big.log_odds > cfg.occupied_min_logodds)
+    d = np.minimum(ndimage.distance_transform_edt(~occupied) * 0.05, cfg.max_distance_m)
+    assert np.allclose(mmap.d2, d * d, atol=1e-12)
+    sc = max(cfg.sigma_m, 0.05)
+    c = np.log((1 - cfg.outlier_prob) * np.exp(-d * d / (2 * sc * sc)) + cfg.outlier_prob)
+    assert np.allclose(mmap.coarse, np.where(big.observed, c, np.maximum(c, math.log(cfg.unknown_prob))))

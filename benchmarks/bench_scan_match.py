@@ -1,0 +1,192 @@
+"""Scan-matching path speed (issue 11): de-skew, scan-to-map match, pose updates, against the PyBullet step.
+
+Map: a 384 x 384 grid at 0.05 m (the TurtleBot3 map size) built from 200 LDS-01 scans at random free poses
+in turtlebot3_world (true poses). Matches: 50 other random poses, 360 beams, prior = truth + uniform
+(+-8 cm, +-8 cm, +-3 deg), default ``ScanMatchConfig``. Baseline in the same run: one unwrapped
+``PyBulletBackend.step`` (0.2 s of physics + the 360-ray scan), the budget the whole estimator must fit in
+(target for the match: <= 0.5x of it); and the same coarse lattice scored with vectorised numpy, to show
+what the compiled loop buys. The accuracy line is for information (it is asserted in tests/slam).
+
+Run: ``.venv/bin/python -m benchmarks scan_match``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from navgym.constants import SCAN_OFFSET_X_M
+from navgym.geometry import se2_compose
+from navgym.robot.backend import Twist
+from navgym.robot.sensor_models import LidarConfig, lidar_measure
+from navgym.slam.deskew import beam_times, deskew_scan
+from navgym.slam.grid import OccupancyGrid
+from navgym.slam.pose_update import heading_anchor, pose_update_inplace, relative_heading_update_inplace
+from navgym.slam.scan_kernels import coarse_scores_nb
+from navgym.slam.scan_match import MatchMap, match_scan, scan_points
+from navgym.slam.stats import pose_error
+from navgym.worlds import World, make_world
+
+
+def _time_per_call(fn: Callable[[], object], min_time_s: float = 0.3, repeats: int = 5) -> float:
+    """Best-of-``repeats`` mean time per call [s] (the machine is shared: the best run is least disturbed)."""
+    fn()
+    n = 1
+    while True:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        if time.perf_counter() - t0 > min_time_s / repeats:
+            break
+        n *= 2
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n)
+    return best
+
+
+def _scans(world: World, lc: LidarConfig, n: int, rng: np.random.Generator) -> list[tuple[np.ndarray, ...]]:
+    """(pose, ranges, valid) of ``n`` LDS-01 scans from random free poses (0.2 m clearance)."""
+    xmin, ymin, xmax, ymax = world.bounds
+    out = []
+    while len(out) < n:
+        xy = rng.uniform([xmin, ymin], [xmax, ymax])
+        if not world.is_free(xy, 0.2):
+            continue
+        pose = np.array([*xy, rng.uniform(-np.pi, np.pi)])
+        sp = se2_compose(pose, np.array([SCAN_OFFSET_X_M, 0.0, 0.0]))
+        r, v = lidar_measure(world.ray_cast(sp[:2], sp[2] + lc.angles_rad, lc.max_range_m), rng, lc)
+        out.append((pose, r, v))
+    return out
+
+
+def _numpy_lattice(mmap: MatchMap, pts: np.ndarray, prior: np.ndarray, shifts: np.ndarray, dths: np.ndarray) -> float:
+    """The coarse lattice scored with numpy broadcasting (baseline): returns the best score."""
+    res, (ox, oy) = mmap.resolution_m, mmap.origin_xy
+    h, w = mmap.coarse.shape
+    th = prior[2] + dths
+    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+    col = np.floor((prior[0] + c * pts[:, 0] - s * pts[:, 1] - ox) / res).astype(np.int64)  # (A, N)
+    row = np.floor((prior[1] + s * pts[:, 0] + c * pts[:, 1] - oy) / res).astype(np.int64)
+    cc = col[:, None, None, :] + shifts[None, :, None, None]
+    rr = row[:, None, None, :] + shifts[None, None, :, None]
+    inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+    vals = np.where(inside, mmap.coarse[np.clip(rr, 0, h - 1), np.clip(cc, 0, w - 1)], mmap.log_unknown)
+    return float(vals.sum(axis=-1).max())
+
+
+def _pybullet_step_s(world: World) -> float | None:
+    try:
+        from navgym.sim.backend import PyBulletBackend
+    except ImportError:
+        return None
+    rng = np.random.default_rng(0)
+    b = PyBulletBackend(world)
+    try:
+        b.reset(seed=0)
+
+        def one() -> None:
+            f = b.step(Twist(float(rng.uniform(-0.1, 0.22)), float(rng.uniform(-2.0, 2.0))), 0.2)
+            if f.collision:
+                b.reset()
+
+        return _time_per_call(one, min_time_s=1.0, repeats=3)
+    finally:
+        b.close()
+
+
+def main() -> None:
+    world = make_world("turtlebot3_world")
+    lc = LidarConfig()
+    rng = np.random.default_rng(0)
+    grid = OccupancyGrid(384 * 0.05, 384 * 0.05, 0.05, (-9.6, -9.6))
+    for pose, r, v in _scans(world, lc, 200, rng):
+        grid.update(pose, r, v)
+    t_build = _time_per_call(lambda: MatchMap(grid), min_time_s=0.5, repeats=3)
+    mmap = MatchMap(grid)
+    cfg = mmap.config
+    cases = []
+    for pose, r, v in _scans(world, lc, 50, rng):
+        off = np.array([rng.uniform(-0.08, 0.08), rng.uniform(-0.08, 0.08), math.radians(rng.uniform(-3, 3))])
+        cases.append((pose, scan_points(r, v), pose + off))
+    n_pts = np.mean([len(p) for _, p, _ in cases])
+    t_match = _time_per_call(lambda: [match_scan(mmap, p, q) for _, p, q in cases], repeats=3) / len(cases)
+    results = [match_scan(mmap, p, q) for _, p, q in cases]
+    err = np.array([pose_error(t, m.pose) for (t, _, _), m in zip(cases, results, strict=True)])
+    ok = np.array([m.ok for m in results])
+    # the lattice alone, compiled and numpy, on the first case with the matcher's own lattice
+    _, pts0, prior0 = cases[0]
+    k = math.ceil(cfg.window_xy_m / mmap.resolution_m - 1e-9)
+    shifts = np.arange(-k, k + 1, dtype=np.int64)
+    r_ref = float(np.sort(np.hypot(pts0[:, 0], pts0[:, 1]))[int(0.9 * (len(pts0) - 1))])
+    m = math.ceil(cfg.window_theta_rad / min(mmap.resolution_m / r_ref, cfg.window_theta_rad) - 1e-9)
+    dths = np.arange(-m, m + 1) * (cfg.window_theta_rad / m)
+    sub = np.ascontiguousarray(pts0[:: max(1, -(-len(pts0) // cfg.coarse_max_points))])
+    ox, oy = mmap.origin_xy
+
+    def lattice() -> object:
+        return coarse_scores_nb(mmap.coarse, mmap.log_unknown, ox, oy, mmap.resolution_m, sub, prior0, shifts, dths)
+
+    t_lat = _time_per_call(lattice)
+    t_lat_np = _time_per_call(lambda: _numpy_lattice(mmap, sub, prior0, shifts, dths), repeats=3)
+    # de-skew of one revolution turning at 1.5 rad/s, 5 odometry samples over it
+    _, r0, v0 = _scans(world, lc, 1, rng)[0]
+    stamps = np.linspace(0.0, 0.3, 5)
+    hist = np.stack([0.1 * stamps, 0.02 * stamps, 1.5 * stamps], axis=1)
+    tb = beam_times(0.25)
+    t_deskew = _time_per_call(lambda: deskew_scan(r0, v0, tb, stamps, hist, 0.25))
+    # pose updates on a joint state with 20 landmarks
+    n = 3 + 2 * 20
+    a = rng.normal(0.0, 0.05, (n, n))
+    x0, p0 = rng.normal(0.0, 1.0, n), a @ a.T + 1e-3 * np.eye(n)
+    work = np.empty((n, n))
+    R = np.diag([1e-4, 1e-4, 1e-5])
+
+    def upd() -> None:
+        x, P = x0.copy(), p0.copy()
+        pose_update_inplace(x, P, x0[:3] + 0.01, R, work)
+
+    def rel() -> None:
+        x, P = x0.copy(), p0.copy()
+        relative_heading_update_inplace(x, P, heading_anchor(x, P), 0.01, 1e-5, work)
+
+    t_copy = _time_per_call(lambda: (x0.copy(), p0.copy()))
+    t_upd = max(_time_per_call(upd) - t_copy, 0.0)
+    t_rel = max(_time_per_call(rel) - t_copy, 0.0)
+    t_pyb = _pybullet_step_s(world)
+
+    def ratio(t: float) -> str:
+        return "-" if t_pyb is None else f"{t / t_pyb:.3f}"
+
+    print("| operation | time [ms] | ratio to the PyBullet step | target |")
+    print("|---|---:|---:|---|")
+    pyb = "not available" if t_pyb is None else f"{1e3 * t_pyb:.3f}"
+    print(f"| baseline: PyBulletBackend.step (0.2 s, 360-ray scan), turtlebot3_world | {pyb} | 1.000 | - |")
+    print(f"| match_scan, {n_pts:.0f} points, 384x384 @ 0.05 m, mean of {len(cases)} poses | {1e3 * t_match:.3f} "
+          f"| {ratio(t_match)} | <= 0.5 |")  # fmt: skip
+    print(f"| - coarse lattice alone ({len(dths)}x{len(shifts)}x{len(shifts)} poses, {len(sub)} points), numba "
+          f"| {1e3 * t_lat:.3f} | {ratio(t_lat)} | - |")  # fmt: skip
+    print(f"| - the same lattice in vectorised numpy (baseline) | {1e3 * t_lat_np:.3f} | {ratio(t_lat_np)} "
+          f"| numba / numpy = {t_lat / t_lat_np:.3f} |")  # fmt: skip
+    print(f"| MatchMap build (distance transform of the 384x384 grid) | {1e3 * t_build:.3f} | {ratio(t_build)} "
+          "| once per map change |")  # fmt: skip
+    print(f"| deskew_scan, 360 beams, 5 odometry samples | {1e3 * t_deskew:.3f} | {ratio(t_deskew)} | - |")
+    print(f"| pose_update_inplace, state 3+2x20 | {1e3 * t_upd:.3f} | {ratio(t_upd)} | - |")
+    print(f"| relative_heading_update_inplace, state 3+2x20 | {1e3 * t_rel:.3f} | {ratio(t_rel)} | - |")
+    e_xy = np.hypot(err[:, 0], err[:, 1])
+    print(
+        f"\naccuracy over the {len(cases)} matches (LDS-01 noise, map from true poses): {ok.sum()}/{len(cases)} ok; "
+        f"position error median {1e3 * np.median(e_xy):.1f} mm, max {1e3 * e_xy.max():.1f} mm; heading error "
+        f"median {math.degrees(np.median(np.abs(err[:, 2]))):.2f} deg, "
+        f"max {math.degrees(np.abs(err[:, 2]).max()):.2f} deg"
+    )
+
+
+if __name__ == "__main__":
+    main()
