@@ -7,7 +7,7 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
@@ -44,6 +44,7 @@ class NavConfig:
     control_period_s: float = LIDAR_SCAN_PERIOD_S
     lidar: LidarConfig = field(default_factory=LidarConfig)
     odometry: OdometryNoiseConfig = field(default_factory=OdometryNoiseConfig)
+    sensing: str = "datasheet"  # simulated sensor/odometry error profile (navgym.robot.sensing)
     world_seed: int = 0  # for world="random"
     render_resolution_m: float = 0.02
     backend_kwargs: Mapping[str, Any] = field(default_factory=dict)  # e.g. {"physics_hz": 240}
@@ -64,8 +65,30 @@ class NavConfig:
             if g.shape != (2,) or not np.all(np.isfinite(g)):
                 raise ValueError(f"goal must be a finite (x, y), got {self.goal!r}")
             object.__setattr__(self, "goal", (float(g[0]), float(g[1])))
+        # plain mappings (JSON from an EnvSpec) become the config objects
+        for name, cls in (("reward", RewardWeights), ("lidar", LidarConfig), ("odometry", OdometryNoiseConfig)):
+            v = getattr(self, name)
+            if isinstance(v, Mapping):
+                object.__setattr__(self, name, cls(**v))
         if not isinstance(self.reward, RewardWeights):
             raise ValueError(f"reward must be a RewardWeights, got {type(self.reward).__name__}")
+
+
+@runtime_checkable
+class PoseEstimator(Protocol):
+    """Localises the robot from the frames NavEnv receives (e.g. the SLAM wrapper's pipeline).
+
+    NavEnv calls ``on_reset`` with the first frame of an episode and ``on_step`` with every later frame,
+    before it judges the step; each returns the estimated pose (x, y, theta) in the world frame. Without
+    ground truth (real robot) that estimate judges the goal and the progress reward
+    (``info["judge"] == judge_name``).
+    """
+
+    judge_name: str
+
+    def on_reset(self, frame: SensorFrame, start_pose: FloatArray, world: World | None) -> FloatArray: ...
+
+    def on_step(self, frame: SensorFrame) -> FloatArray: ...
 
 
 def _as_goal(g: Any) -> FloatArray:
@@ -143,7 +166,9 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     1. Termination: collision (the backend's contact judgement, ``info["collision"]``).
     2. Termination: the goal is within ``goal_tolerance_m`` (0.2 m) of the robot centre; then
        ``info["is_success"]`` is True. Judged on ground truth (``info["judge"] == "ground_truth"``) when the
-       backend provides it, else on the env's own odometry of the ticks (``"odometry"``).
+       backend provides it, else on the estimate of a registered :class:`PoseEstimator`
+       (:meth:`set_pose_estimator`; the SLAM wrapper registers its pipeline: ``"slam"``), else on the
+       env's own odometry of the ticks (``"odometry"``). This is the one place an episode is judged.
     3. Truncation: the time limit only (``max_episode_steps=600`` in the registration, 120 s); NavEnv itself
        never truncates.
 
@@ -166,7 +191,8 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     | min_start_goal_distance_m | 1.0 | sampled pairs at least this far apart |
     | start_margin_m | 0.205 | sampled start/goal clearance |
     | control_period_s | 0.2 | one env step |
-    | lidar, odometry | LidarConfig(), OdometryNoiseConfig() | sensor error models |
+    | lidar, odometry | LidarConfig(), OdometryNoiseConfig() | sensor error models of sensing="ideal" (or dicts) |
+    | sensing | "datasheet" | simulated error profile: "datasheet", "ideal" or "harsh" (navgym.robot.sensing) |
     | world_seed | 0 | seed of world="random" |
     | render_resolution_m | 0.02 | metres per pixel of rgb_array frames |
     | backend_kwargs | {} | extra keywords to the backend (e.g. physics_hz) |
@@ -231,6 +257,8 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.start_pose = np.zeros(3)
         self.last_frame: SensorFrame | None = None
         self._odom_pose = np.zeros(3)
+        self._estimator: PoseEstimator | None = None
+        self._est_pose: FloatArray | None = None
         self._distance = 0.0
         self._path: list[FloatArray] = []
         self._renderer: TopDownRenderer | None = None
@@ -256,6 +284,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 self.world,
                 lidar=c.lidar,
                 odometry=c.odometry,
+                sensing=c.sensing,
                 control_period_s=c.control_period_s,
                 render=self.render_mode == "human",
                 **dict(c.backend_kwargs),
@@ -269,6 +298,17 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             state["_needs_reset"] = True
         state["_renderer"] = None
         return state
+
+    def set_pose_estimator(self, estimator: PoseEstimator | None) -> None:
+        """Register the estimator that sees every frame and judges episodes without ground truth (None
+        removes it). Takes effect at the next reset."""
+        if estimator is not None and not isinstance(estimator, PoseEstimator):
+            raise ValueError(
+                f"estimator must implement PoseEstimator (judge_name, on_reset, on_step), got {estimator!r}"
+            )
+        self._estimator = estimator
+        self._est_pose = None
+        self._needs_reset = True
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(
@@ -305,11 +345,13 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.start_pose, self.goal = start_pose, goal_xy
         self._odom_pose = start_pose.copy()
         self.last_frame = frame
+        if self._estimator is not None:
+            self._est_pose = as_pose(self._estimator.on_reset(frame, start_pose.copy(), self.world))
         pose = self._judge_pose(frame)
         self._distance = goal_distance(pose, self.goal)
         self._path = [pose[:2].copy()]
         self._needs_reset = False
-        info = self._info(frame, judge="ground_truth" if frame.pose_true is not None else "odometry")
+        info = self._info(frame, judge=self._judge_name(frame))
         info["is_success"] = False
         if frame.pose_true is not None and self.world is not None:
             info["world_name"] = self.world.name
@@ -331,6 +373,8 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         frame = self.backend.step(Twist(float(clipped[0]), float(clipped[1])), self.config.control_period_s)
         self._odom_pose = dead_reckon(self._odom_pose, frame.ticks - prev.ticks)
         self.last_frame = frame
+        if self._estimator is not None:
+            self._est_pose = as_pose(self._estimator.on_step(frame))
         pose = self._judge_pose(frame)
         dist = goal_distance(pose, self.goal)
         reached = dist <= self.config.goal_tolerance_m
@@ -338,7 +382,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         terms = reward_terms(self._distance, dist, reached, collision, self.config.reward)
         self._distance = dist
         self._path.append(pose[:2].copy())
-        info = self._info(frame, judge="ground_truth" if frame.pose_true is not None else "odometry")
+        info = self._info(frame, judge=self._judge_name(frame))
         info["reward_terms"] = terms
         info["is_success"] = bool(reached and not collision)
         info["action_clipped"] = was_clipped
@@ -402,7 +446,14 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return sample_start_goal(self.world, self.np_random, **kw)  # type: ignore[arg-type]
 
     def _judge_pose(self, frame: SensorFrame) -> FloatArray:
-        return np.asarray(frame.pose_true, dtype=np.float64) if frame.pose_true is not None else self._odom_pose
+        if frame.pose_true is not None:
+            return np.asarray(frame.pose_true, dtype=np.float64)
+        return self._est_pose if self._est_pose is not None else self._odom_pose
+
+    def _judge_name(self, frame: SensorFrame) -> str:
+        if frame.pose_true is not None:
+            return "ground_truth"
+        return self._estimator.judge_name if self._estimator is not None else "odometry"
 
     def _obs(self, frame: SensorFrame) -> dict[str, np.ndarray]:
         return {

@@ -84,10 +84,12 @@ LDS01_PRECISION_NEAR_M = 0.010
 LDS01_PRECISION_FAR_FRAC = 0.035
 
 
-def lds01_range_std_m(r: NDArray[np.float64] | float) -> NDArray[np.float64]:
-    """1-sigma LDS-01 range precision [m] at range r [m]: 10 mm / 3 below 0.5 m, 3.5 % x r / 3 from 0.5 m."""
+def lds01_range_std_m(r: NDArray[np.float64] | float, band_sigmas: float = 3.0) -> NDArray[np.float64]:
+    """1-sigma LDS-01 range precision [m] at range r [m]: the datasheet band (10 mm below 0.5 m, 3.5 % x r
+    from 0.5 m) read as ``band_sigmas`` sigma (3: the "ideal" simulator's reading)."""
     rr = np.asarray(r, dtype=np.float64)
-    return np.where(rr < LDS01_PRECISION_SWITCH_M, LDS01_PRECISION_NEAR_M / 3.0, LDS01_PRECISION_FAR_FRAC * rr / 3.0)
+    band = np.where(rr < LDS01_PRECISION_SWITCH_M, LDS01_PRECISION_NEAR_M, LDS01_PRECISION_FAR_FRAC * rr)
+    return band / band_sigmas
 
 
 @dataclass(frozen=True, slots=True)

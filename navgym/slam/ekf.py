@@ -226,7 +226,7 @@ class EKFSLAM:
             P[3:n, :3] = P[:3, 3:n].T
 
     # ---- update --------------------------------------------------------------------------------
-    def update(self, detections: Sequence[Detection]) -> UpdateStats:
+    def update(self, detections: Sequence[Detection], *, new_allowed: Sequence[bool] | None = None) -> UpdateStats:
         """Correct with detections of unknown correspondence (Algorithm 1 lines 6-18).
 
         Association (eq. 4.3) is decided for the whole scan against the predicted state, so it does
@@ -234,9 +234,12 @@ class EKFSLAM:
         increasing D^2, each landmark and detection at most once; an unmatched detection whose D^2
         exceeds the new-landmark threshold for every landmark starts a landmark; the rest are
         dropped. Matched detections then correct the state sequentially (in the order given), and
-        new landmarks are initialised last, from the corrected state.
+        new landmarks are initialised last, from the corrected state. ``new_allowed[i]`` False forbids
+        detection i to start a landmark (it is then counted in ``rejected``); default all allowed.
         """
         dets = [self._check_detection(det) for det in detections]
+        if new_allowed is not None and len(new_allowed) != len(dets):
+            raise ValueError(f"new_allowed needs one flag per detection, got {len(new_allowed)} for {len(dets)}")
         assign = [-1] * len(dets)
         is_new = [False] * len(dets)
         if dets and self._n_lm:
@@ -254,6 +257,8 @@ class EKFSLAM:
             is_new = [assign[i] < 0 and bool(best[i] > self._new_d2) for i in range(len(dets))]
         elif dets:
             is_new = [True] * len(dets)
+        if new_allowed is not None:
+            is_new = [is_new[i] and bool(new_allowed[i]) for i in range(len(dets))]
         nis: list[float] = []
         rejected = 0
         for i, (z_i, R_i) in enumerate(dets):
@@ -265,7 +270,7 @@ class EKFSLAM:
                 else:
                     nis.append(v)
             elif not is_new[i]:
-                rejected += 1  # ambiguous (gate < D^2 < new threshold) or its landmark was taken
+                rejected += 1  # ambiguous (gate < D^2 < new threshold), its landmark was taken, or forbidden
         new = 0
         n_before = self._n_lm
         for i, (z_i, R_i) in enumerate(dets):
@@ -314,6 +319,78 @@ class EKFSLAM:
             else:
                 rejected += 1
         return self._finish(len(nis), new, rejected, nis, assign)
+
+    # ---- landmark management ------------------------------------------------------------------
+    def landmark_pair_d2(self, j: int, k: int) -> float:
+        """Squared Mahalanobis distance between landmarks j and k: the test of H0 "they are one point",
+        d = m_j - m_k, S = P_jj + P_kk - P_jk - P_kj (the covariance of d), D^2 = d^T S^-1 d."""
+        self._check_landmark(j)
+        self._check_landmark(k)
+        if j == k:
+            raise ValueError(f"landmark_pair_d2 needs two different landmarks, got {j} twice")
+        a, b = 3 + 2 * j, 3 + 2 * k
+        d = self._x[a : a + 2] - self._x[b : b + 2]
+        P = self._P
+        S = P[a : a + 2, a : a + 2] + P[b : b + 2, b : b + 2] - P[a : a + 2, b : b + 2] - P[b : b + 2, a : a + 2]
+        S = 0.5 * (S + S.T)
+        det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+        if not det > 0.0:
+            return math.inf
+        return float((d[0] * d[0] * S[1, 1] - 2.0 * d[0] * d[1] * S[0, 1] + d[1] * d[1] * S[0, 0]) / det)
+
+    def merge_landmarks(self, j: int, k: int) -> None:
+        """Fuse landmark k into landmark j and remove k: condition the state on m_j - m_k = 0 (an exact
+        pseudo-measurement h(xi) = m_j - m_k, H = [.. I_j .. -I_k ..], R = 0: K = P H^T S^-1,
+        xi <- xi - K d, P <- P - K S K^T, eq. 3.10-3.12 with R = 0), then marginalise k out. O(N^2)."""
+        if self.landmark_pair_d2(j, k) == math.inf:
+            raise ValueError(f"landmarks {j} and {k} have a singular difference covariance: cannot merge")
+        n = self.state_dim
+        a, b = 3 + 2 * j, 3 + 2 * k
+        x, P = self._x[:n], self._P[:n, :n]
+        L = P[:, a : a + 2] - P[:, b : b + 2]  # P H^T
+        S = L[a : a + 2] - L[b : b + 2]  # H P H^T
+        S = 0.5 * (S + S.T)
+        K = np.linalg.solve(S, L.T).T  # eq. 3.10 (S symmetric)
+        d = x[a : a + 2] - x[b : b + 2]
+        x -= K @ d  # eq. 3.11 with z = 0
+        x[2] = wrap_scalar(float(x[2]))
+        P -= K @ L.T  # eq. 3.12: (I - K H) P
+        symmetrize_inplace(P, self._work[:n, :n])
+        self.remove_landmarks([k])
+
+    def remove_landmarks(self, indices: Sequence[int]) -> None:
+        """Marginalise landmarks out of the state (delete their rows and columns); the others keep their
+        order. Known-correspondence ids of removed landmarks are forgotten, the rest re-indexed."""
+        drop = sorted({int(i) for i in indices})
+        for i in drop:
+            self._check_landmark(i)
+        if not drop:
+            return
+        n = self.state_dim
+        keep_lm = [i for i in range(self._n_lm) if i not in set(drop)]
+        rows = np.r_[0:3, np.array([[3 + 2 * i, 4 + 2 * i] for i in keep_lm], dtype=np.intp).reshape(-1)]
+        m = rows.size
+        x_new = self._x[:n][rows]
+        P_new = self._P[:n, :n][np.ix_(rows, rows)]
+        self._x[:m] = x_new
+        self._x[m:n] = 0.0
+        self._P[:m, :m] = P_new
+        self._P[m:n, :n] = 0.0
+        self._P[:n, m:n] = 0.0
+        new_index = {old: new for new, old in enumerate(keep_lm)}
+        self._ids = {key: new_index[j] for key, j in self._ids.items() if j in new_index}
+        self._n_lm = len(keep_lm)
+
+    def inflate_pose_cov(self, extra: FloatArray) -> None:
+        """P_rr += extra (3x3 PSD): admit extra pose uncertainty (a process-noise step with no motion)."""
+        q = np.asarray(extra, dtype=np.float64)
+        if q.shape != (3, 3) or not np.all(np.isfinite(q)) or np.linalg.eigvalsh(0.5 * (q + q.T))[0] < 0.0:
+            raise ValueError(f"extra must be a finite positive semi-definite 3x3 matrix, got {extra!r}")
+        self._P[:3, :3] += 0.5 * (q + q.T)
+
+    def _check_landmark(self, j: int) -> None:
+        if not (isinstance(j, int | np.integer) and 0 <= j < self._n_lm):
+            raise ValueError(f"landmark index must be an integer in [0, {self._n_lm}), got {j!r}")
 
     # ---- internals -----------------------------------------------------------------------------
     def _finish(self, assoc: int, new: int, rejected: int, nis: list[float], assign: list[int]) -> UpdateStats:

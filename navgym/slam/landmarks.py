@@ -65,12 +65,15 @@ class LandmarkConfig:
     """Clustering, fitting and acceptance parameters.
 
     ``range_noise``: per-point 1-sigma range noise sigma(r) of the fit tests and the detection covariance:
-    "lds01" is the datasheet precision, :func:`navgym.robot.sensor_models.lds01_range_std_m` (10 mm / 3
-    below 0.5 m, 3.5 % x r / 3 from 0.5 m; the same function the simulators draw from); "constant" is
+    "lds01" is the datasheet precision, :func:`navgym.robot.sensor_models.lds01_range_std_m` (+-10 mm
+    below 0.5 m, +-3.5 % x r from 0.5 m; the function the simulators draw from) with the band read as
+    ``range_band_sigmas`` sigma (2, the conservative 95 % reading of a datasheet bound); "constant" is
     ``range_noise_std_m`` at every range (an ablation matched to a Gaussian or exact simulated lidar).
     Model-error floor of R (added in quadrature, so R never collapses for clusters with many points and
-    covers what the fit does not model): ``range_floor_m`` / ``bearing_floor_rad``; ``range_floor_frac``
-    x range for a range-scale error (the LDS-01 accuracy, +-1 % read as a uniform bound: 1 % / sqrt(3));
+    covers what the fit does not model): ``range_floor_m`` (2 mm fit floor with a range offset of +-10 mm
+    read as a uniform bound, 10 mm / sqrt(3)) / ``bearing_floor_rad``; ``range_floor_frac`` x range for a
+    range-scale error (+-1 % read as a uniform bound: 1 % / sqrt(3)); the offset and scale tolerances are
+    stated here (inside the LDS-01 datasheet accuracy band of +-15 mm / +-5 %, issue 11's datasheet level);
     ``radius_prior_std_m`` for the pillar radius, a prior of ``expected_radius_m`` with this tolerance
     (+-5 mm manufacturing tolerance read as a uniform bound: 5 mm / sqrt(3)): the known-radius centre
     moves along the line of sight by the radius error, so its variance adds to the range variance.
@@ -92,8 +95,9 @@ class LandmarkConfig:
     max_residual_m: float = 0.03
     max_inscribed_angle_rad: float = np.deg2rad(160.0)
     range_noise: str = "lds01"
+    range_band_sigmas: float = 2.0
     range_noise_std_m: float = 0.0
-    range_floor_m: float = 0.002
+    range_floor_m: float = float(np.hypot(0.002, 0.010 / np.sqrt(3.0)))
     bearing_floor_rad: float = 0.002
     range_floor_frac: float = 0.01 / np.sqrt(3.0)
     radius_prior_std_m: float = 0.005 / np.sqrt(3.0)
@@ -101,7 +105,14 @@ class LandmarkConfig:
     sensor_offset_xy: tuple[float, float] = (SCAN_OFFSET_X_M, 0.0)
 
     def __post_init__(self) -> None:
-        positive = ("max_range_m", "cluster_threshold_m", "expected_radius_m", "radius_tolerance_m", "max_residual_m")
+        positive = (
+            "max_range_m",
+            "cluster_threshold_m",
+            "expected_radius_m",
+            "radius_tolerance_m",
+            "max_residual_m",
+            "range_band_sigmas",
+        )
         for name in positive:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -138,7 +149,7 @@ class LandmarkConfig:
     def range_std_m(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
         """Per-point 1-sigma range noise [m] at measured ranges r (see ``range_noise``)."""
         if self.range_noise == "lds01":
-            return lds01_range_std_m(r)
+            return lds01_range_std_m(r, self.range_band_sigmas)
         return np.full(np.shape(r), self.range_noise_std_m)
 
 

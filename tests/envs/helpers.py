@@ -41,7 +41,7 @@ class NoWorldBackend:
     world = None
 
     def __init__(self, world: World, start: tuple[float, float, float]) -> None:
-        self.inner = KinematicBackend(world, odometry=OdometryNoiseConfig(enabled=False))
+        self.inner = KinematicBackend(world, odometry=OdometryNoiseConfig(enabled=False), sensing="ideal")
         self.inner.set_ground_truth_enabled(False)
         self.start = start
         self.reset_options: list[Mapping[str, Any] | None] = []

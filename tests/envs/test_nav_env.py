@@ -218,7 +218,7 @@ def test_reaching_the_goal_terminates_with_success() -> None:
 
 
 def test_without_ground_truth_the_env_judges_by_odometry() -> None:
-    backend = KinematicBackend(stage_world(), odometry=OdometryNoiseConfig(enabled=False))
+    backend = KinematicBackend(stage_world(), odometry=OdometryNoiseConfig(enabled=False), sensing="ideal")
     backend.set_ground_truth_enabled(False)
     env = NavEnv(backend=backend, start=(-1.5, 0.0, 0.0), goal=(-0.8, 0.0))
     _, info = env.reset(seed=0)

@@ -222,14 +222,17 @@ def test_pose_source_feeds_observation_and_map(source: str) -> None:
 
 def test_odometry_is_dead_reckoning_of_the_same_ticks() -> None:
     """Noise-free encoders: the odometry pose follows the truth to tick resolution over 10 s."""
-    env = make_ekf_nav(backend="kinematic", odometry=OdometryNoiseConfig(enabled=False))
+    env = make_ekf_nav(
+        backend="kinematic", sensing="ideal", odometry=OdometryNoiseConfig(enabled=False), noise_model="oracle"
+    )
     try:
         env.reset(seed=0, options={"start": START, "goal": GOAL})
         for _ in range(50):
             _, _, _, _, info = env.step(np.array([0.1, 0.2], dtype=np.float32))
         assert np.hypot(*(info["pose_odom"][:2] - info["pose_true"][:2])) < 0.01
-        # the filter's motion noise follows the odometry model: no slip modelled
+        # the oracle ablation matches the filter's motion noise to the odometry model: no slip modelled
         assert env.ekf_config.motion_noise.wheel_noise_frac == 0.0
+        assert info["noise_model"] == "oracle"
     finally:
         env.close()
 
@@ -289,7 +292,7 @@ def test_keep_map_reset_is_one_more_update_at_the_same_pose(backend: str) -> Non
         np.testing.assert_array_equal(env.slam.cov, slam_ref.cov)
         assert np.linalg.norm(env.slam.pose_cov) > 0  # not the known-start zero covariance
         grid_ref.update(
-            env.slam.pose, scan, valid, angles_rad=env._angles, sensor_offset_xy=env.landmark_config.sensor_offset_xy
+            env.slam.pose, scan, valid, angles_rad=env.angles_rad, sensor_offset_xy=env.landmark_config.sensor_offset_xy
         )
         np.testing.assert_array_equal(env.occupancy_grid.log_odds, grid_ref.log_odds)
         np.testing.assert_array_equal(obs["goal_polar"][0], np.float32(np.hypot(*(env.goal_xy - env.est_pose[:2]))))
@@ -339,3 +342,102 @@ def test_real_robot_path_default_grid_and_slam_judge() -> None:
         assert np.isclose(reward, sum(info["reward_terms"].values()))
     finally:
         env.close()
+
+
+# ------------------------------------------------------------------------------ settings through gym.make
+def test_documented_slam_keywords_reach_the_pipeline() -> None:
+    env = gym.make("EKFNavFast-v0", grid_margin_m=1.0, landmark_max_range_m=1.2, confirm_hits=2)
+    try:
+        env.reset(seed=0, options={"start": START, "goal": GOAL})
+        xmin, _, ymin, _ = env.get_wrapper_attr("occupancy_grid").extent_m
+        bx0, by0, _, _ = env.get_wrapper_attr("world").bounds
+        assert np.isclose(xmin, bx0 - 1.0) and np.isclose(ymin, by0 - 1.0)  # margin 1.0 m, not 0.5
+        frame = env.get_wrapper_attr("last_frame")
+        dets = env.get_wrapper_attr("detect")(frame.scan.astype(np.float64), frame.valid.astype(bool))
+        assert all(d.z[0] <= 1.2 for d in dets)
+        assert env.get_wrapper_attr("settings").confirm_hits == 2
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="grid_margn_m"):
+        gym.make("EKFNavFast-v0", grid_margn_m=1.0)
+
+
+def test_env_spec_json_round_trip_rebuilds_the_env() -> None:
+    from gymnasium.envs.registration import EnvSpec
+
+    env = gym.make(
+        "EKFNavFast-v0",
+        grid_margin_m=1.0,
+        local_map_size=8,
+        landmark_config={"range_floor_m": 0.004},
+        odometry={"wheel_scale_std": 0.003, "slip_std": 0.02, "enabled": True},
+    )
+    try:
+        spec = EnvSpec.from_json(env.spec.to_json())  # type: ignore[union-attr]
+        clone = gym.make(spec)
+        try:
+            assert clone.get_wrapper_attr("settings") == env.get_wrapper_attr("settings")
+            assert clone.get_wrapper_attr("landmark_config").range_floor_m == 0.004
+            _assert_same_obs(_rollout(env, 3, 5), _rollout(clone, 3, 5))
+        finally:
+            clone.close()
+    finally:
+        env.close()
+
+
+def test_estimator_settings_do_not_depend_on_the_constructor_or_the_simulator() -> None:
+    """Nominal: the same Q and R whatever the sensing profile and whether built by make_ekf_nav or by
+    hand; the oracle ablation follows the simulator and says so in info."""
+    a = make_ekf_nav(backend="kinematic", sensing="harsh")
+    b = EKFSLAMWrapper(NavEnv(backend="kinematic", sensing="ideal", lidar={"noise": "gaussian"}))
+    c = make_ekf_nav(backend="kinematic", sensing="harsh", noise_model="oracle")
+    try:
+        assert a.ekf_config == b.ekf_config and a.landmark_config == b.landmark_config
+        assert c.landmark_config != a.landmark_config and c.ekf_config != a.ekf_config
+        assert a.reset(seed=0)[1]["noise_model"] == "nominal" and c.reset(seed=0)[1]["noise_model"] == "oracle"
+    finally:
+        for e in (a, b, c):
+            e.close()
+
+
+def test_info_reports_sources_landmark_management_and_lost() -> None:
+    env = make_ekf_nav(backend="kinematic")
+    try:
+        _, info = env.reset(seed=2, options={"start": START, "goal": GOAL})
+        assert info["pose_sources"] == [] and info["n_tentative"] == info["new"] and info["n_confirmed"] == 0
+        for a in _actions(15):
+            _, _, term, _, info = env.step(a)
+            if term:
+                break
+        assert info["pose_sources"][0] == "odometry" and "landmarks" in info["pose_sources"]
+        assert info["n_confirmed"] == len(env.landmarks) > 0  # the wrapper's landmarks are the confirmed ones
+        assert info["n_landmarks"] == info["n_confirmed"] + info["n_tentative"]
+        assert info["lost"] is False and isinstance(info["steps_since_localised"], int)
+    finally:
+        env.close()
+
+
+def test_nav_env_judges_with_the_registered_estimator_without_ground_truth() -> None:
+    """The one place an episode is judged: without ground truth NavEnv uses the estimator's pose."""
+
+    class AtTheGoal:
+        judge_name = "fake"
+
+        def on_reset(self, frame: Any, start_pose: np.ndarray, world: Any) -> np.ndarray:
+            return np.array([0.0, 0.0, 0.0])
+
+        def on_step(self, frame: Any) -> np.ndarray:
+            return np.array([0.3, 0.0, 0.0])  # claims to stand on the goal
+
+    env = NavEnv(backend=NoWorldBackend(turtlebot3_world(), START), world=None, goal=(0.3, 0.0))
+    env.set_pose_estimator(AtTheGoal())
+    try:
+        _, info = env.reset(seed=0)
+        assert info["judge"] == "fake"
+        _, reward, term, _, info = env.step(np.zeros(2, dtype=np.float32))
+        assert term and info["is_success"] and info["judge"] == "fake" and info["goal_distance_m"] == 0.0
+        assert np.isclose(reward, sum(info["reward_terms"].values())) and info["reward_terms"]["success"] > 0
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="PoseEstimator"):
+        env.set_pose_estimator(object())  # type: ignore[arg-type]

@@ -1,0 +1,299 @@
+"""The SLAM component: sensor frames in; pose estimate, covariance, landmark map and occupancy grid out.
+
+Pure numpy over :mod:`navgym.slam`, usable without Gymnasium (a recorded log replays through it frame by
+frame). Per frame (design document Algorithm 1 and section 4.4):
+
+1. predict with the encoder tick increments since the last frame (Algorithm 1 lines 3-5, eq. 3.19-3.22),
+   and dead-reckon the same ticks with the same model (the odometry baseline);
+2. de-skew the scan with that motion (:mod:`navgym.slam.deskew`; a rotating lidar measured each beam at
+   its own time over the revolution), then extract cylinder detections (section 4.2) within ``landmark_max_range_m``;
+3. associate and correct (lines 6-18, eq. 4.3); while lost, a detection near a confirmed landmark may
+   not start a new one (it re-localises against it or is dropped);
+4. manage the landmarks (:mod:`navgym.slam.landmark_book`): confirm tentative ones after repeated
+   detections, merge statistically identical ones, prune tentative ones never confirmed;
+5. raise or clear the lost flag (NIS persistently high, or no localising update for a long stretch);
+6. ray-cast the scan into the occupancy grid from the corrected pose (eq. 4.6-4.7).
+
+>>> pipe = SlamPipeline(SlamSettings())
+>>> est = pipe.reset(first_frame, start_pose=(x0, y0, th0), bounds=(xmin, ymin, xmax, ymax))
+>>> est = pipe.step(next_frame)   # est.pose, est.pose_cov, pipe.landmarks, pipe.grid
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navgym.geometry import FloatArray, as_pose
+from navgym.robot.backend import SensorFrame
+from navgym.robot.sensing import SensingProfile
+from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
+from navgym.slam.deskew import beam_times, deskew_scan
+from navgym.slam.ekf import EKFSLAM, EKFConfig, UpdateStats
+from navgym.slam.grid import OccupancyGrid
+from navgym.slam.landmark_book import LandmarkBook, LostMonitor
+from navgym.slam.landmarks import extract_landmarks
+from navgym.slam.motion import (
+    body_twist,
+    motion_jacobian,
+    motion_jacobian_wheels,
+    motion_model,
+    ticks_to_wheel_increments,
+    wheel_process_noise,
+)
+from navgym.slam.settings import SlamSettings
+from navgym.slam.types import Detection
+
+__all__ = ["SlamEstimate", "SlamPipeline", "dead_reckoning_step"]
+
+log = logging.getLogger(__name__)
+
+Bounds = tuple[float, float, float, float]  # xmin, ymin, xmax, ymax [m]
+
+
+@dataclass(frozen=True, slots=True)
+class SlamEstimate:
+    """What the pipeline knows after one frame (arrays are copies)."""
+
+    pose: FloatArray  # EKF pose (x, y, theta), world frame
+    pose_cov: FloatArray  # (3, 3)
+    odom_pose: FloatArray  # dead reckoning of the same ticks
+    odom_cov: FloatArray
+    map_pose: FloatArray  # the pose that mapped the grid (per ``pose_source``)
+    map_pose_cov: FloatArray
+    stats: UpdateStats  # association outcome of this frame's detections
+    n_detections: int
+    sources: tuple[str, ...]  # what updated the pose this frame: "odometry", "landmarks"
+    lost: bool
+    steps_since_localised: int
+    n_confirmed: int
+    n_tentative: int
+    merged: int  # landmark merges this frame
+    pruned: int  # tentative landmarks pruned this frame
+
+
+def dead_reckoning_step(
+    pose: FloatArray, cov: FloatArray, dticks: NDArray[np.int64], config: EKFConfig
+) -> tuple[FloatArray, FloatArray]:
+    """One odometry-only step from encoder tick increments, with the filter's motion model and noise:
+    pose' = g(pose, u) (eq. 3.20/3.21), Sigma' = A Sigma A^T + W Q W^T (eq. 3.22, Q in wheel space)."""
+    dphi = ticks_to_wheel_increments(dticks)  # eq. 3.19 input
+    u = body_twist(dphi, config.wheel_radius_m, config.half_track_m)
+    a = motion_jacobian(pose, u)
+    w = motion_jacobian_wheels(pose, dphi, config.wheel_radius_m, config.half_track_m)
+    q = wheel_process_noise(dphi, config.motion_noise)
+    return motion_model(pose, u), a @ cov @ a.T + w @ q @ w.T
+
+
+class SlamPipeline:
+    """EKF-SLAM with landmark management and occupancy mapping over :class:`SensorFrame` s.
+
+    ``settings`` decide everything (:class:`~navgym.slam.settings.SlamSettings`); ``odometry`` / ``lidar`` /
+    ``sensing`` (the simulator's error models) are read only for the ``noise_model="oracle"`` ablation.
+    ``angles_rad``: beam angles (default i degrees CCW for 360 beams).
+    """
+
+    def __init__(
+        self,
+        settings: SlamSettings | None = None,
+        *,
+        odometry: OdometryNoiseConfig | None = None,
+        lidar: LidarConfig | None = None,
+        sensing: str | SensingProfile | None = None,
+        angles_rad: Sequence[float] | FloatArray | None = None,
+    ) -> None:
+        self.settings = settings or SlamSettings()
+        if not isinstance(self.settings, SlamSettings):
+            raise ValueError(f"settings must be a SlamSettings, got {type(self.settings).__name__}")
+        self.ekf_config, self.landmark_config = self.settings.resolve(odometry, lidar, sensing)
+        n = 360 if angles_rad is None else len(angles_rad)
+        self.angles_rad: FloatArray = (
+            np.arange(n) * (2.0 * np.pi / n) if angles_rad is None else np.asarray(angles_rad, dtype=np.float64)
+        )
+        self.ekf = EKFSLAM(np.zeros(3), self.ekf_config)
+        self.grid = OccupancyGrid(1.0, 1.0, self.settings.grid_resolution_m)
+        self.book = LandmarkBook(self.settings)
+        self.monitor = LostMonitor(self.settings)
+        self._odom = np.zeros(3)
+        self._odom_cov = np.zeros((3, 3))
+        self._ticks = np.zeros(2, dtype=np.int64)
+        self._true: FloatArray | None = None
+        self._last: SlamEstimate | None = None
+        self.last_scan: tuple[FloatArray, NDArray[np.bool_]] | None = None  # the scan as used (de-skewed)
+
+    # ------------------------------------------------------------------ frames in
+    def reset(self, frame: SensorFrame, start_pose: object, bounds: Bounds | None = None) -> SlamEstimate:
+        """Start afresh at the known ``start_pose`` (zero covariance, section 4.1) and process the first
+        frame (no prediction). ``bounds`` of the world size the grid (plus ``grid_margin_m``); None (real
+        robot): a ``real_grid_size_m`` square centred on the start."""
+        start = as_pose(start_pose)
+        self.ekf = EKFSLAM(start, self.ekf_config)
+        self.book = LandmarkBook(self.settings)
+        self.monitor = LostMonitor(self.settings)
+        self._odom, self._odom_cov = start.copy(), np.zeros((3, 3))
+        self._new_grid(start, bounds)
+        return self.resume(frame)
+
+    def resume(self, frame: SensorFrame) -> SlamEstimate:
+        """Continue with the same filter, landmarks and grid from a frame whose encoder counts restarted
+        (a new episode on the same map): the frame is one more update at the current pose."""
+        self._ticks = np.asarray(frame.ticks, dtype=np.int64).copy()
+        return self._perceive(frame, predicted=False)
+
+    def step(self, frame: SensorFrame) -> SlamEstimate:
+        """Predict with the tick increments since the previous frame, de-skew its scan with that motion,
+        then update and map with it."""
+        ticks = np.asarray(frame.ticks, dtype=np.int64)
+        dticks, self._ticks = ticks - self._ticks, ticks.copy()
+        before = self.ekf.pose
+        self.ekf.predict(dticks)  # Algorithm 1 lines 3-5
+        self._odom, self._odom_cov = dead_reckoning_step(self._odom, self._odom_cov, dticks, self.ekf_config)
+        return self._perceive(frame, predicted=True, pose_before=before)
+
+    def _deskewed(self, frame: SensorFrame, pose_before: FloatArray) -> tuple[FloatArray, NDArray[np.bool_], bool]:
+        """The frame's scan moved into the frame pose (:mod:`navgym.slam.deskew`): beam i was measured at
+        its own time over the revolution ending at the scan stamp; the odometry motion of this step
+        (previous pose at the start of the period, predicted pose at its end) is interpolated."""
+        scan = np.asarray(frame.scan, dtype=np.float64)
+        valid = np.asarray(frame.valid, dtype=bool)
+        mode = self.settings.deskew
+        if mode == "off" or (mode == "auto" and bool(frame.extras.get("scan_deskewed", False))):
+            return scan, valid, False
+        period = self.settings.scan_period_s
+        stamp = float(frame.extras.get("scan_stamp_s", frame.stamp_s))
+        t_beam = beam_times(stamp, scan.size, period)
+        out = deskew_scan(
+            scan,
+            valid,
+            t_beam,
+            np.array([stamp - period, stamp]),
+            np.stack([pose_before, self.ekf.pose]),
+            stamp,
+            angles_rad=self.angles_rad,
+            sensor_offset_xy=self.landmark_config.sensor_offset_xy,
+        )
+        return out.ranges_m, out.valid, out.moved
+
+    def detect(self, scan: FloatArray, valid: NDArray[np.bool_]) -> list[Detection]:
+        """Landmark detections (section 4.2) whose centre is within ``landmark_max_range_m``. Far clusters
+        are few points on a wall cut by the 3.5 m range limit and can pass the circle test. (Masking the
+        far beams before extraction instead cuts walls into new fragments, so the whole scan is used.)"""
+        dets = extract_landmarks(scan, valid, self.landmark_config, angles_rad=self.angles_rad)
+        return [d for d in dets if d.z[0] <= self.settings.landmark_max_range_m]
+
+    # ------------------------------------------------------------------ state out
+    @property
+    def last(self) -> SlamEstimate:
+        if self._last is None:
+            raise RuntimeError("SlamPipeline: no frame processed yet (call reset first)")
+        return self._last
+
+    @property
+    def pose(self) -> FloatArray:
+        return self.ekf.pose
+
+    @property
+    def pose_cov(self) -> FloatArray:
+        return self.ekf.pose_cov
+
+    @property
+    def odom_pose(self) -> FloatArray:
+        return self._odom.copy()
+
+    @property
+    def odom_pose_cov(self) -> FloatArray:
+        return self._odom_cov.copy()
+
+    @property
+    def confirmed(self) -> NDArray[np.bool_]:
+        """Per landmark in the filter's state: confirmed (True) or tentative."""
+        return self.book.confirmed.copy()
+
+    @property
+    def landmarks(self) -> FloatArray:
+        """Confirmed landmark positions (M, 2) [m]: the landmark map (tentative ones are left out)."""
+        return self.ekf.landmarks[self.book.confirmed]
+
+    @property
+    def landmark_covs(self) -> FloatArray:
+        """Marginal covariances (M, 2, 2) of ``landmarks``."""
+        return self.ekf.landmark_covs[self.book.confirmed]
+
+    def map_pose(self) -> tuple[FloatArray, FloatArray]:
+        """(pose, covariance) that maps the grid, per ``settings.pose_source``."""
+        src = self.settings.pose_source
+        if src == "ekf":
+            return self.ekf.pose, self.ekf.pose_cov
+        if src == "odom":
+            return self._odom.copy(), self._odom_cov.copy()
+        if self._true is None:
+            raise RuntimeError("pose_source='gt' needs frames with ground truth (SensorFrame.pose_true)")
+        return self._true.copy(), np.zeros((3, 3))
+
+    # ------------------------------------------------------------------ internals
+    def _new_grid(self, start: FloatArray, bounds: Bounds | None) -> None:
+        s = self.settings
+        if bounds is not None:
+            xmin, ymin, xmax, ymax = (float(v) for v in bounds)
+            m = s.grid_margin_m
+            origin, w, h = (xmin - m, ymin - m), xmax - xmin + 2 * m, ymax - ymin + 2 * m
+        else:
+            half = s.real_grid_size_m / 2.0
+            origin, w, h = (start[0] - half, start[1] - half), s.real_grid_size_m, s.real_grid_size_m
+        g = self.grid
+        if (
+            g.origin_xy == (float(origin[0]), float(origin[1]))
+            and g.resolution_m == s.grid_resolution_m
+            and g.extent_m[1] - g.extent_m[0] >= w - 1e-9
+            and (g.extent_m[3] - g.extent_m[2] >= h - 1e-9)
+        ):
+            g.log_odds[:] = 0.0  # same grid: clear it instead of reallocating
+            g.observed[:] = False
+        else:
+            self.grid = OccupancyGrid(w, h, s.grid_resolution_m, origin_xy=origin)
+
+    def _perceive(self, frame: SensorFrame, *, predicted: bool, pose_before: FloatArray | None = None) -> SlamEstimate:
+        if pose_before is None:  # the first frame of an episode: no motion to undo
+            scan, valid = np.asarray(frame.scan, dtype=np.float64), np.asarray(frame.valid, dtype=bool)
+        else:
+            scan, valid, _ = self._deskewed(frame, pose_before)
+        self.last_scan = (scan, valid)
+        self._true = None if frame.pose_true is None else np.asarray(frame.pose_true, dtype=np.float64).copy()
+        dets = self.detect(scan, valid)
+        allowed = self.book.new_allowed(self.ekf, dets, lost=self.monitor.lost)
+        n_before = self.ekf.n_landmarks
+        stats = self.ekf.update(dets, new_allowed=allowed)  # Algorithm 1 lines 6-18
+        self.book.record(stats, n_before)
+        merged, pruned = self.book.maintain(self.ekf)
+        localised = stats.associated > 0
+        if self.monitor.observe(stats.nis, localised, gate_d2=self.ekf_config.gate_d2):
+            s = self.settings
+            self.ekf.inflate_pose_cov(np.diag([s.lost_inflation_xy_m**2] * 2 + [s.lost_inflation_rad**2]))
+            log.info("SLAM lost (%s): pose covariance inflated, re-localising", self.monitor.reason)
+        pose, cov = self.map_pose()
+        self.grid.update(
+            pose, scan, valid, angles_rad=self.angles_rad, sensor_offset_xy=self.landmark_config.sensor_offset_xy
+        )  # eq. 4.6-4.7: the grid from the corrected pose
+        sources = (("odometry",) if predicted else ()) + (("landmarks",) if localised else ())
+        self._last = SlamEstimate(
+            pose=self.ekf.pose,
+            pose_cov=self.ekf.pose_cov,
+            odom_pose=self._odom.copy(),
+            odom_cov=self._odom_cov.copy(),
+            map_pose=pose,
+            map_pose_cov=cov,
+            stats=stats,
+            n_detections=len(dets),
+            sources=sources,
+            lost=self.monitor.lost,
+            steps_since_localised=self.monitor.steps_since_localised,
+            n_confirmed=int(self.book.confirmed.sum()),
+            n_tentative=int((~self.book.confirmed).sum()),
+            merged=merged,
+            pruned=pruned,
+        )
+        return self._last
