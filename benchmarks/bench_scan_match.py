@@ -1,7 +1,7 @@
 """Scan-matching path speed (issue 11): de-skew, scan-to-map match, pose updates, against the PyBullet step.
 
 Map: a 384 x 384 grid at 0.05 m (the TurtleBot3 map size) built from 200 LDS-01 scans at random free poses
-in turtlebot3_world (true poses). Matches: 50 other random poses, 360 beams, prior = truth + uniform
+in turtlebot3_world (true poses). Matches: 200 other random poses, 360 beams, prior = truth + uniform
 (+-8 cm, +-8 cm, +-3 deg), default ``ScanMatchConfig``. Baseline in the same run: one unwrapped
 ``PyBulletBackend.step`` (0.2 s of physics + the 360-ray scan), the budget the whole estimator must fit in
 (target for the match: <= 0.5x of it); and the same coarse lattice scored with vectorised numpy, to show
@@ -27,8 +27,10 @@ from navgym.slam.grid import OccupancyGrid
 from navgym.slam.pose_update import heading_anchor, pose_update_inplace, relative_heading_update_inplace
 from navgym.slam.scan_kernels import coarse_scores_nb
 from navgym.slam.scan_match import MatchMap, match_scan, scan_points
-from navgym.slam.stats import pose_error
+from navgym.slam.stats import chi2_band, pose_error, pose_nees
 from navgym.worlds import World, make_world
+
+N_MATCHES = 200
 
 
 def _time_per_call(fn: Callable[[], object], min_time_s: float = 0.3, repeats: int = 5) -> float:
@@ -112,7 +114,7 @@ def main() -> None:
     mmap = MatchMap(grid)
     cfg = mmap.config
     cases = []
-    for pose, r, v in _scans(world, lc, 50, rng):
+    for pose, r, v in _scans(world, lc, N_MATCHES, rng):
         off = np.array([rng.uniform(-0.08, 0.08), rng.uniform(-0.08, 0.08), math.radians(rng.uniform(-3, 3))])
         cases.append((pose, scan_points(r, v), pose + off))
     n_pts = np.mean([len(p) for _, p, _ in cases])
@@ -120,6 +122,7 @@ def main() -> None:
     results = [match_scan(mmap, p, q) for _, p, q in cases]
     err = np.array([pose_error(t, m.pose) for (t, _, _), m in zip(cases, results, strict=True)])
     ok = np.array([m.ok for m in results])
+    nees = np.array([pose_nees(t, m.pose, m.cov) for (t, _, _), m in zip(cases, results, strict=True)])
     # the lattice alone, compiled and numpy, on the first case with the matcher's own lattice
     _, pts0, prior0 = cases[0]
     k = math.ceil(cfg.window_xy_m / mmap.resolution_m - 1e-9)
@@ -185,6 +188,11 @@ def main() -> None:
         f"position error median {1e3 * np.median(e_xy):.1f} mm, max {1e3 * e_xy.max():.1f} mm; heading error "
         f"median {math.degrees(np.median(np.abs(err[:, 2]))):.2f} deg, "
         f"max {math.degrees(np.abs(err[:, 2]).max()):.2f} deg"
+    )
+    lo, hi = chi2_band(3, len(cases), 0.95)
+    print(
+        f"consistency: mean pose NEES {nees.mean():.2f} (3 expected, 95 % band for {len(cases)} independent "
+        f"matches [{lo:.2f}, {hi:.2f}]), median {np.median(nees):.2f}, sigma_m = {cfg.sigma_m} m"
     )
 
 

@@ -45,15 +45,22 @@ class ScanMatchConfig:
     """Scan-matcher settings (units in the names).
 
     ``sigma_m``: std of an end point's distance to the mapped surface (range noise, map discretisation
-    and surface roughness together); the covariance scales with it, so it must be honest (for a 5 cm grid
-    and the LDS-01 about 0.02-0.03 m). ``outlier_prob``: likelihood floor w in known space;
+    and surface roughness together); the covariance scales with it, so it must be honest. Independent
+    errors would give sqrt(0.01^2 + (0.05 / sqrt(12))^2) = 0.018 m for the LDS-01 on a 5 cm grid, but
+    neighbouring beams hit the same cells of a map built from scans as noisy, so the errors are correlated;
+    0.04 m gives a mean pose NEES of 2.9 (3 expected) over 200 matches on a turtlebot3_world map built from
+    LDS-01 scans (0.025 m gave 7.3; see benchmarks/bench_scan_match.py, which prints it).
+    ``outlier_prob``: likelihood floor w in known space;
     ``unknown_prob``: floor u on unknown cells (w < u < 1). ``occupied_min_logodds``: a cell is occupied
-    when observed and l > this. ``window_xy_m``/``window_theta_rad``: half-widths of the coarse search
-    around the prior. ``min_points``/``min_inlier_fraction``/``min_known_fraction``: a match with fewer
+    when observed and l > this. ``max_distance_m``: the distance field's cap. ``window_xy_m``/
+    ``window_theta_rad``: half-widths of the coarse search around the prior (cover the prior's 3 sigma;
+    the cost grows with their product). ``coarse_max_points``: the lattice scores at most this many evenly
+    spaced points (the refinement and the covariance use all). ``max_iterations``: per refinement stage.
+    ``min_points``/``min_inlier_fraction``/``min_known_fraction``: a match with fewer
     points, inliers (d < 3 sigma) or points on observed cells is not ``ok``.
     """
 
-    sigma_m: float = 0.025
+    sigma_m: float = 0.04
     outlier_prob: float = 0.02
     unknown_prob: float = 0.1
     occupied_min_logodds: float = 0.0
