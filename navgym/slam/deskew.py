@@ -156,7 +156,9 @@ class DeskewedScan:
     moved: bool
 
 
-def _check_scan(ranges_m: object, valid: object, angles_rad: object, t_beam_s: object) -> tuple[FloatArray, ...]:
+def _check_scan(
+    ranges_m: object, valid: object, angles_rad: object, t_beam_s: object
+) -> tuple[FloatArray, BoolArray, FloatArray, FloatArray]:
     r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
     v = np.asarray(valid)
     if r.size == 0 or v.shape != r.shape:
@@ -169,7 +171,7 @@ def _check_scan(ranges_m: object, valid: object, angles_rad: object, t_beam_s: o
         raise ValueError(f"angles_rad and t_beam_s need one entry per beam ({r.size}), got {a.shape} and {t.shape}")
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(t))):
         raise ValueError("angles_rad and t_beam_s must be finite")
-    ok = v & np.isfinite(r) & (r > 0.0)  # invalid or corrupt beams never move a point
+    ok: BoolArray = v & np.isfinite(r) & (r > 0.0)  # invalid or corrupt beams never move a point
     return r, ok, a, t
 
 

@@ -99,7 +99,8 @@ def _joseph_inplace(
 
 
 def _check_spd(R: object, dim: int, name: str) -> FloatArray:
-    r = np.asarray(R, dtype=np.float64).reshape(dim, dim) if np.size(R) == dim * dim else None
+    arr = np.asarray(R, dtype=np.float64)
+    r = arr.reshape(dim, dim) if arr.size == dim * dim else None
     if r is None or not np.all(np.isfinite(r)) or not np.allclose(r, r.T, rtol=1e-9, atol=1e-15):
         raise ValueError(f"{name} must be a finite symmetric {dim}x{dim} matrix, got {R!r}")
     if np.linalg.eigvalsh(r)[0] <= 0.0:

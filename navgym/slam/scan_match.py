@@ -232,12 +232,12 @@ def match_scan(mmap: MatchMap, points: FloatArray, prior_pose: FloatArray) -> Ma
     r_ref = max(float(r_pts[int(0.9 * (n - 1))]), res)
     th_step = min(res / r_ref, cfg.window_theta_rad)
     m = math.ceil(cfg.window_theta_rad / th_step - 1e-9)
-    dths = np.arange(-m, m + 1) * (cfg.window_theta_rad / m)
+    dths: FloatArray = np.arange(-m, m + 1, dtype=np.float64) * (cfg.window_theta_rad / m)
     stride = max(1, -(-n // cfg.coarse_max_points))  # every stride-th point for the lattice only
     scores = coarse_scores_nb(
         mmap.coarse, mmap.log_unknown, mmap.origin_xy[0], mmap.origin_xy[1], res, pts[::stride], prior, shifts, dths
     )
-    a, ix, iy = np.unravel_index(int(np.argmax(scores)), scores.shape)
+    a, ix, iy = (int(v) for v in np.unravel_index(int(np.argmax(scores)), scores.shape))
     x = prior + np.array([shifts[ix] * res, shifts[iy] * res, dths[a]])
     # (2) Levenberg-Marquardt on S from the best lattice pose, first on the blurred model (a basin as wide as
     # the lattice step), then on the sensor model; steps kept within one lattice step
@@ -281,8 +281,8 @@ def match_scan(mmap: MatchMap, points: FloatArray, prior_pose: FloatArray) -> Ma
     elif known_fraction < cfg.min_known_fraction:
         reason = f"known fraction {known_fraction:.2f} < {cfg.min_known_fraction}"
     elif (
-        np.any(np.abs(x - prior)[:2] > cfg.window_xy_m + res)
-        or abs(wrap_angle(x[2] - prior[2])) > 1.5 * cfg.window_theta_rad
+        bool(np.any(np.abs(x - prior)[:2] > cfg.window_xy_m + res))
+        or abs(float(wrap_angle(x[2] - prior[2]))) > 1.5 * cfg.window_theta_rad
     ):
         reason = "the refinement left the search window"
     return MatchResult(x, cov, not reason, reason, total / n, inlier_fraction, known_fraction, n, it_total)
