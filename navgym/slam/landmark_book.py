@@ -15,8 +15,11 @@ when it was born and whether it is confirmed:
 
 ``LostMonitor`` raises the lost flag when the estimate is inconsistent (the mean of the last
 ``lost_nis_window`` NIS values above the chi2.ppf(lost_nis_prob, 2 W) / W band) or has gone
-``lost_after_steps`` frames without a localising update, and clears it after ``relocalise_steps``
-consecutive frames whose corrections all pass the association gate.
+``lost_after_steps`` frames without a localising update while there is a map. While lost, the pipeline
+neither corrects with nearest-neighbour association nor maps; it searches a pose that explains the
+detections with the confirmed landmarks (:func:`relocalise`, unambiguous or nothing), applies it as a
+pose measurement, resumes the normal updates and clears the flag after ``relocalise_steps`` consecutive
+frames whose corrections all pass the association gate.
 """
 
 from __future__ import annotations
@@ -27,11 +30,12 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.stats import chi2
 
+from navgym.geometry import FloatArray, wrap_angle
 from navgym.slam.ekf import EKFSLAM, UpdateStats
 from navgym.slam.settings import SlamSettings
 from navgym.slam.types import Detection
 
-__all__ = ["MERGE_PREFILTER_M", "LandmarkBook", "LostMonitor"]
+__all__ = ["MERGE_PREFILTER_M", "LandmarkBook", "LostMonitor", "relocalise"]
 
 # Only landmark pairs closer than this are tested for a merge (cost O(N^2) distances, few D^2 tests); the
 # worlds' distinct pillars are >= 1 m apart, and a duplicate of a pillar is within its diameter.
@@ -128,6 +132,7 @@ class LostMonitor:
         self._nis_hi = float(chi2.ppf(settings.lost_nis_prob, 2 * w) / w)  # band of a mean of w chi2(2)
         self._window: deque[float] = deque(maxlen=w)
         self.lost = False
+        self.fixed = False  # while lost: a re-localisation hypothesis was applied, normal updates resumed
         self.reason: str | None = None
         self.steps_since_localised = 0
         self._good = 0
@@ -137,8 +142,9 @@ class LostMonitor:
     def nis_threshold(self) -> float:
         return self._nis_hi
 
-    def observe(self, nis: Sequence[float], localised: bool, *, gate_d2: float) -> bool:
-        """Update with this frame's NIS values; True when the flag was raised by this frame."""
+    def observe(self, nis: Sequence[float], localised: bool, *, gate_d2: float, has_map: bool = True) -> bool:
+        """Update with this frame's NIS values; True when the flag was raised by this frame. The
+        no-update criterion needs a map (``has_map``: confirmed landmarks to re-localise against)."""
         self.steps_since_localised = 0 if localised else self.steps_since_localised + 1
         s = self.settings
         if not self.lost:
@@ -146,16 +152,77 @@ class LostMonitor:
             full = len(self._window) == self._window.maxlen
             if full and float(np.mean(self._window)) > self._nis_hi:
                 self.reason = "nis"
-            elif self.steps_since_localised >= s.lost_after_steps:
+            elif has_map and self.steps_since_localised >= s.lost_after_steps:
                 self.reason = "no_update"
             else:
                 return False
-            self.lost, self._good = True, 0
+            self.lost, self.fixed, self._good = True, False, 0
             self._window.clear()
             self.times_lost += 1
             return True
-        if localised:
-            self._good = self._good + 1 if all(v < gate_d2 for v in nis) else 0
+        if localised and self.fixed:
+            consistent = all(v < gate_d2 for v in nis)
+            self._good = self._good + 1 if consistent else 0
+            self.fixed = consistent  # an inconsistent correction after the fix: search again
             if self._good >= s.relocalise_steps:
-                self.lost, self.reason = False, None
+                self.lost, self.fixed, self.reason = False, False, None
         return False
+
+
+def relocalise(
+    pose: FloatArray,
+    pose_cov: FloatArray,
+    dets: Sequence[Detection],
+    landmarks: FloatArray,
+    *,
+    inlier_m: float = 0.15,
+    min_inliers: int = 3,
+    distinct_m: float = 0.3,
+) -> FloatArray | None:
+    """A pose (x, y, theta) that puts at least ``min_inliers`` detections within ``inlier_m`` of
+    confirmed ``landmarks`` (M, 2), or None when there is none or it is ambiguous.
+
+    Hypotheses come from pairs of detections matched to pairs of landmarks of the same separation (the
+    2-point rigid alignment: theta from the two directions, t = m_1 - R(theta) p_1). The best has the most
+    inliers, then the smallest Mahalanobis distance D^2 to the current estimate (``pose``, ``pose_cov``;
+    heading wrapped). It is ambiguous, and rejected, if another hypothesis farther than ``distinct_m``
+    from it has as many inliers and D^2 within chi2.ppf(0.99, 2) = 9.21 of it (a regular pillar grid
+    shifted by one spacing), or if its own D^2 exceeds chi2.ppf(0.9999, 3): the estimate does not allow it.
+    """
+    if len(dets) < 2 or len(landmarks) < 2:
+        return None
+    z = np.array([d.z for d in dets])
+    p = z[:, :1] * np.column_stack([np.cos(z[:, 1]), np.sin(z[:, 1])])  # detections in the robot frame
+    m = np.asarray(landmarks, dtype=np.float64)
+    di = np.linalg.norm(p[:, None] - p[None], axis=2)
+    dj = np.linalg.norm(m[:, None] - m[None], axis=2)
+    i1, i2 = np.triu_indices(len(p), 1)
+    j1, j2 = np.nonzero(~np.eye(len(m), dtype=bool))
+    ok = np.abs(di[i1, i2][:, None] - dj[j1, j2][None, :]) < 2.0 * inlier_m
+    a, b = np.nonzero(ok)
+    if a.size == 0:
+        return None
+    pi1, pi2, mj1, mj2 = p[i1[a]], p[i2[a]], m[j1[b]], m[j2[b]]
+    th = np.arctan2(*(mj2 - mj1).T[::-1]) - np.arctan2(*(pi2 - pi1).T[::-1])
+    c, s = np.cos(th), np.sin(th)
+    tx = mj1[:, 0] - (c * pi1[:, 0] - s * pi1[:, 1])
+    ty = mj1[:, 1] - (s * pi1[:, 0] + c * pi1[:, 1])
+    wx = tx[:, None] + c[:, None] * p[None, :, 0] - s[:, None] * p[None, :, 1]  # (H, D) detections in the world
+    wy = ty[:, None] + s[:, None] * p[None, :, 0] + c[:, None] * p[None, :, 1]
+    d = np.hypot(wx[:, :, None] - m[None, None, :, 0], wy[:, :, None] - m[None, None, :, 1]).min(axis=2)
+    count = (d < inlier_m).sum(axis=1)
+    hyp = np.column_stack([tx, ty, wrap_angle(th)])
+    keep = count >= max(min_inliers, int(count.max()))
+    if not keep.any() or int(count.max()) < min_inliers:
+        return None
+    hyp = hyp[keep]
+    e = hyp - pose
+    e[:, 2] = wrap_angle(e[:, 2])
+    d2 = np.einsum("hi,hi->h", e, np.linalg.solve(pose_cov + 1e-12 * np.eye(3), e.T).T)
+    best = int(np.argmin(d2))
+    if d2[best] > chi2.ppf(0.9999, 3):
+        return None
+    far = np.hypot(*(hyp[:, :2] - hyp[best, :2]).T) > distinct_m
+    if np.any(far & (d2 < d2[best] + chi2.ppf(0.99, 2))):
+        return None
+    return np.asarray(hyp[best], dtype=np.float64)

@@ -35,7 +35,7 @@ from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.slam.deskew import beam_times, deskew_scan
 from navgym.slam.ekf import EKFSLAM, EKFConfig, UpdateStats
 from navgym.slam.grid import OccupancyGrid
-from navgym.slam.landmark_book import LandmarkBook, LostMonitor
+from navgym.slam.landmark_book import LandmarkBook, LostMonitor, relocalise
 from navgym.slam.landmarks import extract_landmarks
 from navgym.slam.motion import (
     body_twist,
@@ -67,7 +67,7 @@ class SlamEstimate:
     map_pose_cov: FloatArray
     stats: UpdateStats  # association outcome of this frame's detections
     n_detections: int
-    sources: tuple[str, ...]  # what updated the pose this frame: "odometry", "landmarks"
+    sources: tuple[str, ...]  # what updated the pose this frame: "odometry", "relocalisation", "landmarks"
     lost: bool
     steps_since_localised: int
     n_confirmed: int
@@ -264,21 +264,39 @@ class SlamPipeline:
         self.last_scan = (scan, valid)
         self._true = None if frame.pose_true is None else np.asarray(frame.pose_true, dtype=np.float64).copy()
         dets = self.detect(scan, valid)
-        allowed = self.book.new_allowed(self.ekf, dets, lost=self.monitor.lost)
+        mon, st_ = self.monitor, self.settings
+        relocalised = False
+        if mon.lost and not mon.fixed:  # search a pose against the map instead of trusting the gates
+            hyp = relocalise(self.ekf.pose, self.ekf.pose_cov, dets, self.landmarks)
+            if hyp is not None:
+                r = np.diag([st_.relocalise_std_xy_m**2] * 2 + [st_.relocalise_std_rad**2])
+                self.ekf.pose_measurement_update(hyp, r)
+                mon.fixed = relocalised = True
+                log.info("SLAM re-localised at %s", np.round(hyp, 3).tolist())
+        searching = mon.lost and not mon.fixed
         n_before = self.ekf.n_landmarks
-        stats = self.ekf.update(dets, new_allowed=allowed)  # Algorithm 1 lines 6-18
+        if searching:  # no association and no mapping from a pose known to be wrong
+            stats = UpdateStats(rejected=len(dets), assignments=(-1,) * len(dets))
+        else:
+            allowed = self.book.new_allowed(self.ekf, dets, lost=mon.lost)
+            stats = self.ekf.update(dets, new_allowed=allowed)  # Algorithm 1 lines 6-18
         self.book.record(stats, n_before)
         merged, pruned = self.book.maintain(self.ekf)
         localised = stats.associated > 0
-        if self.monitor.observe(stats.nis, localised, gate_d2=self.ekf_config.gate_d2):
-            s = self.settings
-            self.ekf.inflate_pose_cov(np.diag([s.lost_inflation_xy_m**2] * 2 + [s.lost_inflation_rad**2]))
-            log.info("SLAM lost (%s): pose covariance inflated, re-localising", self.monitor.reason)
+        has_map = bool(self.book.confirmed.any())
+        if mon.observe(stats.nis, localised, gate_d2=self.ekf_config.gate_d2, has_map=has_map):
+            self.ekf.inflate_pose_cov(np.diag([st_.lost_inflation_xy_m**2] * 2 + [st_.lost_inflation_rad**2]))
+            log.info("SLAM lost (%s): pose covariance inflated, re-localising", mon.reason)
         pose, cov = self.map_pose()
-        self.grid.update(
-            pose, scan, valid, angles_rad=self.angles_rad, sensor_offset_xy=self.landmark_config.sensor_offset_xy
-        )  # eq. 4.6-4.7: the grid from the corrected pose
-        sources = (("odometry",) if predicted else ()) + (("landmarks",) if localised else ())
+        if not (mon.lost and not mon.fixed and self.settings.pose_source == "ekf"):
+            self.grid.update(
+                pose, scan, valid, angles_rad=self.angles_rad, sensor_offset_xy=self.landmark_config.sensor_offset_xy
+            )  # eq. 4.6-4.7: the grid from the corrected pose
+        sources = (
+            (("odometry",) if predicted else ())
+            + (("relocalisation",) if relocalised else ())
+            + (("landmarks",) if localised else ())
+        )
         self._last = SlamEstimate(
             pose=self.ekf.pose,
             pose_cov=self.ekf.pose_cov,

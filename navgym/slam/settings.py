@@ -139,6 +139,7 @@ class SlamSettings:
     | ``lost_inflation_xy_m`` / ``lost_inflation_rad`` | 0.25 / 0.1 | 1-sigma added to the pose when lost |
     | ``relocalise_radius_m`` | 0.8 | while lost, no new landmark within this distance of a confirmed one |
     | ``relocalise_steps`` | 3 | consecutive consistent localising steps that clear the lost flag |
+    | ``relocalise_std_xy_m`` / ``_rad`` | 0.1 / 0.05 | 1-sigma of a re-localisation applied as a pose measurement |
     | ``deskew`` | "auto" | de-skew scans ("on", "off"; "auto": unless ``extras["scan_deskewed"]`` is True) |
     | ``scan_period_s`` | 0.2 | nominal lidar revolution (LDS-01 at 300 rpm) for the beam times |
     """
@@ -161,6 +162,8 @@ class SlamSettings:
     lost_inflation_rad: float = 0.1
     relocalise_radius_m: float = 0.8
     relocalise_steps: int = 3
+    relocalise_std_xy_m: float = 0.1
+    relocalise_std_rad: float = 0.05
     deskew: str = "auto"
     scan_period_s: float = LIDAR_SCAN_PERIOD_S
 
@@ -179,6 +182,8 @@ class SlamSettings:
             "landmark_max_range_m",
             "relocalise_radius_m",
             "scan_period_s",
+            "relocalise_std_xy_m",
+            "relocalise_std_rad",
         ):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):

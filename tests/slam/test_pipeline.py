@@ -18,7 +18,7 @@ from navgym.robot.backend import SensorFrame, Twist
 from navgym.robot.sensing import SensingProfile
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig, lds01_range_std_m
 from navgym.slam.ekf import EKFSLAM, EKFConfig, UpdateStats
-from navgym.slam.landmark_book import LandmarkBook, LostMonitor
+from navgym.slam.landmark_book import LandmarkBook, LostMonitor, relocalise
 from navgym.slam.landmarks import LandmarkConfig
 from navgym.slam.motion import MotionNoiseConfig
 from navgym.slam.pipeline import SlamPipeline
@@ -174,13 +174,37 @@ def test_lost_monitor_nis_and_no_update_and_recovery() -> None:
         assert not mon.observe([2.0], True, gate_d2=9.21)
     assert mon.observe([expect_hi * 5], True, gate_d2=9.21)  # the window mean jumps above the band
     assert mon.lost and mon.reason == "nis"
-    assert not mon.observe([1.0], True, gate_d2=9.21) and mon.lost
+    assert not mon.observe([1.0], True, gate_d2=9.21) and mon.lost  # no re-localisation yet: stays lost
+    mon.fixed = True  # the pipeline applied a re-localisation
     mon.observe([1.0], True, gate_d2=9.21)
-    assert not mon.lost  # two consistent localising frames
+    assert mon.lost
+    mon.observe([1.0], True, gate_d2=9.21)
+    assert not mon.lost  # two consistent localising frames after the fix
+    for _ in range(20):  # no map: nothing to re-localise against, never "lost" for want of updates
+        assert not mon.observe([], False, gate_d2=9.21, has_map=False)
+    mon.steps_since_localised = 0
     for k in range(10):
         raised = mon.observe([], False, gate_d2=9.21)
         assert raised == (k == 9)
     assert mon.reason == "no_update"
+
+
+def _dets_from(pose: np.ndarray, pts: np.ndarray) -> list[Detection]:
+    return [_det(pose, (float(x), float(y)), 0.01) for x, y in pts]
+
+
+def test_relocalise_recovers_the_pose_and_refuses_ambiguity() -> None:
+    grid = np.array([(x, y) for x in (-1.1, 0.0, 1.1) for y in (-1.1, 0.0, 1.1)])
+    true = np.array([0.5, -0.4, 0.6])
+    dets = _dets_from(true, grid[[0, 4, 5, 8]])
+    guess = true + np.array([0.35, -0.3, 0.25])  # 0.46 m and 14 degrees off
+    cov = np.diag([0.3**2, 0.3**2, 0.15**2])
+    np.testing.assert_allclose(relocalise(guess, cov, dets, grid), true, atol=1e-9)
+    assert relocalise(guess, cov, dets[:2], grid) is None  # two detections: fewer than 3 inliers
+    assert relocalise(guess, np.diag([1e-4, 1e-4, 1e-4]), dets, grid) is None  # the estimate rules it out
+    row = np.array([(x, 0.0) for x in range(6)], dtype=float)  # a periodic row: shifts by 1 m fit as well
+    row_dets = _dets_from(np.array([2.0, -0.5, 0.0]), row[1:4])
+    assert relocalise(np.array([2.2, -0.5, 0.0]), np.diag([4.0, 4.0, 0.1]), row_dets, row) is None
 
 
 # ------------------------------------------------------------------------------ settings
