@@ -19,12 +19,12 @@ The open set pops the exact minimum of (f, -g) (ties on f broken toward larger g
   exact minimum.
 - octile h and no gradient (A*): the increase f(m) - f(n) of a push takes one of six values, so six FIFO
   queues (linked lists over the slot arrays) replace the heap by the same argument; ties between heads go
-  to the larger g. ~4-6x faster than the heap below on the benchmark maps.
+  to the larger g. 4-7x faster than the heap below on the benchmark maps. Both FIFO kernels are in
+  ``navgym.planners.grid_queues``.
 - otherwise (the cost gradient on): a bucket queue over f with a binary heap for the current bucket.
-  Bucket b holds the entries
-  with floor(f / delta) = b; a push whose bucket is at most the current one goes into the heap, later ones
-  into their bucket's list, moved into the heap when the heap runs dry. Every heap entry then has
-  f < (cur + 1) delta <= every bucketed f, so the heap top is the global minimum whatever delta is (delta
+  Bucket b holds the entries with floor(f / delta) = b; a push whose bucket is at most the current one goes
+  into the heap, later ones into their bucket's list, moved into the heap when the heap runs dry. Every heap
+  entry then has f < (cur + 1) delta <= every bucketed f, so the heap top is the global minimum whatever delta is (delta
   only sets the speed). A push lands at most (max step + sqrt(2) res) / delta buckets ahead (h is
   consistent: h(m) <= h(n) + ||m - n|| res), so a ring of a few thousand buckets suffices.
 """
@@ -32,7 +32,6 @@ The open set pops the exact minimum of (f, -g) (ties on f broken toward larger g
 from __future__ import annotations
 
 import math
-from enum import IntEnum
 from typing import NamedTuple
 
 import numba
@@ -40,23 +39,24 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.planners.base import GoalOccupiedError, OutOfMapError, StartOccupiedError
+from navgym.planners.grid_queues import (
+    BLOCKED,
+    BUDGET,
+    CLOSED,
+    EXHAUSTED,
+    FOUND,
+    OVERFLOW,
+    SearchStatus,
+    _astar_fifos,
+    _two_fifo,
+)
 
 _SQRT2 = math.sqrt(2.0)
+__all__ = ["BLOCKED", "BUDGET", "CLOSED", "EXHAUSTED", "FOUND", "OVERFLOW", "SearchStatus", "Workspace", "grid_search"]
 
 
-class SearchStatus(IntEnum):
-    """How a search ended (the kernels return the int; the Python side wraps it)."""
-
-    FOUND = 0
-    EXHAUSTED = 1  # the open set ran empty: no path
-    BUDGET = 2  # max_expansions reached
-    OVERFLOW = 3  # a queue hit its bound (rerun with queue_factor=8, which cannot overflow)
-
-
-FOUND, EXHAUSTED, BUDGET, OVERFLOW = (int(s) for s in SearchStatus)  # plain ints inside the kernels
-CLOSED, BLOCKED = -1.0, -2.0  # g of closed / blocked cells: below every g, so `ng < g[m]` rejects both
 RING_BUCKETS = 1 << 14  # largest bucket ring; delta grows past it for very large step costs
-BUCKETS_PER_CELL_H = 16.0  # delta = res / this with the heuristic (A*)
+BUCKETS_PER_CELL_H = 1024.0  # delta = res / this with the heuristic (A*): ~1 entry per bucket
 BUCKETS_PER_CELL_G = 64.0  # delta = res / this with h = 0 and the gradient: a wider g front per unit of cost
 
 
@@ -83,163 +83,6 @@ def _heap_push(hf: NDArray, hg: NDArray, hn: NDArray, size: int, f: float, g: fl
             break
     hf[j], hg[j], hn[j] = f, g, n
     return size + 1
-
-
-@numba.njit(cache=True, nogil=True, boundscheck=False)
-def _two_fifo(
-    gs: NDArray[np.float64],
-    parent: NDArray[np.int32],
-    qg: NDArray[np.float64],
-    qn: NDArray[np.int32],
-    sg: NDArray[np.float64],
-    sn: NDArray[np.int32],
-    wp: int,
-    start: int,
-    goal: int,
-    res: float,
-    max_expansions: int,
-) -> tuple[int, float, int]:
-    """Dijkstra on two step lengths (h = 0, no gradient): FIFO (qg, qn) for orthogonal arrivals, (sg, sn)
-    for diagonal ones; the smaller head is the exact minimum of g. Returns (status, cost, expanded)."""
-    off = np.array((wp, -wp, 1, -1, wp + 1, wp - 1, -wp + 1, -wp - 1))  # 8 neighbours; 4..7 are diagonal
-    d_c = np.array((0, 0, 1, -1, 1, -1, 1, -1))  # a diagonal n -> m passes the side cells n + d_c, m - d_c
-    step_d = _SQRT2 * res
-    cap, scap = qg.shape[0], sg.shape[0]
-    qg[0], qn[0] = 0.0, start
-    a_head, a_tail, b_head, b_tail = 0, 1, 0, 0
-    expanded = 0
-    while a_head < a_tail or b_head < b_tail:
-        if b_head == b_tail or (a_head < a_tail and qg[a_head] <= sg[b_head]):
-            gn, n = qg[a_head], qn[a_head]
-            a_head += 1
-        else:
-            gn, n = sg[b_head], sn[b_head]
-            b_head += 1
-        if gn != gs[n]:
-            continue  # stale or closed entry (lazy deletion)
-        expanded += 1
-        if n == goal:
-            return FOUND, gn, expanded
-        if max_expansions > 0 and expanded >= max_expansions:
-            return BUDGET, np.inf, expanded
-        gs[n] = CLOSED
-        if a_tail + 4 > cap or b_tail + 4 > scap:
-            return OVERFLOW, np.inf, expanded
-        ng = gn + res  # tentative g = g(n) + step (Algorithm 4), orthogonal steps
-        for k in range(4):
-            m = n + off[k]
-            if ng < gs[m]:
-                gs[m], parent[m] = ng, n
-                qg[a_tail], qn[a_tail] = ng, m
-                a_tail += 1
-        ng = gn + step_d
-        for k in range(4, 8):
-            m = n + off[k]
-            if ng < gs[m] and gs[m - d_c[k]] >= CLOSED and gs[n + d_c[k]] >= CLOSED:  # no corner cutting
-                gs[m], parent[m] = ng, n
-                sg[b_tail], sn[b_tail] = ng, m
-                b_tail += 1
-    return EXHAUSTED, np.inf, expanded
-
-
-@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
-def _octile_ab(dr: int, dc: int) -> tuple[int, int]:
-    """Octile h / res as integers (a, b) with h = res (a + b sqrt 2): a = max - min, b = min of |dr|, |dc|."""
-    x, y = abs(dr), abs(dc)
-    if x < y:
-        x, y = y, x
-    return x - y, y
-
-
-# f(m) - f(n) = step + h(m) - h(n) on a plain grid with the octile h takes six values (a + b sqrt 2) res:
-# (0, 0), (2, -1), (-2, 2), (0, 1), (2, 0), (0, 2); row (da + 2), column (db + 1) -> FIFO index
-_DELTA_CLASS = np.array(
-    ((-1, -1, -1, 2), (-1, -1, -1, -1), (-1, 0, 3, 5), (-1, -1, -1, -1), (1, 4, -1, -1)), dtype=np.int64
-)
-_DELTA_AB = np.array(((0, 0), (2, -1), (-2, 2), (0, 1), (2, 0), (0, 2)), dtype=np.int64)
-
-
-@numba.njit(cache=True, nogil=True, boundscheck=False)
-def _astar_fifos(
-    gs: NDArray[np.float64],
-    parent: NDArray[np.int32],
-    sf: NDArray[np.float64],
-    sg: NDArray[np.float64],
-    sn: NDArray[np.int32],
-    snext: NDArray[np.int32],
-    wp: int,
-    start: int,
-    goal: int,
-    res: float,
-    max_expansions: int,
-) -> tuple[int, float, int]:
-    """A* on the plain grid (two step lengths, octile h, eq. 5.1) with six FIFO queues instead of a heap: the
-    increase f(m) - f(n) of a push takes one of six values, so a node popped in nondecreasing f sends each
-    queue nondecreasing keys f(n) + delta_k, and the smallest head (ties: larger g) is the exact minimum of
-    (f, -g) over the queues' heads. Queues are linked lists over the slot arrays. Returns (status, cost,
-    expanded)."""
-    off = np.array((wp, -wp, 1, -1, wp + 1, wp - 1, -wp + 1, -wp - 1))  # 8 neighbours; 4..7 are diagonal
-    d_r = np.array((1, -1, 0, 0, 1, 1, -1, -1))
-    d_c = np.array((0, 0, 1, -1, 1, -1, 1, -1))  # a diagonal n -> m passes the side cells n + d_c, m - d_c
-    step_d = _SQRT2 * res
-    delta = np.empty(6)
-    for k in range(6):
-        delta[k] = res * (_DELTA_AB[k, 0] + _DELTA_AB[k, 1] * _SQRT2)
-    qhead = np.full(6, -1, dtype=np.int64)
-    qtail = np.full(6, -1, dtype=np.int64)
-    cap = sf.shape[0]
-    gr, gc = goal // wp, goal % wp
-    sr, sc = start // wp, start % wp
-    a0, b0 = _octile_ab(sr - gr, sc - gc)
-    sf[0], sg[0], sn[0], snext[0] = res * (a0 + b0 * _SQRT2), 0.0, start, -1
-    qhead[0] = qtail[0] = 0
-    n_slots = 1
-    expanded = 0
-    while True:
-        best, bf, bg = -1, np.inf, 0.0
-        for k in range(6):
-            e = qhead[k]
-            if e >= 0 and (sf[e] < bf or (sf[e] == bf and sg[e] > bg)):
-                best, bf, bg = k, sf[e], sg[e]
-        if best < 0:
-            return EXHAUSTED, np.inf, expanded
-        e = qhead[best]
-        qhead[best] = snext[e]
-        if snext[e] < 0:
-            qtail[best] = -1
-        gn, n = sg[e], sn[e]
-        if gn != gs[n]:
-            continue  # stale or closed entry (lazy deletion)
-        expanded += 1
-        if n == goal:
-            return FOUND, gn, expanded
-        if max_expansions > 0 and expanded >= max_expansions:
-            return BUDGET, np.inf, expanded
-        gs[n] = CLOSED
-        r, c = n // wp, n % wp
-        an, bn = _octile_ab(r - gr, c - gc)
-        for k in range(8):  # Algorithm 2 line 14: each 8-connected neighbour
-            m = n + off[k]
-            ng = gn + (res if k < 4 else step_d)  # tentative g (line 15)
-            if not ng < gs[m]:
-                continue  # blocked, closed, or no better
-            if k >= 4 and not (gs[m - d_c[k]] >= CLOSED and gs[n + d_c[k]] >= CLOSED):
-                continue  # no corner cutting: both orthogonal cells beside a diagonal step must be free
-            gs[m], parent[m] = ng, n
-            am, bm = _octile_ab(r + d_r[k] - gr, c + d_c[k] - gc)
-            if k < 4:
-                q = _DELTA_CLASS[am - an + 1 + 2, bm - bn + 1]
-            else:
-                q = _DELTA_CLASS[am - an + 2, bm - bn + 1 + 1]
-            if n_slots == cap:
-                return OVERFLOW, np.inf, expanded
-            sf[n_slots], sg[n_slots], sn[n_slots], snext[n_slots] = bf + delta[q], ng, m, -1
-            if qtail[q] >= 0:
-                snext[qtail[q]] = n_slots
-            else:
-                qhead[q] = n_slots
-            qtail[q] = n_slots
-            n_slots += 1
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
