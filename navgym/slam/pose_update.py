@@ -44,6 +44,7 @@ __all__ = [
     "heading_anchor",
     "pose_update_inplace",
     "relative_heading_update_inplace",
+    "yaw_from_quaternion_wxyz",
 ]
 
 _ROW_BLOCK = 64  # as in ekf_update: row blocks keep OpenBLAS from starting threads on an (n x 6)(6 x n) product
@@ -209,3 +210,14 @@ def gyro_increment_variance(duration_s: float, noise_density_radps_rthz: float, 
     if v <= 0.0:
         raise ValueError("the gyro noise figures are both 0: a perfect gyro is not a measurement model")
     return v
+
+
+def yaw_from_quaternion_wxyz(q: object) -> float:
+    """Yaw [rad] of a unit quaternion (w, x, y, z) (the OpenCR's fused IMU orientation): the rotation about
+    z of the ZYX Euler angles, atan2(2 (w z + x y), 1 - 2 (y^2 + z^2)). The wrapped difference of two reads
+    is a heading change for :func:`relative_heading_update_inplace`, like the integrated gyro rate."""
+    a = np.asarray(q, dtype=np.float64).reshape(-1)
+    if a.shape != (4,) or not np.all(np.isfinite(a)) or abs(float(a @ a) - 1.0) > 1e-3:
+        raise ValueError(f"q must be a finite unit quaternion (w, x, y, z), got {q!r}")
+    w, x, y, z = a
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

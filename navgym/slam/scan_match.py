@@ -22,6 +22,7 @@ distribution exp(S_k) about the match over the lattice poses more than one step 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -208,10 +209,27 @@ def _failed(prior: FloatArray, reason: str, n: int) -> MatchResult:
     return MatchResult(prior.copy(), np.diag([np.inf] * 3), False, reason, -np.inf, 0.0, 0.0, n, 0)
 
 
-def match_scan(mmap: MatchMap, points: FloatArray, prior_pose: FloatArray) -> MatchResult:
+def match_scan(
+    mmap: MatchMap,
+    points: FloatArray,
+    prior_pose: FloatArray,
+    *,
+    window_xy_m: float | None = None,
+    window_theta_rad: float | None = None,
+) -> MatchResult:
     """Match robot-frame end points (N, 2) (e.g. de-skewed, :func:`navgym.slam.deskew.deskew_points`) to the
-    map around ``prior_pose`` (x, y, theta); see the module docstring for the three stages."""
+    map around ``prior_pose`` (x, y, theta); see the module docstring for the three stages.
+
+    ``window_xy_m`` / ``window_theta_rad`` override the config's search half-widths for this call (e.g. a
+    wide window to re-localise after a blackout; the lattice cost grows with their product).
+    """
     cfg = mmap.config
+    if window_xy_m is not None or window_theta_rad is not None:
+        cfg = dataclasses.replace(
+            cfg,
+            window_xy_m=cfg.window_xy_m if window_xy_m is None else window_xy_m,
+            window_theta_rad=cfg.window_theta_rad if window_theta_rad is None else window_theta_rad,
+        )  # validated by ScanMatchConfig
     prior = np.asarray(prior_pose, dtype=np.float64).reshape(-1)
     if prior.shape != (3,) or not np.all(np.isfinite(prior)):
         raise ValueError(f"prior_pose must be a finite (x, y, theta), got {prior_pose!r}")

@@ -17,6 +17,7 @@ from navgym.slam.pose_update import (
     heading_anchor,
     pose_update_inplace,
     relative_heading_update_inplace,
+    yaw_from_quaternion_wxyz,
 )
 from navgym.slam.stats import chi2_band
 
@@ -199,3 +200,15 @@ def test_gyro_helpers_and_bad_input() -> None:
         relative_heading_update_inplace(x2, P2, anchor, 0.0, 1e-4)
     with pytest.raises(ValueError, match="var_rad2"):
         relative_heading_update_inplace(x, P, anchor, 0.0, 0.0)
+
+
+def test_yaw_from_quaternion_matches_scipy_rotations() -> None:
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        yaw, pitch, roll = rng.uniform(-math.pi, math.pi), rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3)
+        x, y, z, w = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()  # scipy is scalar-last
+        assert yaw_from_quaternion_wxyz([w, x, y, z]) == pytest.approx(yaw, abs=1e-12)
+    with pytest.raises(ValueError, match="unit quaternion"):
+        yaw_from_quaternion_wxyz([1.0, 1.0, 0.0, 0.0])

@@ -167,3 +167,27 @@ def test_distance_field_equals_a_full_grid_distance_transform(room: tuple[Occupa
     sc = max(cfg.sigma_m, 0.05)
     c = np.log((1 - cfg.outlier_prob) * np.exp(-d * d / (2 * sc * sc)) + cfg.outlier_prob)
     assert np.allclose(mmap.coarse, np.where(big.observed, c, np.maximum(c, math.log(cfg.unknown_prob))))
+
+
+def test_clutter_and_a_wide_relocalisation_window(room: tuple[OccupancyGrid, list]) -> None:
+    """20 % of the end points replaced by clutter inside the room still match (the outlier floor); a prior
+    0.5 m and 20 deg off is outside the default window but found with a wide per-call window."""
+    grid, segs = room
+    mmap = MatchMap(grid)
+    rng = np.random.default_rng(8)
+    true = np.array([-0.6, -0.2, 1.0])
+    pts = cast(true, segs, noise_m=0.01, rng=rng)
+    k = rng.choice(len(pts), len(pts) // 5, replace=False)
+    pts[k] *= rng.uniform(0.2, 0.9, (k.size, 1))  # returns from objects between the robot and the walls
+    res = match_scan(mmap, pts, true + np.array([0.07, -0.05, 0.05]))
+    err = pose_error(true, res.pose)
+    assert res.ok and math.hypot(err[0], err[1]) < 0.01 and abs(err[2]) < math.radians(0.5)
+    assert 0.7 < res.inlier_fraction < 0.9
+    far = true + np.array([0.4, -0.3, math.radians(20)])
+    narrow = match_scan(mmap, pts, far)
+    assert not (narrow.ok and np.abs(pose_error(true, narrow.pose)[:2]).max() < 0.01)
+    wide = match_scan(mmap, pts, far, window_xy_m=0.6, window_theta_rad=math.radians(25))
+    err = pose_error(true, wide.pose)
+    assert wide.ok and math.hypot(err[0], err[1]) < 0.01 and abs(err[2]) < math.radians(0.5)
+    with pytest.raises(ValueError, match="window_xy_m"):
+        match_scan(mmap, pts, far, window_xy_m=-1.0)
