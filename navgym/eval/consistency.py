@@ -53,6 +53,7 @@ def leave_one_out_residual(
     min_scans: int = 2,
     cap_m: float = 1.0,
     k: int = 16,
+    unmatched: str = "cap",
 ) -> ConsistencyResult:
     """The leave-one-out residual of scans already registered in the world (``points[i]`` is scan i's (K, 2)).
 
@@ -98,8 +99,9 @@ def leave_one_out_residual(
         ok = np.zeros_like(found)
         ok[found] = others[idx[found]] >= min_scans
         d = np.where(ok, dist, np.inf).min(axis=1)
-        if np.any(np.isfinite(d)):  # some other pass saw this scan's surroundings
-            per_scan[i] = float(np.mean(np.minimum(d, cap_m)))
+        seen = np.isfinite(d)
+        if np.any(seen):  # some other pass saw this scan's surroundings
+            per_scan[i] = float(np.mean(np.minimum(d, cap_m) if unmatched == "cap" else d[seen]))
     scored = per_scan[np.isfinite(per_scan)]
     if scored.size == 0:
         raise ValueError("no scan had a valid beam")

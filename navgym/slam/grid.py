@@ -132,6 +132,23 @@ class OccupancyGrid:
         g.log_odds[(v == 50)] = 0.0
         return g
 
+    def window(self, center_xy: tuple[float, float], half_size_m: float) -> OccupancyGrid:
+        """The cells within ``half_size_m`` (a square) of ``center_xy``, clipped to the grid, as a new grid
+        with copies of the log-odds and observed mask (what a local scan match needs, without the whole map)."""
+        if not (np.isfinite(half_size_m) and half_size_m > 0):
+            raise ValueError(f"half_size_m must be finite and > 0, got {half_size_m}")
+        h, w = self.shape
+        r0, c0 = self.world_to_cell(np.asarray(center_xy, dtype=np.float64) - half_size_m)
+        r1, c1 = self.world_to_cell(np.asarray(center_xy, dtype=np.float64) + half_size_m) + 1
+        r0, c0, r1, c1 = max(int(r0), 0), max(int(c0), 0), min(int(r1), h), min(int(c1), w)
+        if r0 >= r1 or c0 >= c1:
+            raise ValueError(f"window around {tuple(center_xy)} with half size {half_size_m} m misses the grid")
+        out = OccupancyGrid(1.0, 1.0, self.resolution_m, (0.0, 0.0), self.config)
+        out.origin_xy = (self.origin_xy[0] + c0 * self.resolution_m, self.origin_xy[1] + r0 * self.resolution_m)
+        out.log_odds = self.log_odds[r0:r1, c0:c1].copy()
+        out.observed = self.observed[r0:r1, c0:c1].copy()
+        return out
+
     def copy(self) -> OccupancyGrid:
         g = OccupancyGrid.__new__(OccupancyGrid)
         g.resolution_m, g.origin_xy, g.config = self.resolution_m, self.origin_xy, self.config

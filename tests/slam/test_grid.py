@@ -286,3 +286,20 @@ def test_nan_cells_are_unknown_never_free() -> None:
 def test_from_array_rejects_values_it_cannot_read(values: np.ndarray, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         OccupancyGrid.from_array(values, 0.05)
+
+
+def test_a_window_is_the_same_cells_at_the_same_place() -> None:
+    rng = np.random.default_rng(5)
+    g = OccupancyGrid.from_array(rng.integers(-1, 101, size=(40, 60)), 0.1, (-2.0, 1.0))
+    win = g.window((1.0, 2.5), 0.6)
+    x0, x1, y0, y1 = win.extent_m  # covers the square, and at most a cell more on each side
+    assert x0 <= 0.4 + 1e-9 and x1 >= 1.6 - 1e-9 and y0 <= 1.9 + 1e-9 and y1 >= 3.1 - 1e-9
+    assert max(win.shape) <= 14
+    probe = np.array([[0.55, 2.05], [1.45, 2.95], [1.05, 2.45]])  # cell centres
+    np.testing.assert_array_equal(
+        win.to_ros()[tuple(win.world_to_cell(probe).T)], g.to_ros()[tuple(g.world_to_cell(probe).T)]
+    )
+    edge = g.window((-2.0, 1.0), 0.5)  # clipped at the grid's corner
+    assert edge.origin_xy == g.origin_xy and edge.shape == (6, 6)
+    with pytest.raises(ValueError, match="misses the grid"):
+        g.window((50.0, 50.0), 1.0)
