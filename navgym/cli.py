@@ -1,97 +1,260 @@
-"""The ``navgym`` command. Each subcommand imports its module only when it runs."""
+"""The ``navgym`` command. It owns argv, printing and exit codes: each subcommand checks its arguments, calls
+one typed library function (imported only when it runs) and prints what that returns. A user error (a
+missing file, an unknown world, a negative count, a bad agent spec, an unwritable output folder) ends with
+one line on stderr and exit status 1; ``-v`` adds the traceback."""
 
 from __future__ import annotations
 
 import argparse
-import importlib
+import contextlib
 import logging
+import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+from navgym import __version__
+
+log = logging.getLogger("navgym.cli")
+
+DEFAULT_WORLD = "turtlebot3_world"
+BACKENDS = ("pybullet", "kinematic")
+PLANNERS = "astar,dijkstra,rrt"
+
+
+class UsageError(ValueError):
+    """A command-line value that is out of range (reported as one line, exit status 1)."""
+
+
+def _add_output_flags(p: argparse.ArgumentParser, *, suppress: bool) -> None:
+    # on the subcommands the defaults are SUPPRESS, so `navgym -q demo` and `navgym demo -q` both work
+    d: Callable[[Any], Any] = (lambda _v: argparse.SUPPRESS) if suppress else (lambda v: v)
+    p.add_argument("-v", "--verbose", action="store_true", default=d(False), help="debug logging and tracebacks")
+    p.add_argument("-q", "--quiet", action="store_true", default=d(False), help="warnings only, no progress bars")
+    p.add_argument("--no-progress", action="store_true", default=d(False), help="no progress bars")
+
+
+def _add_scene(p: argparse.ArgumentParser, *, backend: str | None, world: bool = True, seed: int = 0) -> None:
+    """The options shared by every command that runs episodes: ``--world``, ``--backend``, ``--seed``."""
+    if world:
+        p.add_argument("--world", default=DEFAULT_WORLD, help="world name, e.g. turtlebot3_world, stage, random-7")
+    if backend is not None:
+        p.add_argument("--backend", default=backend, choices=BACKENDS, help="simulator (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=seed, help="first seed (default: %(default)s)")
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="navgym", description=__doc__)
-    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
-    sub = p.add_subparsers(dest="command", required=True)
+    p = argparse.ArgumentParser(prog="navgym", description="TurtleBot3 navigation research: SLAM, planning, agents")
+    p.add_argument("--version", action="version", version=f"navgym {__version__}")
+    _add_output_flags(p, suppress=False)
+    common = argparse.ArgumentParser(add_help=False)
+    _add_output_flags(common, suppress=True)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    d = sub.add_parser("demo", help="the main job: SLAM + navigation on the default world, plots + report")
-    d.add_argument("--out", default="reports/demo", help="report folder")
-    d.add_argument("--world", default="turtlebot3_world")
-    d.add_argument("--backend", default="pybullet", choices=["pybullet", "kinematic"])
-    d.add_argument("--seed", type=int, default=0)
+    def cmd(name: str, help_: str, run: Callable[[argparse.Namespace], tuple[str, int]]) -> argparse.ArgumentParser:
+        sp = sub.add_parser(name, help=help_, description=help_, parents=[common])
+        sp.set_defaults(run=run)
+        return sp
+
+    d = cmd("demo", "the main job: SLAM + navigation on the default world, plots + report", _demo)
+    d.add_argument("--out", default="reports/demo", help="report folder (default: %(default)s)")
+    _add_scene(d, backend="pybullet")
     d.add_argument("--minutes", type=float, default=5.0, help="simulated minutes of the SLAM tour")
     d.add_argument("--goals", type=int, default=None, help="how many of the demo goals to visit (default: all)")
     d.add_argument("--planner-pairs", type=int, default=50, help="start-goal pairs per map in the planner comparison")
-    d.set_defaults(module="navgym.eval.demo")
 
-    pl = sub.add_parser("planners", help="compare A*, Dijkstra and RRT on SLAM and random maps")
+    pl = cmd("planners", "compare A*, Dijkstra and RRT on SLAM and random maps", _planners)
     pl.add_argument("--out", default="reports/planners")
     pl.add_argument("--pairs", type=int, default=50, help="start-goal pairs per map")
-    pl.add_argument("--seed", type=int, default=0)
+    _add_scene(pl, backend=None, world=False)
     pl.add_argument("--map-yaml", default=None, help="a SLAM map (map_server YAML), e.g. the demo's map.yaml")
-    pl.set_defaults(module="navgym.eval.planner_compare")
 
-    se = sub.add_parser("slam-eval", help="SLAM vs odometry over seeded tours (ATE, ANEES, landmarks, map IoU)")
-    se.add_argument("--seeds", type=int, default=10)
+    se = cmd("slam-eval", "SLAM vs odometry over seeded tours (ATE, ANEES, landmarks, map IoU)", _slam_eval)
+    se.add_argument("--seeds", type=int, default=10, help="tours, seeded 0..N-1")
     se.add_argument("--minutes", type=float, default=5.0)
-    se.add_argument("--backend", default="pybullet", choices=["pybullet", "kinematic"])
-    se.add_argument("--world", default="turtlebot3_world")
+    _add_scene(se, backend="pybullet")
     se.add_argument("--out", default=None, help="also write slam_eval.md here")
-    se.set_defaults(module="navgym.eval.acceptance", entry="run_slam_eval")
 
-    nv = sub.add_parser("navigate", help="PlannerAgent on seeded episodes: success, collisions, SPL, plan times")
+    nv = cmd("navigate", "PlannerAgent on seeded episodes: success, collisions, SPL, plan times", _navigate)
     nv.add_argument("--episodes", type=int, default=50)
-    nv.add_argument("--planners", default="astar,dijkstra,rrt")
-    nv.add_argument("--env", default="EKFNav-v0")
-    nv.add_argument("--world", default="turtlebot3_world")
-    nv.add_argument("--seed", type=int, default=0)
+    nv.add_argument("--planners", default=PLANNERS, help="comma list (default: %(default)s)")
+    _add_scene(nv, backend="pybullet")
     nv.add_argument("--out", default=None, help="also write navigate.md/json here")
-    nv.set_defaults(module="navgym.eval.acceptance", entry="run_navigate")
 
-    r = sub.add_parser("real", help="the physical TurtleBot3")
-    rsub = r.add_subparsers(dest="real_command", required=True)
-    rc = rsub.add_parser("check", help="ping the OpenCR, print firmware/battery/IMU, spin the lidar")
+    r = sub.add_parser("real", help="the physical TurtleBot3", parents=[common])
+    rsub = r.add_subparsers(dest="real_command", required=True, metavar="COMMAND")
+    rc = rsub.add_parser("check", help="ping the OpenCR, print firmware/battery/IMU, spin the lidar", parents=[common])
     rc.add_argument("--opencr-port", default="/dev/ttyACM0")
     rc.add_argument("--lidar-port", default="/dev/ttyUSB0")
     rc.add_argument("--scans", type=int, default=5)
-    rc.set_defaults(module="navgym.real.check")
+    rc.set_defaults(run=_real_check)
 
-    t = sub.add_parser("train", help="train the SB3 baseline (extra: rl)")
+    t = cmd("train", "train the SB3 baseline (extra: rl)", _train)
     t.add_argument("--algo", default="ppo", choices=["ppo", "sac"])
-    t.add_argument("--env", default="EKFNavFast-v0")
+    t.add_argument("--env", default="EKFNavFast-v0", help="env id (its entry in the hyperparameter YAML)")
     t.add_argument("--timesteps", type=int, default=200_000)
     t.add_argument("--n-envs", type=int, default=2)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--hyperparams", default=None, help="RL Zoo-style YAML (default: the packaged one)")
     t.add_argument("--out", default="runs/ppo")
-    t.set_defaults(module="navgym.agents.train")
 
-    e = sub.add_parser("evaluate", help="evaluate a saved SB3 model")
-    e.add_argument("model")
-    e.add_argument("--env", default="EKFNavFast-v0")
+    e = cmd("evaluate", "evaluate a saved SB3 model (extra: rl)", _evaluate)
+    e.add_argument("model", help="a `navgym train` output folder")
     e.add_argument("--episodes", type=int, default=20)
-    e.add_argument("--seed", type=int, default=1000)
-    e.set_defaults(module="navgym.agents.train", entry="evaluate")
+    _add_scene(e, backend="kinematic", seed=1000)
 
-    c = sub.add_parser("compare", help="score every agent on the same seeded episode suite")
+    c = cmd("compare", "score every agent on the same seeded episode suite", _compare)
     c.add_argument("--out", default="reports/compare")
     c.add_argument("--episodes", type=int, default=100)
-    c.add_argument("--agents", default="astar,dijkstra,rrt", help="comma list; 'sb3:PATH' adds a model")
-    c.add_argument("--backend", default="kinematic", choices=["pybullet", "kinematic"])
-    c.add_argument("--workers", type=int, default=2)
-    c.add_argument("--ray", default=None, metavar="ADDRESS", help="run the episodes as Ray tasks")
-    c.add_argument("--seed", type=int, default=0)
-    c.set_defaults(module="navgym.eval.compare")
+    c.add_argument("--agents", default=PLANNERS, help="comma list; 'gt-astar' uses true poses, 'sb3:PATH' a model")
+    _add_scene(c, backend="kinematic", world=False)
+    c.add_argument("--workers", type=int, default=2, help="worker processes")
+    c.add_argument("--ray", default=None, metavar="ADDRESS", help="run the episodes as Ray tasks ('local': here)")
     return p
 
 
+# ---------------------------------------------------------------------------------------------- checks
+# option -> the least value it takes, checked for every command that has the option (before anything runs)
+MINIMUM = {"episodes": 1, "seeds": 1, "pairs": 1, "goals": 1, "planner_pairs": 0, "workers": 1}
+MINIMUM |= {"timesteps": 1, "n_envs": 1, "scans": 1}
+POSITIVE = ("minutes",)  # finite and > 0
+
+
+def _check(args: argparse.Namespace) -> None:
+    """Every count, duration and world name of ``args``: a UsageError / ValueError naming the option."""
+    for name, least in MINIMUM.items():
+        v = getattr(args, name, None)
+        if v is not None and v < least:
+            raise UsageError(f"--{name.replace('_', '-')} must be >= {least}, got {v}")
+    for name in POSITIVE:
+        v = getattr(args, name, None)
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise UsageError(f"--{name} must be a finite number > 0, got {v}")
+    if getattr(args, "world", None) is not None:
+        from navgym.worlds import make_world  # pure data: cheap, and raises ValueError naming the choices
+
+        make_world(args.world)
+
+
+def _list(value: str, what: str) -> list[str]:
+    items = [v.strip() for v in value.split(",") if v.strip()]
+    if not items:
+        raise UsageError(f"--{what} is empty: give a comma list")
+    return items
+
+
+def _kw(args: argparse.Namespace, *names: str) -> dict[str, Any]:
+    """The named options as keyword arguments, plus ``progress`` (off with --quiet / --no-progress)."""
+    return {n: getattr(args, n) for n in names} | {"progress": not (args.quiet or args.no_progress)}
+
+
+# ---------------------------------------------------------------------------------------------- commands
+# Each returns (what to print on stdout, exit status).
+def _demo(args: argparse.Namespace) -> tuple[str, int]:
+    from navgym.eval.demo import run_demo
+
+    report = run_demo(args.out, **_kw(args, "world", "backend", "seed", "minutes", "goals", "planner_pairs"))
+    return f"report: {report}", 0
+
+
+def _planners(args: argparse.Namespace) -> tuple[str, int]:
+    from pathlib import Path
+
+    from navgym.eval.outputs import writable_dir
+    from navgym.eval.planner_compare import compare, markdown_table
+
+    if args.map_yaml is not None and not Path(args.map_yaml).is_file():
+        raise FileNotFoundError(f"--map-yaml {args.map_yaml!r}: no such file")
+    rows = compare(writable_dir(args.out), args.pairs, args.seed, **_kw(args, "map_yaml"))
+    return markdown_table(rows), 0
+
+
+def _slam_eval(args: argparse.Namespace) -> tuple[str, int]:
+    from navgym.eval.acceptance import slam_eval_report
+
+    rep = slam_eval_report(args.seeds, args.minutes, **_kw(args, "backend", "world", "out"))
+    return rep.text, 0 if rep.passed else 1
+
+
+def _navigate(args: argparse.Namespace) -> tuple[str, int]:
+    from navgym.eval.acceptance import navigate_report
+    from navgym.eval.episode import env_id_for
+
+    planners = _list(args.planners, "planners")
+    env_id = env_id_for(args.backend)
+    return navigate_report(args.episodes, planners, env_id=env_id, **_kw(args, "world", "seed", "out")), 0
+
+
+def _train(args: argparse.Namespace) -> tuple[str, int]:
+    from navgym.agents.train import train_baseline
+
+    opts = _kw(args, "timesteps", "n_envs", "seed", "out", "hyperparams")
+    res = train_baseline(args.env, args.algo, **opts)
+    curve = "" if res.learning_curve is None else f" (learning curve {res.learning_curve}, "
+    curve += "" if res.learning_curve is None else f"final success rate {res.final_success_rate:.2f})"
+    return f"model saved to {res.model_path}{curve}", 0
+
+
+def _evaluate(args: argparse.Namespace) -> tuple[str, int]:
+    from navgym.eval.acceptance import evaluate_model
+    from navgym.eval.episode import env_id_for
+
+    env_id = env_id_for(args.backend)
+    return evaluate_model(args.model, args.episodes, env_id=env_id, **_kw(args, "world", "seed")), 0
+
+
+def _compare(args: argparse.Namespace) -> tuple[str, int]:
+    from navgym.eval.compare import run_compare
+
+    agents = _list(args.agents, "agents")
+    opts = _kw(args, "episodes", "seed", "backend", "workers") | {"ray_address": args.ray}
+    return run_compare(args.out, agents, **opts), 0
+
+
+def _real_check(args: argparse.Namespace) -> tuple[str, int]:
+    from navgym.real.check import run  # prints its own report as it goes (the devices answer one by one)
+
+    return "", int(run(args) or 0)
+
+
+# ---------------------------------------------------------------------------------------------- main
+@contextlib.contextmanager
+def _logging(args: argparse.Namespace) -> Iterator[None]:
+    """Log to stderr through tqdm.write while progress bars draw, so a log line never splits a bar."""
+    level = logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("navgym").setLevel(level)
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
+    with logging_redirect_tqdm():
+        yield
+
+
+USER_ERRORS = (ValueError, OSError, ImportError)  # bad values, missing/unwritable files, a missing extra
+EXTRAS = {"stable_baselines3": "rl", "torch": "rl", "ray": "ray", "dynamixel_sdk": "real", "serial": "real"}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``navgym`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit status."""
     args = _parser().parse_args(argv)
-    logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s"
-    )
-    mod = importlib.import_module(args.module)
-    return int(getattr(mod, getattr(args, "entry", "run"))(args) or 0)
+    with _logging(args):
+        try:
+            _check(args)
+            text, status = args.run(args)
+        except USER_ERRORS as e:
+            extra = EXTRAS.get((getattr(e, "name", None) or "").split(".")[0]) if isinstance(e, ImportError) else None
+            if isinstance(e, ImportError) and extra is None:
+                raise  # our own broken import: a bug, not a user error
+            if args.verbose:
+                log.exception("traceback")
+            msg = " ".join((str(e) or type(e).__name__).split())  # one line
+            if extra is not None:
+                msg += f" (install the extra: pip install 'navgym[{extra}]')"
+            print(f"navgym {args.command}: error: {msg}", file=sys.stderr)
+            return 1
+    if text:
+        print(text)
+    return status
 
 
 if __name__ == "__main__":

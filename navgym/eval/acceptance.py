@@ -1,45 +1,83 @@
-"""``navgym slam-eval`` and ``navgym navigate``: the multi-seed acceptance runs behind the README tables."""
+"""``navgym slam-eval``, ``navgym navigate`` and ``navgym evaluate``: the multi-seed acceptance runs behind
+the README tables. Each returns its report as text (the CLI prints it) and writes it when given a folder."""
 
 from __future__ import annotations
 
-import argparse
 import json
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
+
+from navgym.eval.outputs import writable_dir
+
+__all__ = ["SlamEvalReport", "evaluate_model", "navigate_report", "slam_eval_report"]
 
 
-def run_slam_eval(args: argparse.Namespace) -> int:
-    """SLAM vs odometry over ``--seeds`` tours (issue 4 acceptance); prints the table and the checks."""
+@dataclass(frozen=True)
+class SlamEvalReport:
+    text: str
+    passed: bool  # every acceptance check held
+
+
+def slam_eval_report(
+    seeds: int,
+    minutes: float,
+    *,
+    backend: str = "pybullet",
+    world: str = "turtlebot3_world",
+    out: str | Path | None = None,
+    progress: bool = True,
+) -> SlamEvalReport:
+    """SLAM vs odometry over ``seeds`` tours (issue 4 acceptance): the table and the checks; also
+    ``slam_eval.md`` in ``out`` when given (checked before the tours run)."""
     from navgym.eval.slam_eval import evaluate_slam
 
-    ev = evaluate_slam(range(args.seeds), args.minutes, args.backend, world=args.world, progress=True)
+    if seeds < 1:
+        raise ValueError(f"seeds must be >= 1, got {seeds}")
+    out_dir = writable_dir(out) if out is not None else None
+    ev = evaluate_slam(range(seeds), minutes, backend, world=world, progress=progress)
     text = (
-        f"{args.seeds} seeds x {args.minutes:g} simulated minutes, backend {args.backend}, world {args.world}\n\n"
+        f"{seeds} seeds x {minutes:g} simulated minutes, backend {backend}, world {world}\n\n"
         f"{ev.table()}\n\nMonte-Carlo ANEES {ev.anees_mc:.2f}, "
         f"95 % band {ev.anees_band[0]:.2f}-{ev.anees_band[1]:.2f}, "
         f"steps with per-step ANEES in band: {ev.anees_steps_inside:.1%}\n\nchecks: "
         + ", ".join(f"{k}={'pass' if v else 'FAIL'}" for k, v in ev.checks.items())
     )
-    print(text)
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "slam_eval.md").write_text(text + "\n", encoding="utf-8")
-    return 0 if ev.passed else 1
+    if out_dir is not None:
+        (out_dir / "slam_eval.md").write_text(text + "\n", encoding="utf-8")
+    return SlamEvalReport(text, bool(ev.passed))
 
 
-def run_navigate(args: argparse.Namespace) -> int:
-    """PlannerAgent on ``--episodes`` seeded episodes per planner (issue 5 acceptance)."""
+def navigate_report(
+    episodes: int,
+    planners: Sequence[str],
+    *,
+    env_id: str = "EKFNav-v0",
+    world: str = "turtlebot3_world",
+    seed: int = 0,
+    out: str | Path | None = None,
+    progress: bool = True,
+) -> str:
+    """PlannerAgent on ``episodes`` seeded episodes per planner (issue 5 acceptance): the table; also
+    ``navigate.md`` and ``navigate.json`` in ``out`` when given (checked before the episodes run)."""
     from navgym.eval.navigation import run_navigation_episodes, summarize_navigation
+    from navgym.planners import make_planner
 
+    if not planners:
+        raise ValueError("planners is empty: name at least one planner")
+    for p in planners:
+        make_planner(p)  # an unknown name fails here, before any episode (ValueError naming the choices)
+    out_dir = writable_dir(out) if out is not None else None
     rows = [
         "| planner | episodes | success | collisions | timeouts | SPL | path [m] | time [s] "
         "| plan median [ms] | plan p95 [ms] |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    summaries = {}
-    for planner in [p.strip() for p in args.planners.split(",") if p.strip()]:
+    summaries: dict[str, dict[str, float]] = {}
+    for planner in planners:
         recs = run_navigation_episodes(
-            args.episodes, env_id=args.env, planner=planner, seed=args.seed, world=args.world, progress=True
+            episodes, env_id=env_id, planner=planner, seed=seed, world=world, progress=progress
         )
         s = summarize_navigation(recs)
         summaries[planner] = s
@@ -48,11 +86,36 @@ def run_navigate(args: argparse.Namespace) -> int:
             f"{s['timeout_rate']:.0%} | {s['spl']:.3f} | {s['path_length_m']:.2f} | {s['time_s']:.1f} | "
             f"{s['plan_time_median_ms']:.1f} | {s['plan_time_p95_ms']:.1f} |"
         )
-    text = f"{args.env}, world {args.world}, seeds {args.seed}..{args.seed + args.episodes - 1}\n\n" + "\n".join(rows)
-    print(text)
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "navigate.md").write_text(text + "\n", encoding="utf-8")
-        (out / "navigate.json").write_text(json.dumps(summaries, indent=2), encoding="utf-8")
-    return 0
+    text = f"{env_id}, world {world}, seeds {seed}..{seed + episodes - 1}\n\n" + "\n".join(rows)
+    if out_dir is not None:
+        (out_dir / "navigate.md").write_text(text + "\n", encoding="utf-8")
+        (out_dir / "navigate.json").write_text(json.dumps(summaries, indent=2), encoding="utf-8")
+    return text
+
+
+def evaluate_model(
+    model_dir: str | Path,
+    episodes: int,
+    *,
+    env_id: str = "EKFNavFast-v0",
+    world: str = "turtlebot3_world",
+    seed: int = 1000,
+    progress: bool = True,
+) -> str:
+    """A saved SB3 model (a ``navgym train`` output folder) on ``episodes`` episodes seeded ``seed, ...``,
+    scored by the shared runner; returns one line: success rate, collisions, SPL (extra: rl)."""
+    from navgym.eval.compare import check_agent_spec
+    from navgym.eval.navigation import run_navigation_episodes, summarize_navigation
+
+    check_agent_spec(f"sb3:{model_dir}")  # a missing folder fails before torch is imported
+    from navgym.agents.sb3 import SB3Agent
+
+    agent: Any = SB3Agent.load(model_dir)
+    recs = run_navigation_episodes(
+        episodes, env_id=env_id, world=world, seed=seed, make_agent=lambda: agent, progress=progress
+    )
+    s = summarize_navigation(recs)
+    return (
+        f"{model_dir} on {env_id}: success {s['success_rate']:.2f}, collisions {s['collision_rate']:.2f}, "
+        f"SPL {s['spl']:.3f} over {len(recs)} episodes"
+    )

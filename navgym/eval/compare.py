@@ -9,20 +9,21 @@ an episode ran. Output: ``episodes.csv``, ``compare.md`` (means with 95 % confid
 
 from __future__ import annotations
 
-import argparse
 import csv
+import dataclasses
 import logging
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from navgym.eval.navigation import drive_episode, shortest_path_length_m, spl
+from navgym.agents.base import Agent
+from navgym.eval.episode import EpisodeRecord, env_id_for, progress_bar, run_episode
 
 log = logging.getLogger(__name__)
 
@@ -37,25 +38,6 @@ class EpisodeSpec:
     seed: int
 
 
-@dataclass(frozen=True, slots=True)
-class EpisodeResult:
-    agent: str
-    episode_id: int
-    world: str
-    seed: int
-    success: bool
-    collision: bool
-    timeout: bool
-    path_length_m: float
-    shortest_m: float
-    time_s: float
-    spl: float
-    sct: float
-    min_clearance_m: float
-    ate_m: float
-    steps: int
-
-
 def make_suite(n_episodes: int = 100, seed: int = 0, held_out_fraction: float = 0.5) -> list[EpisodeSpec]:
     """``n_episodes`` specs: the first part in turtlebot3_world, the rest in held-out random worlds."""
     if n_episodes < 1 or not 0.0 <= held_out_fraction <= 1.0:
@@ -68,91 +50,55 @@ def make_suite(n_episodes: int = 100, seed: int = 0, held_out_fraction: float = 
     return specs
 
 
-def build_agent(agent_spec: str) -> tuple[Any, dict[str, Any]]:
-    """'astar' | 'dijkstra' | 'rrt' | 'gt-astar' (pose_source=gt upper bound) | 'sb3:PATH' -> (agent, env kwargs)."""
+PLANNER_AGENTS = ("astar", "dijkstra", "rrt")
+AGENT_SPECS = "astar, dijkstra, rrt, gt-<planner> (pose_source='gt' upper bound) or sb3:PATH"
+
+
+def check_agent_spec(agent_spec: str) -> None:
+    """Raise ValueError (unknown name) or FileNotFoundError (no training output folder at an sb3 PATH),
+    without building anything, so a bad spec fails before any episode runs."""
+    if agent_spec.startswith("sb3:"):
+        d = Path(agent_spec[4:])
+        meta = (d.parent if d.suffix == ".zip" else d) / "meta.json"
+        if not meta.is_file():
+            raise FileNotFoundError(f"agent {agent_spec!r}: {meta} not found (not a navgym training output folder)")
+    elif agent_spec.removeprefix("gt-") not in PLANNER_AGENTS:
+        raise ValueError(f"unknown agent {agent_spec!r}; use {AGENT_SPECS}")
+
+
+def build_agent(agent_spec: str) -> tuple[Agent, dict[str, Any]]:
+    """An agent spec (one of :data:`AGENT_SPECS`) -> (agent, the env kwargs it needs)."""
+    check_agent_spec(agent_spec)
     if agent_spec.startswith("sb3:"):
         from navgym.agents.sb3 import SB3Agent
 
         return SB3Agent.load(agent_spec[4:], name=f"sb3:{Path(agent_spec[4:]).name}"), {}
     from navgym.agents.planner_agent import PlannerAgent
 
-    env_kwargs: dict[str, Any] = {}
-    name = agent_spec
-    if agent_spec.startswith("gt-"):
-        env_kwargs["pose_source"] = "gt"
-        name = agent_spec[3:]
-    if name not in ("astar", "dijkstra", "rrt"):
-        raise ValueError(f"unknown agent {agent_spec!r}; use astar, dijkstra, rrt, gt-<planner> or sb3:PATH")
-    agent = PlannerAgent(planner=name)
+    gt = agent_spec.startswith("gt-")
+    agent = PlannerAgent(planner=agent_spec.removeprefix("gt-"))
     agent.name = agent_spec
-    return agent, env_kwargs
+    return agent, {"pose_source": "gt"} if gt else {}
 
 
-ENV_IDS = {"kinematic": "EKFNavFast-v0", "pybullet": "EKFNav-v0"}  # backend -> the EKF-SLAM env on it
-
-
-def _env_id(backend: str) -> str:
-    if backend not in ENV_IDS:
-        raise ValueError(f"unknown backend {backend!r}; choose one of {sorted(ENV_IDS)}")
-    return ENV_IDS[backend]
-
-
-def _info_pose_est(_obs: Any, info: Mapping[str, Any]) -> Any:
-    return info["pose_est"]  # the SLAM estimate whatever the agent observes (gt-<planner> sees ground truth)
-
-
-def run_episode(spec: EpisodeSpec, agent_spec: str, backend: str = "kinematic", max_steps: int = 600) -> EpisodeResult:
+def run_spec(spec: EpisodeSpec, agent_spec: str, backend: str = "kinematic", max_steps: int = 600) -> EpisodeRecord:
     """Run one agent on one episode; everything is rebuilt from the specs (safe in any process)."""
     import gymnasium as gym
 
     import navgym  # noqa: F401
 
-    env_id = _env_id(backend)
+    env_id = env_id_for(backend)
     agent, env_kwargs = build_agent(agent_spec)
     env = gym.make(env_id, world=spec.world, max_episode_steps=max_steps, **env_kwargs)
     try:
-        obs, info = env.reset(seed=spec.seed)
-        agent.reset(env, obs, info)
-        world = env.unwrapped.world
-        goal = np.asarray(env.unwrapped.goal, dtype=np.float64)
-        ep = drive_episode(env, agent, obs, info, estimate=_info_pose_est)
-        path = ep.true_xy
-        sq_err = np.sum((ep.est_xy[1:] - path[1:]) ** 2, axis=1)  # the SLAM estimate after every step
-        length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
-        success = bool(ep.info.get("is_success", False))
-        collision = bool(ep.info.get("collision", False))
-        shortest = shortest_path_length_m(world, path[0], goal)
-        dt = float(env.unwrapped.config.control_period_s)
-        time_s = ep.steps * dt
-        from navgym.constants import FIRMWARE_MAX_LINEAR_MPS, ROBOT_RADIUS_M
-
-        t_opt = shortest / FIRMWARE_MAX_LINEAR_MPS if math.isfinite(shortest) else float("nan")
-        spl_value = spl(success, shortest, length)
-        sct = float(success) * t_opt / max(time_s, t_opt) if math.isfinite(t_opt) else 0.0
-        clearance = float(np.min(world.clearance(path)) - ROBOT_RADIUS_M)
-        return EpisodeResult(
-            agent.name,
-            spec.episode_id,
-            spec.world,
-            spec.seed,
-            success,
-            collision,
-            ep.truncated and not ep.terminated,
-            length,
-            shortest,
-            time_s,
-            spl_value,
-            sct,
-            clearance,
-            float(np.sqrt(np.mean(sq_err))) if len(sq_err) else 0.0,
-            ep.steps,
-        )
+        rec = run_episode(env, agent, seed=spec.seed, episode=spec.episode_id)
     finally:
         env.close()
+    return dataclasses.replace(rec, world=spec.world)  # the suite's name (a reseeded random world renames)
 
 
-def _run_star(job: tuple[EpisodeSpec, str, str]) -> EpisodeResult:
-    return run_episode(*job)
+def _run_star(job: tuple[EpisodeSpec, str, str]) -> EpisodeRecord:
+    return run_spec(*job)
 
 
 def run_suite(
@@ -163,33 +109,25 @@ def run_suite(
     workers: int = 2,
     ray_address: str | None = None,
     progress: bool = True,
-) -> list[EpisodeResult]:
+) -> list[EpisodeRecord]:
     """Every agent on every spec; results sorted by (agent order, episode id) whatever ran where."""
-    _env_id(backend)  # fail here, not in every worker
+    env_id_for(backend)  # fail here, not in every worker
     if not specs or not agents:
         raise ValueError(f"need at least one episode spec and one agent, got {len(specs)} and {len(agents)}")
     jobs = [(s, a, backend) for a in agents for s in specs]
-    results: list[EpisodeResult]
+    results: list[EpisodeRecord]
     if ray_address is not None:
         results = _run_ray(jobs, ray_address, progress)
     elif workers <= 1:
-        results = [_run_star(j) for j in _progress(jobs, progress, len(jobs))]
+        results = [_run_star(j) for j in progress_bar(jobs, progress, len(jobs), "episodes", "ep")]
     else:
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            results = list(_progress(pool.map(_run_star, jobs, chunksize=1), progress, len(jobs)))
+            results = list(progress_bar(pool.map(_run_star, jobs, chunksize=1), progress, len(jobs), "episodes", "ep"))
     order = {a: i for i, a in enumerate(agents)}
-    return sorted(results, key=lambda r: (order.get(r.agent, len(order)), r.episode_id))
+    return sorted(results, key=lambda r: (order.get(r.agent, len(order)), r.episode))
 
 
-def _progress(it: Iterable[Any], enabled: bool, total: int) -> Iterable[Any]:
-    if not enabled:
-        return it
-    from tqdm.auto import tqdm
-
-    return tqdm(it, total=total, desc="episodes", unit="ep")
-
-
-def _run_ray(jobs: list[tuple[EpisodeSpec, str, str]], address: str, progress: bool) -> list[EpisodeResult]:
+def _run_ray(jobs: list[tuple[EpisodeSpec, str, str]], address: str, progress: bool) -> list[EpisodeRecord]:
     try:
         import ray
     except ImportError as exc:  # pragma: no cover - depends on the optional extra
@@ -205,9 +143,9 @@ def _run_ray(jobs: list[tuple[EpisodeSpec, str, str]], address: str, progress: b
     try:
         task: Callable[..., Any] = ray.remote(_run_star)
         refs = [task.remote(j) for j in jobs]
-        out: list[EpisodeResult] = []
+        out: list[EpisodeRecord] = []
         pending = list(refs)
-        bar = _progress(range(len(refs)), progress, len(refs))
+        bar = progress_bar(range(len(refs)), progress, len(refs), "episodes", "ep")
         it = iter(bar)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
@@ -221,6 +159,14 @@ def _run_ray(jobs: list[tuple[EpisodeSpec, str, str]], address: str, progress: b
 
 BINARY_METRICS = ("success", "collision", "timeout")
 METRICS = (*BINARY_METRICS, "spl", "sct", "path_length_m", "time_s", "min_clearance_m", "ate_m")
+# column of episodes.csv / metric name -> EpisodeRecord field ("ate_m": the unaligned ATE of the estimate)
+_FIELD = {"episode_id": "episode", "ate_m": "pose_rmse_m"}
+CSV_COLUMNS = ("agent", "episode_id", "world", "seed", "success", "collision", "timeout", "path_length_m")
+CSV_COLUMNS += ("shortest_m", "time_s", "spl", "sct", "min_clearance_m", "ate_m", "steps")
+
+
+def _value(r: EpisodeRecord, key: str) -> Any:
+    return getattr(r, _FIELD.get(key, key))
 
 
 def _mean_ci(x: np.ndarray) -> tuple[float, float, float]:
@@ -246,18 +192,18 @@ def _wilson_ci(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, flo
     return p, max(0.0, centre - half), min(1.0, centre + half)
 
 
-def summarize(results: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
+def summarize(results: Sequence[EpisodeRecord]) -> list[dict[str, Any]]:
     rows = []
     for agent in dict.fromkeys(r.agent for r in results):
         rs = [r for r in results if r.agent == agent]
         row: dict[str, Any] = {"agent": agent, "episodes": len(rs)}
         for key in METRICS:
             if key in BINARY_METRICS:
-                row[key] = _wilson_ci(sum(bool(getattr(r, key)) for r in rs), len(rs))
+                row[key] = _wilson_ci(sum(bool(_value(r, key)) for r in rs), len(rs))
                 continue
-            vals = np.array([float(getattr(r, key)) for r in rs])
+            vals = np.array([float(_value(r, key)) for r in rs])
             if key in ("path_length_m", "time_s"):  # over successful episodes only
-                vals = np.array([float(getattr(r, key)) for r in rs if r.success])
+                vals = np.array([float(_value(r, key)) for r in rs if r.success])
             row[key] = _mean_ci(vals)
         rows.append(row)
     return rows
@@ -268,7 +214,7 @@ def world_family(world: str) -> str:
     return TRAIN_WORLD if world == TRAIN_WORLD else "held-out"
 
 
-def summarize_by_world(results: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
+def summarize_by_world(results: Sequence[EpisodeRecord]) -> list[dict[str, Any]]:
     """:func:`summarize` per (agent, world family); the agent column reads 'agent @ family'."""
     rows: list[dict[str, Any]] = []
     for family in dict.fromkeys(world_family(r.world) for r in results):
@@ -297,14 +243,14 @@ def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
     return head + body
 
 
-def write_outputs(results: Sequence[EpisodeResult], out: Path) -> dict[str, Path]:
+def write_outputs(results: Sequence[EpisodeRecord], out: Path) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "episodes.csv"
     with open(csv_path, "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=[fl.name for fl in fields(EpisodeResult)])
+        w = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
         w.writeheader()
         for r in results:
-            w.writerow(asdict(r))
+            w.writerow({c: _value(r, c) for c in CSV_COLUMNS})
     rows = summarize(results)
     md = out / "compare.md"
     md.write_text(
@@ -351,10 +297,30 @@ def _plot(rows: Sequence[dict[str, Any]], png: Path) -> None:
     fig.savefig(png, dpi=110)
 
 
-def run(args: argparse.Namespace) -> int:
-    specs = make_suite(args.episodes, args.seed)
-    agents = [a.strip() for a in args.agents.split(",") if a.strip()]
-    results = run_suite(specs, agents, backend=args.backend, workers=args.workers, ray_address=args.ray)
-    paths = write_outputs(results, Path(args.out))
-    print(paths["md"].read_text(encoding="utf-8"))
-    return 0
+def run_compare(
+    out: str | Path,
+    agents: Sequence[str],
+    *,
+    episodes: int = 100,
+    seed: int = 0,
+    backend: str = "kinematic",
+    workers: int = 2,
+    ray_address: str | None = None,
+    progress: bool = True,
+) -> str:
+    """``navgym compare``: every agent spec on the suite of ``episodes``; writes ``episodes.csv``,
+    ``compare.md`` and ``compare.png`` into ``out`` and returns ``compare.md``'s text. Every agent spec,
+    the backend and ``out`` are checked before any episode runs."""
+    from navgym.eval.outputs import writable_dir
+
+    if not agents:
+        raise ValueError("agents is empty: name at least one agent")
+    for a in agents:
+        check_agent_spec(a)
+    env_id_for(backend)
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    out_dir = writable_dir(out)
+    specs = make_suite(episodes, seed)
+    results = run_suite(specs, agents, backend=backend, workers=workers, ray_address=ray_address, progress=progress)
+    return write_outputs(results, out_dir)["md"].read_text(encoding="utf-8")

@@ -14,7 +14,6 @@ table and the planner table: the design document's chapter 7.1 / 7.3 material.
 
 from __future__ import annotations
 
-import argparse
 import logging
 from pathlib import Path
 
@@ -22,84 +21,89 @@ import numpy as np
 
 from navgym.constants import LIDAR_SCAN_PERIOD_S
 from navgym.eval.demo_navigation import demo_goals, goal_table, navigation_figure, run_goal_sequence
+from navgym.eval.episode import EpisodeRecord, env_id_for
 from navgym.eval.metrics import chi2_band
-from navgym.eval.navigation import NavEpisodeRecord, summarize_navigation
+from navgym.eval.navigation import summarize_navigation
 from navgym.eval.plots import plot_landmarks, plot_map, plot_nees, plot_trajectories
 from navgym.eval.slam_eval import TourLog, TourScore, run_tour, score_tour
 from navgym.eval.trajectory_io import write_tum
 
 log = logging.getLogger(__name__)
 
-__all__ = ["DEFAULT_PLANNER_PAIRS", "MAX_STEPS_PER_GOAL", "run", "write_report"]
+__all__ = ["DEFAULT_PLANNER_PAIRS", "MAX_STEPS_PER_GOAL", "run_demo", "write_report"]
 
 DEFAULT_PLANNER_PAIRS = 50  # start-goal pairs per map family: the issue's (and Nav2's) protocol
 MAX_STEPS_PER_GOAL = 600  # 120 s per goal, the time limit of the EKFNav-v0 registration
 
 
-def run(args: argparse.Namespace) -> int:
-    """Entry point of ``navgym demo``: ``args.out``, ``args.world``, ``args.backend``, ``args.seed``,
-    ``args.minutes``; optional ``args.goals`` (how many of the world's demo goals, default all) and
-    ``args.planner_pairs`` (pairs per map of the planner comparison, 0 skips it). Returns 0 (the report is
-    written even when a check fails; it says so)."""
+def run_demo(
+    out: str | Path,
+    *,
+    world: str = "turtlebot3_world",
+    backend: str = "pybullet",
+    seed: int = 0,
+    minutes: float = 5.0,
+    goals: int | None = None,
+    planner_pairs: int = DEFAULT_PLANNER_PAIRS,
+    progress: bool = True,
+) -> Path:
+    """``navgym demo``: the SLAM tour of ``minutes`` simulated minutes, ``goals`` of the world's demo goals
+    (None: all) and the planner comparison with ``planner_pairs`` pairs per map (0 skips it); returns the
+    path of ``report.md`` (written even when a check fails; it says so). Every argument, and that ``out``
+    is a writable folder, is checked before the tour starts."""
     from tqdm import tqdm
 
-    out = Path(args.out)
-    seed = int(args.seed)
-    minutes = float(args.minutes)
+    from navgym.eval.outputs import writable_dir
+    from navgym.eval.warmup import warm_up_kernels
+
     if not (np.isfinite(minutes) and minutes > 0):
-        raise ValueError(f"--minutes must be > 0, got {args.minutes}")
-    pairs = int(getattr(args, "planner_pairs", DEFAULT_PLANNER_PAIRS))
-    if pairs < 0:
-        raise ValueError(f"planner_pairs must be >= 0 (0 skips the comparison), got {pairs}")
-    goals = demo_goals(args.world, getattr(args, "goals", None))
+        raise ValueError(f"minutes must be finite and > 0, got {minutes}")
+    if planner_pairs < 0:
+        raise ValueError(f"planner_pairs must be >= 0 (0 skips the comparison), got {planner_pairs}")
+    env_id_for(backend)
+    goal_xy = demo_goals(world, goals)
+    out_dir = writable_dir(out)
+    warm_up_kernels()  # every kernel a plan time includes is compiled before the first timed plan
     n_steps = round(minutes * 60.0 / LIDAR_SCAN_PERIOD_S)
-    total = n_steps + len(goals) * MAX_STEPS_PER_GOAL  # each goal fills its budget when it ends
-    with tqdm(total=total, unit="step", desc=f"SLAM tour ({args.backend}, {args.world})") as bar:
+    total = n_steps + len(goal_xy) * MAX_STEPS_PER_GOAL  # each goal fills its budget when it ends
+    with tqdm(total=total, unit="step", desc=f"SLAM tour ({backend}, {world})", disable=not progress) as bar:
         tour = run_tour(
-            seed,
-            minutes,
-            backend=args.backend,
-            world=args.world,
-            progress=bar.update,
-            close=False,
-            render_mode="rgb_array",
+            seed, minutes, backend=backend, world=world, progress=bar.update, close=False, render_mode="rgb_array"
         )
         try:
             score = score_tour(tour)
-            slam_md = write_report(out, tour, score, backend=args.backend, seed=seed)  # at the tour's end
-            bar.set_description(f"navigation: {len(goals)} goals")
-            nav = run_goal_sequence(
-                tour.env, goals, max_steps_per_goal=MAX_STEPS_PER_GOAL, seed=seed, progress=bar.update
-            )
+            slam_md = write_report(out_dir, tour, score, backend=backend, seed=seed)  # at the tour's end
+            bar.set_description(f"navigation: {len(goal_xy)} goals")
+            nav = run_goal_sequence(tour.env, goal_xy, max_steps_per_goal=MAX_STEPS_PER_GOAL, progress=bar.update)
             grid = tour.env.get_wrapper_attr("occupancy_grid")
-            navigation_figure(out / "navigation.png", nav, goals, world=tour.world, grid=grid)
+            navigation_figure(out_dir / "navigation.png", nav, goal_xy, world=tour.world, grid=grid)
         finally:
             tour.env.close()
-    planners = _planner_comparison(out, pairs, seed)
-    md = [slam_md, _navigation_md(nav, len(goals))]
+    planners = _planner_comparison(out_dir, planner_pairs, seed, progress)
+    md = [slam_md, _navigation_md(nav, len(goal_xy))]
     if planners is not None:
-        md.append(_planners_md(planners, pairs))
-    (out / "report.md").write_text("\n".join([*md, _files_md(navigation=True, planners=planners is not None)]))
-    ok = sum(r.success for r in nav)
+        md.append(_planners_md(planners, planner_pairs))
+    report = out_dir / "report.md"
+    report.write_text("\n".join([*md, _files_md(navigation=True, planners=planners is not None)]))
     log.info(
         "report written to %s (ATE SLAM %.4f m, odometry %.3f m; %d/%d goals reached)",
-        out,
+        out_dir,
         score.ate_slam_m,
         score.ate_odom_m,
-        ok,
-        len(goals),
+        sum(r.success for r in nav),
+        len(goal_xy),
     )
-    return 0
+    return report
 
 
-def _planner_comparison(out: Path, pairs: int, seed: int) -> str | None:
+def _planner_comparison(out: Path, pairs: int, seed: int, progress: bool) -> str | None:
     """The planner comparison on the tour's ``map.yaml``: its markdown table, or a line saying why not."""
     if pairs == 0:
         return None
     from navgym.eval.planner_compare import compare, markdown_table
 
     try:
-        rows = compare(out, pairs, seed, map_yaml=out / "map.yaml")
+        rows = compare(out, pairs, seed, map_yaml=out / "map.yaml", progress=progress)
     except ValueError as e:  # e.g. a map too small to hold the pairs 1 m apart (very short tours)
         log.warning("planner comparison skipped: %s", e)
         return f"Skipped: {e}"
@@ -213,7 +217,7 @@ def _report_md(
     return "\n".join(lines)
 
 
-def _navigation_md(nav: list[NavEpisodeRecord], n_goals: int) -> str:
+def _navigation_md(nav: list[EpisodeRecord], n_goals: int) -> str:
     ok = sum(r.success for r in nav)
     lines = [
         "",

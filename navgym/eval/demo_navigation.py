@@ -5,7 +5,7 @@ Each goal is one episode started with ``reset(options={"keep_map": True, "goal":
 landmarks and the occupancy grid carry over and the robot starts where the previous leg ended. The agent
 (:class:`~navgym.agents.PlannerAgent`) sees only the estimated pose, the scan and the wrapper's map; ground
 truth is read here for scoring only (driven length, shortest length, SPL, final error), as in
-:func:`navgym.eval.navigation.run_navigation_episodes`, whose record and trace types are reused.
+:func:`navgym.eval.navigation.run_navigation_episodes`: both run :func:`navgym.eval.episode.run_episode`.
 """
 
 from __future__ import annotations
@@ -19,13 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from navgym.eval.navigation import (
-    NavEpisodeRecord,
-    draw_world_outline,
-    drive_episode,
-    frame_world_axes,
-    score_episode,
-)
+from navgym.eval.episode import EpisodeRecord, run_episode
+from navgym.eval.navigation import draw_world_outline, frame_world_axes
 from navgym.geometry import FloatArray
 
 log = logging.getLogger(__name__)
@@ -59,41 +54,40 @@ def run_goal_sequence(
     planner: str | Any = "astar",
     agent_config: Any = None,
     max_steps_per_goal: int = 600,
-    seed: int = 0,
     progress: Callable[[int], None] | None = None,
-) -> list[NavEpisodeRecord]:
+) -> list[EpisodeRecord]:
     """Drive ``env`` (an open, already reset ``EKFSLAMWrapper`` in sim) to each goal in turn, one
     ``keep_map`` episode per goal of at most ``max_steps_per_goal`` steps (timeout past that).
 
-    Returns one :class:`NavEpisodeRecord` per attempted goal, each with its :class:`NavTrace` (planned paths,
+    Returns one :class:`EpisodeRecord` per attempted goal, each with its :class:`NavTrace` (planned paths,
     SLAM and true positions; ``grid`` is None, the final map is ``env.get_wrapper_attr("occupancy_grid")``).
     A collision ends the sequence: the robot touches an obstacle and cannot be re-placed there, so the
     remaining goals are not attempted (logged). ``progress(n)`` is called with every step and, at the end
     of a goal, with its unused step budget, so a bar of total ``len(goals) * max_steps_per_goal`` fills up.
     """
     from navgym.agents import PlannerAgent
+    from navgym.eval.warmup import warm_up_kernels
 
     g_all = np.asarray(goals, dtype=np.float64)
     if g_all.ndim != 2 or g_all.shape[1] != 2 or len(g_all) == 0 or not np.all(np.isfinite(g_all)):
         raise ValueError(f"goals must be a finite (K >= 1, 2) array, got shape {g_all.shape}")
     if int(max_steps_per_goal) < 1:
         raise ValueError(f"max_steps_per_goal must be >= 1, got {max_steps_per_goal}")
-    base = env.unwrapped
-    world = getattr(base, "world", None)
-    if world is None:
-        raise ValueError("run_goal_sequence scores against ground truth: it needs a simulated world")
-    dt = float(getattr(getattr(base, "config", None), "control_period_s", 0.2))
-    records: list[NavEpisodeRecord] = []
+    warm_up_kernels([planner] if isinstance(planner, str) else [])  # no compile inside a timed plan
+    records: list[EpisodeRecord] = []
+    tick = None if progress is None else partial(progress, 1)
     for k, goal in enumerate(g_all):
-        obs, info = env.reset(options={"keep_map": True, "goal": (float(goal[0]), float(goal[1]))})
-        agent = PlannerAgent(planner, agent_config)
-        agent.reset(env, obs, info)
-        start = np.asarray(info["pose_true"], dtype=np.float64)[:3].copy()  # scoring only
-        tick = None if progress is None else partial(progress, 1)
-        ep = drive_episode(env, agent, obs, info, max_steps=max_steps_per_goal, on_step=tick)
-        if progress is not None and ep.steps < max_steps_per_goal:
-            progress(max_steps_per_goal - ep.steps)
-        rec = score_episode(ep, agent, world, start, goal, episode=k + 1, seed=seed, dt_s=dt, timeout=not ep.terminated)
+        rec = run_episode(
+            env,
+            PlannerAgent(planner, agent_config),
+            options={"keep_map": True, "goal": (float(goal[0]), float(goal[1]))},
+            episode=k + 1,
+            max_steps=max_steps_per_goal,
+            on_step=tick,
+            keep_trace=True,
+        )
+        if progress is not None and rec.steps < max_steps_per_goal:
+            progress(max_steps_per_goal - rec.steps)
         records.append(rec)
         log.info(
             "goal %d (%.2f, %.2f): success=%s collision=%s %.2f m (shortest %.2f) in %.1f s",
@@ -114,7 +108,7 @@ def run_goal_sequence(
     return records
 
 
-def goal_table(records: Sequence[NavEpisodeRecord]) -> str:
+def goal_table(records: Sequence[EpisodeRecord]) -> str:
     """Markdown, one row per goal: success, collision, driven / shortest length, SPL, time, SLAM pose
     error (RMSE over the leg), plans and planning time (median, max)."""
     rows = [
@@ -135,7 +129,7 @@ def goal_table(records: Sequence[NavEpisodeRecord]) -> str:
 
 def navigation_figure(
     path: str | Path,
-    records: Sequence[NavEpisodeRecord],
+    records: Sequence[EpisodeRecord],
     goals: Sequence[Sequence[float]] | FloatArray,
     *,
     world: Any = None,

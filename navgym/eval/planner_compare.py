@@ -4,7 +4,7 @@
 Protocol (as Nav2's planner benchmark): a fixed seed draws start-goal pairs in one free component of the
 inflated costmap; every planner plans every pair; per map and planner we report success rate, path
 length (mean, and mean ratio to the A* path length on the pairs both solved), planning time (median,
-p95) and nodes expanded. ``run(args)`` backs ``navgym planners``; ``make bench`` calls the library parts.
+p95) and nodes expanded. :func:`compare` backs ``navgym planners``; ``make bench`` calls the library parts.
 """
 
 from __future__ import annotations
@@ -230,13 +230,13 @@ def plot(
     rows: Sequence[Mapping[str, Any]],
     title: str,
 ) -> None:
-    """planners.png: the example paths on one map (left) and bar charts of the summary (right)."""
-    import matplotlib
+    """planners.png: the example paths on one map (left) and bar charts of the summary (right). Drawn on
+    an Agg canvas through the object API: the caller's matplotlib backend and pyplot figures are untouched."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(17, 8), constrained_layout=True)
+    fig = Figure(figsize=(17, 8), layout="constrained")
+    FigureCanvasAgg(fig)
     sub: Any = fig.subfigures(1, 2, width_ratios=[1.0, 1.25])
     ax = sub[0].subplots()
     cm = costmap_from_grid(grid)
@@ -285,7 +285,6 @@ def plot(
     handles, labels = axes[0, 0].get_legend_handles_labels()
     sub[1].legend(handles, labels, loc="outside upper center", ncol=len(planners), fontsize=12)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def example_paths(
@@ -327,9 +326,3 @@ def compare(
     plot(out / "planners.png", grid, example_paths(grid, s, g, planners), rows, f"{name}: one start-goal pair")
     log.info("planner comparison written to %s", out)
     return rows
-
-
-def run(args: Any) -> int:
-    rows = compare(args.out, args.pairs, args.seed, map_yaml=getattr(args, "map_yaml", None))
-    print(markdown_table(rows))  # the CLI's output
-    return 0

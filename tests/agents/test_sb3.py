@@ -216,10 +216,8 @@ def test_committed_pretrained_policy_loads_and_acts() -> None:
         env.close()
 
 
-def test_evaluate_cli_runs_a_saved_model(tmp_path, caplog) -> None:
+def test_evaluate_cli_runs_a_saved_model(tmp_path, capsys) -> None:
     """`navgym evaluate MODEL` loads a training output folder and reports a success rate."""
-    import logging
-
     from navgym.agents.sb3 import train
     from navgym.cli import main
 
@@ -235,8 +233,12 @@ def test_evaluate_cli_runs_a_saved_model(tmp_path, caplog) -> None:
         subproc=False,
         progress=False,
     )
-    with caplog.at_level(logging.INFO, logger="navgym.agents.train"):
-        assert main(["evaluate", str(tmp_path), "--env", "EKFNavFast-v0", "--episodes", "1", "--seed", "3"]) == 0
-    assert any("success" in r.getMessage() and "over 1 episodes" in r.getMessage() for r in caplog.records)
-    with pytest.raises(FileNotFoundError, match=r"meta\.json"):
-        main(["evaluate", str(tmp_path / "nowhere")])
+    capsys.readouterr()
+    args = ["evaluate", str(tmp_path), "--backend", "kinematic", "--episodes", "1", "--seed", "3", "--no-progress"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "success" in out and "over 1 episodes" in out
+    # a folder that is not a training output: one line on stderr naming meta.json, exit status 1
+    assert main(["evaluate", str(tmp_path / "nowhere")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "meta.json" in err and "Traceback" not in err

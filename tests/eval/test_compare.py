@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from navgym.eval.compare import (
-    EpisodeResult,
     make_suite,
     markdown_table,
-    run_episode,
+    run_spec,
     run_suite,
     summarize,
     write_outputs,
 )
+from navgym.eval.episode import EpisodeRecord
 
 
 def test_suite_is_seeded_and_holds_out_random_worlds() -> None:
@@ -29,8 +29,27 @@ def test_suite_is_seeded_and_holds_out_random_worlds() -> None:
         make_suite(0)
 
 
-def _fake(agent: str, i: int, success: bool, spl: float) -> EpisodeResult:
-    return EpisodeResult(agent, i, "w", i, success, not success, False, 3.0, 2.5, 20.0, spl, spl, 0.1, 0.02, 100)
+def _fake(agent: str, i: int, success: bool, spl: float) -> EpisodeRecord:
+    return EpisodeRecord(
+        episode=i,
+        seed=i,
+        agent=agent,
+        start_xy=(0.0, 0.0),
+        goal_xy=(2.5, 0.0),
+        success=success,
+        collision=not success,
+        timeout=False,
+        steps=100,
+        time_s=20.0,
+        path_length_m=3.0,
+        shortest_m=2.5,
+        spl=spl,
+        final_distance_m=0.1,
+        pose_rmse_m=0.02,
+        world="w",
+        sct=spl,
+        min_clearance_m=0.1,
+    )
 
 
 def test_summary_means_and_confidence_intervals() -> None:
@@ -56,8 +75,8 @@ def test_summary_means_and_confidence_intervals() -> None:
 
 def test_one_episode_is_deterministic_and_scored() -> None:
     spec = make_suite(1, seed=0)[0]
-    r1 = run_episode(spec, "astar", backend="kinematic", max_steps=400)
-    r2 = run_episode(spec, "astar", backend="kinematic", max_steps=400)
+    r1 = run_spec(spec, "astar", backend="kinematic", max_steps=400)
+    r2 = run_spec(spec, "astar", backend="kinematic", max_steps=400)
     assert r1 == r2
     assert r1.success and not r1.collision
     assert 0.0 < r1.spl <= 1.0
@@ -92,7 +111,7 @@ def test_unknown_backend_raises_before_any_env_is_built(monkeypatch: pytest.Monk
     monkeypatch.setattr(gym, "make", no_make)
     spec = make_suite(1, seed=0)[0]
     with pytest.raises(ValueError, match=r"unknown backend 'mujoco'; choose one of \['kinematic', 'pybullet'\]"):
-        run_episode(spec, "astar", backend="mujoco")
+        run_spec(spec, "astar", backend="mujoco")
     with pytest.raises(ValueError, match="unknown backend 'mujoco'"):
         run_suite([spec], ["astar"], backend="mujoco", workers=1, progress=False)
 

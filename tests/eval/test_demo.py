@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 import pytest
 from matplotlib.image import imread
@@ -31,10 +29,8 @@ def _table(md: str, head: str) -> list[list[str]]:
 
 def test_demo_writes_the_report(tmp_path) -> None:
     out = tmp_path / "report"
-    args = argparse.Namespace(
-        out=str(out), world="turtlebot3_world", backend="kinematic", seed=0, minutes=0.25, planner_pairs=4
-    )
-    assert demo.run(args) == 0
+    report = demo.run_demo(out, world="turtlebot3_world", backend="kinematic", seed=0, minutes=0.25, planner_pairs=4)
+    assert report == out / "report.md"
     for name in (
         "trajectories.png",
         "landmarks.png",
