@@ -9,6 +9,7 @@ before profiles (:class:`~navgym.robot.sensor_models.EncoderModel`,
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -76,25 +77,32 @@ def _s_c(w: float) -> tuple[float, float]:
 
 
 @numba.njit(cache=True)
-def _interp_kernel(ts: FloatArray, ps: FloatArray, times: FloatArray) -> FloatArray:
-    """Poses at ``times`` on the constant-twist SE(2) geodesics between samples (ts, ps): for the segment
-    k-1 -> k, rho = V(w)^-1 (p0^-1 (+) p1) is its SE(2) log, and p0 (+) exp(f (rho, w)) the pose a
-    fraction f of the way along it."""
-    nk = ts.shape[0]
+def _interp_kernel(track: FloatArray, times: FloatArray) -> FloatArray:
+    """Poses at ``times`` on the constant-twist SE(2) geodesics between the samples of ``track`` (K >= 2
+    rows of t, x, y, theta; t increasing): for the segment k-1 -> k, rho = V(w)^-1 (p0^-1 (+) p1) is its
+    SE(2) log, and p0 (+) exp(f (rho, w)) the pose a fraction f of the way along it."""
+    nk = track.shape[0]
     out = np.empty((times.shape[0], 3))
     seg = -1
     x0 = y0 = th0 = c0 = s0 = rx = ry = w = t0 = dt = 0.0
     for i in range(times.shape[0]):
         t = times[i]
-        k = min(max(np.searchsorted(ts, t, side="right"), 1), nk - 1)
+        lo, hi = 1, nk - 1  # the first k in [1, nk - 1] with track[k, 0] > t (else nk - 1)
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if track[mid, 0] > t:
+                hi = mid
+            else:
+                lo = mid + 1
+        k = lo
         if k != seg:  # the log of segment k-1 -> k, once per segment
             seg = k
-            t0, dt = ts[k - 1], max(ts[k] - ts[k - 1], 1e-12)
-            x0, y0, th0 = ps[k - 1, 0], ps[k - 1, 1], ps[k - 1, 2]
+            t0, dt = track[k - 1, 0], max(track[k, 0] - track[k - 1, 0], 1e-12)
+            x0, y0, th0 = track[k - 1, 1], track[k - 1, 2], track[k - 1, 3]
             c0, s0 = math.cos(th0), math.sin(th0)
-            gx, gy = ps[k, 0] - x0, ps[k, 1] - y0
+            gx, gy = track[k, 1] - x0, track[k, 2] - y0
             bx, by = c0 * gx + s0 * gy, -s0 * gx + c0 * gy  # p0^-1 (+) p1: translation in p0's frame
-            w = (ps[k, 2] - th0 + math.pi) % (2.0 * math.pi) - math.pi
+            w = (track[k, 3] - th0 + math.pi) % (2.0 * math.pi) - math.pi
             s, c = _s_c(w)
             det = s * s + c * c
             rx, ry = (s * bx + c * by) / det, (-c * bx + s * by) / det
@@ -111,42 +119,52 @@ class PoseTrack:
     """Poses (x, y, theta) at increasing times; :meth:`at` interpolates along the constant-twist SE(2)
     geodesic between neighbouring samples (exact for a diff-drive whose wheel rates are constant
     between samples, as the kinematic integrator's pieces are). Samples older than ``keep_s`` before
-    the newest are dropped."""
+    the newest (but the last one before that) are dropped. Rows live in one preallocated buffer."""
 
-    def __init__(self, keep_s: float = 2.0 * LIDAR_SCAN_PERIOD_S) -> None:
+    def __init__(self, keep_s: float = 2.0 * LIDAR_SCAN_PERIOD_S, capacity: int = 1024) -> None:
         self.keep_s = float(keep_s)
-        self._t = np.zeros(0)
-        self._p = np.zeros((0, 3))
+        self._buf = np.zeros((capacity, 4))  # t, x, y, theta
+        self._lo = 0
+        self._n = 0
 
     def reset(self, t_s: float, pose: FloatArray) -> None:
-        self._t = np.array([float(t_s)])
-        self._p = np.asarray(pose, dtype=np.float64).reshape(1, 3).copy()
+        self._buf[0, 0] = float(t_s)
+        self._buf[0, 1:] = np.asarray(pose, dtype=np.float64).reshape(3)
+        self._lo, self._n = 0, 1
 
     def extend(self, t_s: FloatArray, poses: FloatArray) -> None:
-        """Append samples (times after the newest one; a sample at the newest time replaces it)."""
+        """Append samples (times after the newest one; samples at or after the first new time are replaced)."""
         t = np.asarray(t_s, dtype=np.float64).reshape(-1)
         p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-        if len(self._t) and len(t) and t[0] <= self._t[-1]:
-            keep = self._t < t[0]
-            self._t, self._p = self._t[keep], self._p[keep]
-        self._t = np.concatenate([self._t, t])
-        self._p = np.concatenate([self._p, p])
-        cut = int(np.searchsorted(self._t, self._t[-1] - self.keep_s, side="right")) - 1
-        if cut > 0:
-            self._t, self._p = self._t[cut:], self._p[cut:]
+        m = len(t)
+        if m == 0:
+            return
+        while self._n > self._lo and self._buf[self._n - 1, 0] >= t[0]:
+            self._n -= 1
+        if self._n + m > len(self._buf):  # compact the live rows to the front (or grow)
+            live = self._buf[self._lo : self._n].copy()
+            if len(live) + m > len(self._buf):
+                self._buf = np.zeros((2 * (len(live) + m), 4))
+            self._buf[: len(live)] = live
+            self._lo, self._n = 0, len(live)
+        self._buf[self._n : self._n + m, 0] = t
+        self._buf[self._n : self._n + m, 1:] = p
+        self._n += m
+        times = self._buf[self._lo : self._n, 0]
+        self._lo += max(int(np.searchsorted(times, times[-1] - self.keep_s, side="right")) - 1, 0)
 
     @property
     def times(self) -> FloatArray:
-        return self._t.copy()
+        return self._buf[self._lo : self._n, 0].copy()
 
     def at(self, times_s: FloatArray) -> FloatArray:
         """(B, 3) poses at ``times_s``; times outside the track take its first / last pose."""
-        t = np.asarray(times_s, dtype=np.float64).reshape(-1)
-        if len(self._t) == 0:
+        t = np.ascontiguousarray(times_s, dtype=np.float64).reshape(-1)
+        if self._n == 0:
             raise RuntimeError("PoseTrack.at() before reset()")
-        if len(self._t) == 1:
-            return np.broadcast_to(self._p[0], (len(t), 3)).copy()
-        return _interp_kernel(self._t, self._p, np.ascontiguousarray(t))
+        if self._n - self._lo == 1:
+            return np.broadcast_to(self._buf[self._lo, 1:], (len(t), 3)).copy()
+        return _interp_kernel(self._buf[self._lo : self._n], t)  # type: ignore[no-any-return]
 
 
 # ----------------------------------------------------------------------------- lidar
@@ -239,11 +257,20 @@ def measure_scan(
     u = rng.random((4, r.shape[0]))
     noise = rng.standard_normal(r.shape[0])
     r = _mixed_kernel(r, u, errors.mixed_jump_m, errors.mixed_none_prob)
+    std, far, cfg = _kernel_params(errors, config)
+    return _measure_kernel(r, u, noise, truth.range_scale, truth.range_offset_m, std, far, cfg)  # type: ignore[no-any-return]
+
+
+@functools.lru_cache(maxsize=32)
+def _kernel_params(errors: LidarErrors, config: LidarConfig) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The constant arrays ``_measure_kernel`` takes, per (frozen) error model and lidar config."""
     k = errors.precision_band_sigmas
     std = np.array([LDS01_PRECISION_SWITCH_M, LDS01_PRECISION_NEAR_M / k, LDS01_PRECISION_FAR_FRAC / k])
     far = np.array([errors.dropout_prob, errors.dropout_far_prob, errors.dropout_far_start_m, config.max_range_m])
     cfg = np.array([config.resolution_m, config.min_range_m, config.max_range_m])
-    return _measure_kernel(r, u, noise, truth.range_scale, truth.range_offset_m, std, far, cfg)  # type: ignore[no-any-return]
+    for a in (std, far, cfg):
+        a.setflags(write=False)
+    return std, far, cfg
 
 
 # ----------------------------------------------------------------------------- odometry and IMU

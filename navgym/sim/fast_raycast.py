@@ -219,7 +219,8 @@ def _cast_multi_kernel(
 @numba.njit(cache=True)
 def _cast_poses_kernel(
     poses: FloatArray,
-    beam_angles: FloatArray,
+    beam_cos: FloatArray,
+    beam_sin: FloatArray,
     offset_x: float,
     max_range: float,
     seg: FloatArray,
@@ -227,7 +228,8 @@ def _cast_poses_kernel(
     n_poly: int,
     cyl: FloatArray,
 ) -> FloatArray:
-    """Beam i cast from the sensor at ``poses[i] (+) (offset_x, 0)`` along theta_i + beam_angles[i]."""
+    """Beam i cast from the sensor at ``poses[i] (+) (offset_x, 0)`` along theta_i + a_i, a_i given by its
+    cosine and sine: direction = R(theta_i) (cos a_i, sin a_i)."""
     nb = poses.shape[0]
     ox = np.empty(nb)
     oy = np.empty(nb)
@@ -238,9 +240,8 @@ def _cast_poses_kernel(
         s = math.sin(poses[i, 2])
         ox[i] = poses[i, 0] + c * offset_x
         oy[i] = poses[i, 1] + s * offset_x
-        a = poses[i, 2] + beam_angles[i]
-        dx[i] = math.cos(a)
-        dy[i] = math.sin(a)
+        dx[i] = c * beam_cos[i] - s * beam_sin[i]
+        dy[i] = s * beam_cos[i] + c * beam_sin[i]
     return _cast_multi_kernel(ox, oy, dx, dy, max_range, seg, seg_poly, n_poly, cyl)
 
 
@@ -318,13 +319,14 @@ class FastRayCaster:
         )
 
     def ray_cast_poses(
-        self, poses: FloatArray, beam_angles_rad: FloatArray, offset_x_m: float, max_range_m: float
+        self, poses: FloatArray, beam_cos: FloatArray, beam_sin: FloatArray, offset_x_m: float, max_range_m: float
     ) -> FloatArray:
-        """Beam i from a sensor ``offset_x_m`` ahead of ``poses[i]`` (x, y, theta) at ``beam_angles_rad[i]``
-        from its heading; inf beyond ``max_range_m``."""
+        """Beam i from a sensor ``offset_x_m`` ahead of ``poses[i]`` (x, y, theta), at the angle whose cosine
+        and sine are ``beam_cos[i]``, ``beam_sin[i]`` from its heading; inf beyond ``max_range_m``."""
         return _cast_poses_kernel(
             np.ascontiguousarray(poses, dtype=np.float64),
-            np.ascontiguousarray(beam_angles_rad, dtype=np.float64),
+            np.ascontiguousarray(beam_cos, dtype=np.float64),
+            np.ascontiguousarray(beam_sin, dtype=np.float64),
             float(offset_x_m),
             float(max_range_m),
             self._seg,

@@ -188,7 +188,6 @@ class KinematicBackend:
         self._stamp_s = 0.0
         self._ready = False
         ang = self.lidar.angles_rad
-        self._beam_angles = ang
         self._beam_cos, self._beam_sin = np.cos(ang), np.sin(ang)
 
     def _set_world(self, world: World) -> None:
@@ -290,7 +289,8 @@ class KinematicBackend:
 
     def skewed_true_ranges(self, beam_poses: FloatArray) -> FloatArray:
         """Exact distance of beam i from base_scan at ``beam_poses[i]`` (x, y, theta of base_footprint)."""
-        return self._true_caster.ray_cast_poses(beam_poses, self._beam_angles, SCAN_OFFSET_X_M, self.lidar.max_range_m)
+        c = self._true_caster
+        return c.ray_cast_poses(beam_poses, self._beam_cos, self._beam_sin, SCAN_OFFSET_X_M, self.lidar.max_range_m)
 
     def _frame(self, *, collision: bool) -> SensorFrame:
         poses = self.sensors.beam_poses(self._stamp_s)
