@@ -167,7 +167,7 @@ def test_keyboard_interrupt_in_a_step_stops_then_disables_torque(clock: ScaledCl
 
 
 def test_drive_home_returns_to_the_session_origin(clock: ScaledClock) -> None:
-    fast = ScaledClock(4.0)
+    fast = clock  # 2x: at 4x a 125 ms scheduling hiccup on a loaded host would already trip the 0.5 s watchdog
     with EmulatedTurtleBot3(clock=fast) as rig:
         # the fixed-scan plant's lidar sees one scan wherever the robot goes: a frozen lidar by design
         b = TurtleBot3Backend(rig.backend_config(home_tolerance_m=0.02, frozen_scan_steps=None), clock=fast)

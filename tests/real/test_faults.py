@@ -67,8 +67,10 @@ def test_reboot_mid_run_is_flagged_and_its_tick_jump_never_integrated(
     assert true0 is not None and true is not None
     travelled = float(np.hypot(*(true[:2] - true0[:2])))
     assert travelled > 0.1
-    # odometry misses only the few ms between the last read before the reboot and the one after it
-    assert abs(float(pose[0]) - travelled) < 0.01
+    # odometry misses only the interval between the last read before the reboot and the first one after it,
+    # which lies inside the reboot frame's step: at 0.1 m/s that is at most 0.1 x its duration
+    lost_max = 0.1 * (frames[4].stamp_s - frames[3].stamp_s) + 0.002
+    assert 0.0 <= travelled - float(pose[0]) <= lost_max, (travelled, float(pose[0]), lost_max)
     assert rig.opencr.reboots and not backend.closed
 
 

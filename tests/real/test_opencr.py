@@ -268,15 +268,15 @@ def test_close_still_stops_the_robot_after_a_transient_fault(board: OpenCR, open
 
 
 def test_host_side_command_timeout_zeroes_a_stale_command(opencr_emu: OpenCREmulator, clock: ScaledClock) -> None:
-    d = OpenCR(OpenCRConfig(port=opencr_emu.port, rx_timeout_ms=100.0, command_timeout_s=0.5), clock=clock)
+    d = OpenCR(OpenCRConfig(port=opencr_emu.port, rx_timeout_ms=100.0, command_timeout_s=1.0), clock=clock)
     d.connect()
     try:
         d.set_torque(True)
-        for _ in range(8):  # refreshed every 0.2 s: the command is held (no timeout)
+        for _ in range(8):  # refreshed every 0.2 s (5x inside the timeout, robust to oversleeping): held
             d.set_velocity(0.1, 0.0)
             clock.sleep(0.2)
         assert d.stats.command_timeouts == 0 and opencr_emu.last_command.linear_raw == 10
-        clock.sleep(1.0)  # the host stops commanding: zeroed after 0.5 s by the heartbeat thread
+        clock.sleep(2.0)  # the host stops commanding: zeroed after 1 s by the heartbeat thread
         assert d.stats.command_timeouts == 1
         last = opencr_emu.last_command
         assert last is not None and (last.linear_raw, last.angular_raw) == (0, 0)
