@@ -8,8 +8,10 @@ when it was born and whether it is confirmed:
 - a tentative landmark not confirmed within ``tentative_max_age_steps`` frames is pruned: marginalised
   out of the state (a wall fragment or a one-off false detection);
 - two landmarks that are statistically one point (D^2 = d^T S^-1 d < chi2.ppf(merge_prob, 2), with d the
-  difference of their positions and S its covariance, :meth:`EKFSLAM.landmark_pair_d2`) are merged by
-  conditioning the state on d = 0 (:meth:`EKFSLAM.merge_landmarks`);
+  difference of their positions and S its covariance, :meth:`EKFSLAM.landmark_pair_d2`), or physically
+  one (centres closer than ``landmark_min_separation_m``: two pillars of the nominal radius minus its
+  tolerance cannot stand closer; an over-confident filter fails the statistical test on duplicates mm
+  apart), are merged by conditioning the state on d = 0 (:meth:`EKFSLAM.merge_landmarks`);
 - while the filter is lost, a detection whose landmark would lie within ``relocalise_radius_m`` of a
   confirmed landmark may not start a new one: the map is re-observed, not duplicated.
 
@@ -24,6 +26,7 @@ frames whose corrections all pass the association gate.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Sequence
 
@@ -111,9 +114,11 @@ class LandmarkBook:
         d = np.linalg.norm(lm[:, None, :] - lm[None, :, :], axis=2)
         jj, kk = np.nonzero(np.triu(d < MERGE_PREFILTER_M, k=1))
         best: tuple[float, int, int] | None = None
+        sep = self.settings.landmark_min_separation_m
         for j, k in zip(jj.tolist(), kk.tolist(), strict=True):
             d2 = ekf.landmark_pair_d2(j, k)
-            if d2 < self._merge_d2 and (best is None or d2 < best[0]):
+            # statistically one point, or physically one: two pillars cannot stand closer than this
+            if (d2 < self._merge_d2 or d[j, k] < sep) and d2 < math.inf and (best is None or d2 < best[0]):
                 best = (d2, j, k)
         return None if best is None else (best[1], best[2])  # j < k: the older landmark is kept
 

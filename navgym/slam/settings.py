@@ -134,6 +134,7 @@ class SlamSettings:
     | ``confirm_hits`` | 3 | associations that confirm a tentative landmark |
     | ``tentative_max_age_steps`` | 25 | a tentative landmark not confirmed within this many steps is pruned |
     | ``merge_prob`` | 0.99 | landmark pairs with D^2 < chi2.ppf(merge_prob, 2) are merged |
+    | ``landmark_min_separation_m`` | 0.2 | ... and pairs closer than this (2 x (0.15 m - 0.05 m tolerance)) |
     | ``lost_nis_window`` / ``lost_nis_prob`` | 20 / 0.999 | lost if the mean of the last NIS values exceeds this band |
     | ``lost_after_steps`` | 150 | lost after this many steps without a localising update (map not empty) |
     | ``lost_inflation_xy_m`` / ``lost_inflation_rad`` | 0.25 / 0.1 | 1-sigma added to the pose when lost |
@@ -155,6 +156,7 @@ class SlamSettings:
     confirm_hits: int = 3
     tentative_max_age_steps: int = 25
     merge_prob: float = 0.99
+    landmark_min_separation_m: float = 0.2
     lost_nis_window: int = 20
     lost_nis_prob: float = 0.999
     lost_after_steps: int = 150
@@ -184,6 +186,7 @@ class SlamSettings:
             "scan_period_s",
             "relocalise_std_xy_m",
             "relocalise_std_rad",
+            "landmark_min_separation_m",
         ):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
