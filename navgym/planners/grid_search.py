@@ -3,7 +3,8 @@
 8-connected grid, step cost ``res`` (orthogonal) or ``sqrt(2) res`` (diagonal), times
 ``1 + w (p_a + p_b) / 2`` when the costmap's cost gradient is on; a diagonal step is allowed only if
 both orthogonal cells beside it are free (no corner cutting). A* uses the octile heuristic
-h(n) = res (max(|dr|, |dc|) + (sqrt 2 - 1) min(|dr|, |dc|)); Dijkstra is the same search with h = 0.
+h(n) = res (max(|dr|, |dc|) + (sqrt 2 - 1) min(|dr|, |dc|)) on a plain costmap, the Euclidean one with the
+cost gradient (both consistent); Dijkstra is the same search with h = 0.
 This module is the planner shell (endpoint checks, costmap cache, typed errors, world coordinates); the
 compiled search and its open sets are in ``navgym.planners.grid_kernels``.
 """
@@ -129,7 +130,7 @@ class _GridSearchPlanner:
 
 
 class AStarPlanner(_GridSearchPlanner):
-    """A* on the costmap (Algorithm 2): f(n) = g(n) + h(n), octile h (eq. 5.1)."""
+    """A* on the costmap (Algorithm 2): f(n) = g(n) + h(n) (eq. 5.1), octile h (Euclidean with the gradient)."""
 
     use_heuristic = True
     name = "A*"
