@@ -31,7 +31,6 @@ stops the robot (the backend closes).
 from __future__ import annotations
 
 import atexit
-import dataclasses
 import logging
 import math
 from collections import deque
@@ -47,7 +46,6 @@ from navgym.constants import (
     FIRMWARE_MAX_LINEAR_MPS,
     MAX_WHEEL_RADPS,
     ROBOT_RADIUS_M,
-    SCAN_OFFSET_X_M,
 )
 from navgym.geometry import wrap_angle
 from navgym.real import control_table as ct
@@ -62,13 +60,11 @@ from navgym.real.errors import (
 from navgym.real.faults import BatteryMonitor, FaultStats, FrozenScanMonitor, StallMonitor, TickGuard
 from navgym.real.lds01 import LDS01, LDS01Config, LidarScan
 from navgym.real.opencr import OpenCR, OpenCRConfig, OpenCRState
+from navgym.real.scan_geometry import deskew_scan, scan_collision
 from navgym.robot.backend import SensorFrame, Twist
-from navgym.slam.deskew import beam_times, period_from_rpm
-from navgym.slam.deskew import deskew_scan as deskew_beams
 from navgym.slam.motion import dead_reckon
 
 log = logging.getLogger(__name__)
-_BEAM_ANGLES = np.deg2rad(np.arange(360.0))
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,37 +119,6 @@ class TurtleBot3BackendConfig:
             )
         if self.frozen_scan_steps is not None and not 2 <= self.frozen_scan_steps <= 100:
             raise ValueError(f"frozen_scan_steps must be None or in [2, 100], got {self.frozen_scan_steps}")
-
-
-def scan_collision(scan: LidarScan | SensorFrame, radius_m: float, min_beams: int) -> bool:
-    """True if >= ``min_beams`` returns lie within ``radius_m`` of base_footprint (scan offset applied)."""
-    r = np.asarray(scan.ranges_m if isinstance(scan, LidarScan) else scan.scan, dtype=np.float64)
-    valid = np.asarray(scan.valid, dtype=bool)
-    x = r * np.cos(_BEAM_ANGLES) + SCAN_OFFSET_X_M  # base_scan -> base_footprint
-    y = r * np.sin(_BEAM_ANGLES)
-    return int(np.count_nonzero(valid & (np.hypot(x, y) < radius_m))) >= min_beams
-
-
-def deskew_scan(
-    scan: LidarScan,
-    history: deque[tuple[float, NDArray[np.float64]]],
-    t_frame: float,
-    min_range_m: float,
-    max_range_m: float,
-) -> LidarScan:
-    """The revolution as seen from the odometry pose at ``t_frame`` (:func:`navgym.slam.deskew.deskew_scan`
-    with the LDS-01 timing: device sample n = 359 - i is beam i, measured at stamp - T + (n + 0.5) T / 360,
-    T = 60 / rpm); binned to the nearest degree, the nearer return wins a shared bin, emptied bins read no
-    return, intensities follow their beams."""
-    t_beam = beam_times(scan.stamp_s, 360, period_from_rpm(scan.rpm))
-    stamps, poses = np.array([h[0] for h in history]), np.array([h[1] for h in history])
-    out = deskew_beams(
-        scan.ranges_m, scan.valid, t_beam, stamps, poses, t_frame, min_range_m=min_range_m, max_range_m=max_range_m
-    )
-    if not out.moved:  # no motion since the revolution began: nothing to move
-        return scan
-    intensity = np.where(out.valid, scan.intensities[np.maximum(out.source_index, 0)], 0).astype(np.uint16)
-    return dataclasses.replace(scan, ranges_m=out.ranges_m.astype(np.float32), valid=out.valid, intensities=intensity)
 
 
 def _arc(pose: NDArray[np.float64], dticks: NDArray[np.int64]) -> NDArray[np.float64]:
