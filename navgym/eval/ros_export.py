@@ -12,6 +12,8 @@ Topics, in REP-105 frames (``map`` -> ``odom`` -> ``base_footprint`` -> ``base_l
 | ``/landmarks`` | visualization_msgs/MarkerArray | each landmark a cylinder plus its 2-sigma covariance ellipse |
 | ``/plan`` | nav_msgs/Path | the current global plan, when it changes |
 | ``/ground_truth`` | nav_msgs/Odometry | true pose in ``map`` (simulation only) |
+| ``/joint_states`` | sensor_msgs/JointState | wheel angles [rad] from the encoder counts (what a replay integrates) |
+| ``/imu`` | sensor_msgs/Imu | the gyro's yaw rate, where the robot has one |
 
 Serialisation uses the ``rosbags`` package (pure Python, no ROS install), with ROS 2 Humble message
 definitions embedded in the file.
@@ -34,7 +36,9 @@ from navgym.robot.description import BURGER, RobotDescription
 __all__ = ["TOPICS", "RosbagRecorder"]
 
 FloatArray = NDArray[np.float64]
-TOPICS = ("/scan", "/odom", "/tf", "/tf_static", "/map", "/landmarks", "/plan", "/ground_truth")
+TOPICS = (
+    "/scan", "/odom", "/tf", "/tf_static", "/map", "/landmarks", "/plan", "/ground_truth", "/joint_states", "/imu",
+)  # fmt: skip
 
 
 def _require_rosbags() -> Any:
@@ -78,12 +82,12 @@ class RosbagRecorder:
         self.counts = dict.fromkeys(TOPICS, 0)
 
     # ------------------------------------------------------------------ message helpers
-    def _m(self, name: str, **kw: Any) -> Any:
-        return self._ts.types[name](**kw)
+    def _m(self, msgtype: str, /, **kw: Any) -> Any:
+        return self._ts.types[msgtype](**kw)
 
     def _stamp(self, t_s: float) -> Any:
-        sec = math.floor(t_s)
-        return self._m("builtin_interfaces/msg/Time", sec=int(sec), nanosec=round((t_s - sec) * 1e9) % 10**9)
+        sec, nanosec = divmod(round(t_s * 1e9), 10**9)  # carry: 1.9999999999 s is 2 s 0 ns, not 1 s 0 ns
+        return self._m("builtin_interfaces/msg/Time", sec=int(sec), nanosec=int(nanosec))
 
     def _header(self, t_s: float, frame: str) -> Any:
         return self._m("std_msgs/msg/Header", stamp=self._stamp(t_s), frame_id=frame)
@@ -150,9 +154,12 @@ class RosbagRecorder:
         landmark_covs: NDArray[np.floating[Any]] | None = None,
         grid: Any = None,
         plan: NDArray[np.floating[Any]] | None = None,
+        wheel_ticks: NDArray[np.integer[Any]] | None = None,
+        imu_yaw_rate_radps: float | None = None,
     ) -> None:
         """One step: the scan, both poses (odometry frame and SLAM/map frame), optionally the truth, the
-        landmarks (N, 2) with (N, 2, 2) covariances, the grid (an OccupancyGrid) and the plan (K, 2)."""
+        landmarks (N, 2) with (N, 2, 2) covariances, the grid (an OccupancyGrid), the plan (K, 2), the
+        cumulative encoder counts (left, right) and the gyro's yaw rate."""
         t = float(stamp_s)
         if not math.isfinite(t):
             raise ValueError(f"stamp_s must be finite, got {stamp_s!r}")
@@ -189,6 +196,19 @@ class RosbagRecorder:
             self._tf(t, "odom", "base_footprint", *map(float, odom)),
         ]
         self._write("/tf", "tf2_msgs/msg/TFMessage", t, self._m("tf2_msgs/msg/TFMessage", transforms=tfs))
+        if wheel_ticks is not None:
+            q = np.asarray(wheel_ticks, dtype=np.float64).reshape(2) * self._robot.rad_per_tick
+            js = self._m(
+                "sensor_msgs/msg/JointState",
+                header=self._header(t, "base_link"),
+                name=["wheel_left_joint", "wheel_right_joint"],
+                position=q,
+                velocity=np.zeros(0),
+                effort=np.zeros(0),
+            )
+            self._write("/joint_states", "sensor_msgs/msg/JointState", t, js)
+        if imu_yaw_rate_radps is not None:
+            self._write("/imu", "sensor_msgs/msg/Imu", t, self._imu(t, float(imu_yaw_rate_radps)))
         if true_pose is not None:
             truth = np.asarray(true_pose, dtype=np.float64).reshape(3)
             self._write("/ground_truth", "nav_msgs/msg/Odometry", t, self._odometry(t, "map", truth))
@@ -202,6 +222,21 @@ class RosbagRecorder:
             if self._last_plan is None or p.shape != self._last_plan.shape or not np.array_equal(p, self._last_plan):
                 self._write_plan(t, p)
                 self._last_plan = p.copy()
+
+    def _imu(self, t: float, yaw_rate: float) -> Any:
+        v0 = self._m("geometry_msgs/msg/Vector3", x=0.0, y=0.0, z=0.0)
+        unknown = np.zeros(9)
+        unknown[0] = -1.0  # REP-145: -1 in the first element = this field is not provided
+        return self._m(
+            "sensor_msgs/msg/Imu",
+            header=self._header(t, "imu_link"),
+            orientation=self._m("geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=unknown,
+            angular_velocity=self._m("geometry_msgs/msg/Vector3", x=0.0, y=0.0, z=yaw_rate),
+            angular_velocity_covariance=np.zeros(9),
+            linear_acceleration=v0,
+            linear_acceleration_covariance=unknown.copy(),
+        )
 
     def _write_static(self, t: float) -> None:
         d = self._robot

@@ -37,12 +37,15 @@ FloatArray = NDArray[np.float64]
 @dataclass(frozen=True, slots=True)
 class LogScan:
     """One scan: ``ranges_m`` (0.0 where ``valid`` is False) and the odometry pose (x, y, theta) of the
-    robot's reference point at ``stamp_s``."""
+    robot's reference point at ``stamp_s``; where the log has them, the cumulative wheel angles (left,
+    right) [rad] and the gyro's yaw rate [rad/s] at the scan."""
 
     stamp_s: float
     ranges_m: NDArray[np.float32]
     valid: NDArray[np.bool_]
     odom_pose: FloatArray
+    wheel_rad: FloatArray | None = None
+    imu_yaw_rate_radps: float | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -100,6 +100,7 @@ def read_rosbag(
         _check_order([s for s, _m in scans], scan_topic, p)
         od_t: list[float] = []
         od_p: list[FloatArray] = []
+        od_q: list[FloatArray] = []  # wheel angles, when the odometry comes from joint states
         if odom_topic is not None:
             for c, _t, raw in reader.messages(connections=need(odom_topic, "nav_msgs/msg/Odometry")):
                 m = reader.deserialize(raw, c.msgtype)
@@ -130,14 +131,18 @@ def read_rosbag(
                 prev = q
                 od_t.append(t)
                 od_p.append(pose.copy())
+                od_q.append(q)
             kind = "ticks"
         if len(od_t) < 2:
             raise ValueError(f"{p}: need at least 2 odometry messages, got {len(od_t)}")
-        imu: dict[float, float] = {}
+        imu_t: list[float] = []
+        imu_w: list[float] = []
         if imu_topic is not None:
             for c, _t, raw in reader.messages(connections=need(imu_topic, "sensor_msgs/msg/Imu")):
                 m = reader.deserialize(raw, c.msgtype)
-                imu[_stamp(m.header)] = float(m.angular_velocity.z)
+                imu_t.append(_stamp(m.header))
+                imu_w.append(float(m.angular_velocity.z))
+            _check_order(imu_t, imu_topic, p)
     first = scans[0][1]
     geom = LidarGeometry(
         beams=len(first.ranges),
@@ -151,13 +156,22 @@ def read_rosbag(
     keep = [(t, m) for t, m in scans if ot[0] <= t <= ot[-1]]
     if not keep:
         raise ValueError(f"{p}: no scan lies within the odometry's time span [{ot[0]:.3f}, {ot[-1]:.3f}] s")
-    poses = _interp_poses(ot, op, np.array([t for t, _m in keep]))
+    times = np.array([t for t, _m in keep])
+    poses = _interp_poses(ot, op, times)
+    wheels: list[FloatArray | None] = [None] * len(keep)
+    if od_q:
+        q = np.asarray(od_q)
+        wheels = list(np.stack([np.interp(times, ot, q[:, 0]), np.interp(times, ot, q[:, 1])], 1))
+    gyro: list[float | None] = [None] * len(keep)
+    if imu_t:  # the latest gyro reading at or before each scan
+        idx = np.searchsorted(np.asarray(imu_t), times, side="right") - 1
+        gyro = [imu_w[i] if i >= 0 else None for i in idx]
     out = []
-    for (t, m), pose in zip(keep, poses, strict=True):
+    for (t, m), pose, wheel, w in zip(keep, poses, wheels, gyro, strict=True):
         r = np.asarray(m.ranges, dtype=np.float64)
         if r.shape != (geom.beams,):
             raise ValueError(f"{p}: a scan at {t:.3f} s has {r.size} ranges, the first had {geom.beams}")
         ok = np.isfinite(r) & (r >= geom.range_min_m) & (r <= geom.range_max_m)
-        out.append(LogScan(t, np.where(ok, r, 0.0).astype(np.float32), ok, pose))
+        out.append(LogScan(t, np.where(ok, r, 0.0).astype(np.float32), ok, pose, wheel, w))
     laser_x = robot.lidar_x_m
     return RobotLog(p.name, geom, laser_x, tuple(out), kind)

@@ -102,3 +102,18 @@ def test_bad_arguments_are_named(tmp_path: Path) -> None:
         RosbagRecorder(tmp_path / "exists")
     with RosbagRecorder(tmp_path / "b") as rec, pytest.raises(ValueError, match="scan must have 360 ranges"):
         rec.add_step(0.0, scan=np.ones(180), odom_pose=(0, 0, 0), slam_pose=(0, 0, 0))
+
+
+def test_stamps_carry_into_the_next_second(tmp_path: Path) -> None:
+    # 1.9999999999 s must be 2 s + 0 ns (a naive floor + round gives 1 s + 0 ns: time running backwards)
+    bag = tmp_path / "carry"
+    with RosbagRecorder(bag) as rec:
+        for t in (1.8, 2.0 - 1e-10, 2.2):
+            rec.add_step(t, scan=np.ones(360), odom_pose=(0, 0, 0), slam_pose=(0, 0, 0))
+    with Reader(bag) as reader:
+        stamps = [
+            (m := TS.deserialize_cdr(raw, c.msgtype)).header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+            for c, _t, raw in reader.messages()
+            if c.topic == "/scan"
+        ]
+    np.testing.assert_allclose(stamps, [1.8, 2.0, 2.2], atol=1e-9)

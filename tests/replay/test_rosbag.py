@@ -53,8 +53,8 @@ def _write_joint_state_bag(
         sc = w.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=TS)
 
         def header(t: float) -> object:
-            sec = math.floor(t)
-            stamp = TS.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((t - sec) * 1e9))
+            sec, nanosec = divmod(round(t * 1e9), 10**9)
+            stamp = TS.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
             return TS.types["std_msgs/msg/Header"](stamp=stamp, frame_id="base_link")
 
         for t, (ql, qr) in zip(stamps, wheel, strict=True):
