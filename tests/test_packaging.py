@@ -31,6 +31,8 @@ from pathlib import Path
 
 import pytest
 
+import navgym
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "navgym"
 _CACHE_NAMES = ("__pycache__",)
@@ -236,11 +238,11 @@ def test_installed_package_is_the_wheel(installed: Installed) -> None:
 
 
 def test_version(installed: Installed) -> None:
-    cli = (installed.python.parents[1] / "lib").glob("python3*/site-packages/navgym/cli.py")
-    if '"--version"' not in next(cli).read_text():
-        pytest.skip("navgym --version is not in cli.py yet (being added by another change)")
     out = _run([str(installed.navgym), "--version"], installed.workdir, installed.env)
-    assert importlib.metadata.version("navgym") in out.stdout
+    assert out.stdout.strip() == f"navgym {importlib.metadata.version('navgym')}"
+    with zipfile.ZipFile(installed.wheel) as z:
+        meta = z.read(next(n for n in z.namelist() if n.endswith(".dist-info/METADATA"))).decode()
+    assert re.search(rf"^Version: {re.escape(navgym.__version__)}$", meta, flags=re.M)  # one source of truth
 
 
 def test_demo_runs_from_the_wheel(installed: Installed) -> None:
