@@ -1,11 +1,12 @@
 """Scan-matching path speed (issue 11): de-skew, scan-to-map match, pose updates, against the PyBullet step.
 
 Map: a 384 x 384 grid at 0.05 m (the TurtleBot3 map size) built from 200 LDS-01 scans at random free poses
-in turtlebot3_world (true poses). Matches: 200 other random poses, 360 beams, prior = truth + uniform
-(+-8 cm, +-8 cm, +-3 deg), default ``ScanMatchConfig``. Baseline in the same run: one unwrapped
+(true poses). Matches: 200 other random poses, 360 beams, prior = truth + uniform (+-8 cm, +-8 cm, +-3 deg),
+default ``ScanMatchConfig``. Table 1, timed in turtlebot3_world; baseline in the same run: one unwrapped
 ``PyBulletBackend.step`` (0.2 s of physics + the 360-ray scan), the budget the whole estimator must fit in
 (target for the match: <= 0.5x of it); and the same coarse lattice scored with vectorised numpy, to show
-what the compiled loop buys. The accuracy line is for information (it is asserted in tests/slam).
+what the compiled loop buys. Table 2: accuracy and pose NEES in turtlebot3_world with and without its
+pillars (for information and for choosing ``sigma_m``; correctness is asserted in tests/slam).
 
 Run: ``.venv/bin/python -m benchmarks scan_match``.
 """
@@ -103,26 +104,45 @@ def _pybullet_step_s(world: World) -> float | None:
         b.close()
 
 
-def main() -> None:
-    world = make_world("turtlebot3_world")
-    lc = LidarConfig()
-    rng = np.random.default_rng(0)
+def _matches(world: World, lc: LidarConfig, rng: np.random.Generator) -> tuple[MatchMap, list, list]:
+    """The map of ``world`` from 200 scans at true poses, and N_MATCHES (truth, points, prior) with results."""
     grid = OccupancyGrid(384 * 0.05, 384 * 0.05, 0.05, (-9.6, -9.6))
     for pose, r, v in _scans(world, lc, 200, rng):
         grid.update(pose, r, v)
-    t_build = _time_per_call(lambda: MatchMap(grid), min_time_s=0.5, repeats=3)
     mmap = MatchMap(grid)
-    cfg = mmap.config
     cases = []
     for pose, r, v in _scans(world, lc, N_MATCHES, rng):
         off = np.array([rng.uniform(-0.08, 0.08), rng.uniform(-0.08, 0.08), math.radians(rng.uniform(-3, 3))])
         cases.append((pose, scan_points(r, v), pose + off))
-    n_pts = np.mean([len(p) for _, p, _ in cases])
-    t_match = _time_per_call(lambda: [match_scan(mmap, p, q) for _, p, q in cases], repeats=3) / len(cases)
-    results = [match_scan(mmap, p, q) for _, p, q in cases]
+    return mmap, cases, [match_scan(mmap, p, q) for _, p, q in cases]
+
+
+def _quality_line(name: str, cases: list, results: list, sigma_m: float) -> str:
     err = np.array([pose_error(t, m.pose) for (t, _, _), m in zip(cases, results, strict=True)])
-    ok = np.array([m.ok for m in results])
     nees = np.array([pose_nees(t, m.pose, m.cov) for (t, _, _), m in zip(cases, results, strict=True)])
+    e_xy = np.hypot(err[:, 0], err[:, 1])
+    lo, hi = chi2_band(3, len(cases), 0.95)
+    return (
+        f"| {name} | {sum(m.ok for m in results)}/{len(cases)} | {1e3 * np.median(e_xy):.1f} | {1e3 * e_xy.max():.1f} "
+        f"| {math.degrees(np.median(np.abs(err[:, 2]))):.2f} | {math.degrees(np.abs(err[:, 2]).max()):.2f} "
+        f"| {nees.mean():.2f} [{lo:.2f}, {hi:.2f}] | {np.median(nees):.2f} | {sigma_m} |"
+    )
+
+
+def main() -> None:
+    world = make_world("turtlebot3_world")
+    lc = LidarConfig()
+    rng = np.random.default_rng(0)
+    mmap, cases, results = _matches(world, lc, rng)
+    bare = make_world("turtlebot3_world-nopillars")
+    _, bare_cases, bare_results = _matches(bare, lc, rng)
+    grid = OccupancyGrid(384 * 0.05, 384 * 0.05, 0.05, (-9.6, -9.6))
+    for pose, r, v in _scans(world, lc, 200, rng):
+        grid.update(pose, r, v)
+    t_build = _time_per_call(lambda: MatchMap(grid), min_time_s=0.5, repeats=3)
+    cfg = mmap.config
+    n_pts = np.mean([len(p) for _, p, _ in cases])
+    t_match = _time_per_call(lambda: [match_scan(mmap, p, q) for _, p, q in cases[:50]], repeats=3) / 50
     # the lattice alone, compiled and numpy, on the first case with the matcher's own lattice
     _, pts0, prior0 = cases[0]
     k = math.ceil(cfg.window_xy_m / mmap.resolution_m - 1e-9)
@@ -171,7 +191,7 @@ def main() -> None:
     print("|---|---:|---:|---|")
     pyb = "not available" if t_pyb is None else f"{1e3 * t_pyb:.3f}"
     print(f"| baseline: PyBulletBackend.step (0.2 s, 360-ray scan), turtlebot3_world | {pyb} | 1.000 | - |")
-    print(f"| match_scan, {n_pts:.0f} points, 384x384 @ 0.05 m, mean of {len(cases)} poses | {1e3 * t_match:.3f} "
+    print(f"| match_scan, {n_pts:.0f} points, 384x384 @ 0.05 m, mean of 50 poses | {1e3 * t_match:.3f} "
           f"| {ratio(t_match)} | <= 0.5 |")  # fmt: skip
     print(f"| - coarse lattice alone ({len(dths)}x{len(shifts)}x{len(shifts)} poses, {len(sub)} points), numba "
           f"| {1e3 * t_lat:.3f} | {ratio(t_lat)} | - |")  # fmt: skip
@@ -182,19 +202,12 @@ def main() -> None:
     print(f"| deskew_scan, 360 beams, 5 odometry samples | {1e3 * t_deskew:.3f} | {ratio(t_deskew)} | - |")
     print(f"| pose_update_inplace, state 3+2x20 | {1e3 * t_upd:.3f} | {ratio(t_upd)} | - |")
     print(f"| relative_heading_update_inplace, state 3+2x20 | {1e3 * t_rel:.3f} | {ratio(t_rel)} | - |")
-    e_xy = np.hypot(err[:, 0], err[:, 1])
     print(
-        f"\naccuracy over the {len(cases)} matches (LDS-01 noise, map from true poses): {ok.sum()}/{len(cases)} ok; "
-        f"position error median {1e3 * np.median(e_xy):.1f} mm, max {1e3 * e_xy.max():.1f} mm; heading error "
-        f"median {math.degrees(np.median(np.abs(err[:, 2]))):.2f} deg, "
-        f"max {math.degrees(np.abs(err[:, 2]).max()):.2f} deg"
+        "\nquality (LDS-01 noise, maps from 200 scans at true poses, priors +-8 cm / +-3 deg off; the NEES band "
+        "is for independent matches):\n"
     )
-    lo, hi = chi2_band(3, len(cases), 0.95)
-    print(
-        f"consistency: mean pose NEES {nees.mean():.2f} (3 expected, 95 % band for {len(cases)} independent "
-        f"matches [{lo:.2f}, {hi:.2f}]), median {np.median(nees):.2f}, sigma_m = {cfg.sigma_m} m"
-    )
-
-
-if __name__ == "__main__":
-    main()
+    print("| world | ok | position error median [mm] | max [mm] | heading median [deg] | max [deg] "
+          "| mean pose NEES (3 expected) [95 % band] | median NEES | sigma_m [m] |")  # fmt: skip
+    print("|---|---:|---:|---:|---:|---:|---|---:|---:|")
+    print(_quality_line("turtlebot3_world", cases, results, cfg.sigma_m))
+    print(_quality_line("turtlebot3_world-nopillars", bare_cases, bare_results, cfg.sigma_m))

@@ -48,9 +48,10 @@ class ScanMatchConfig:
     ``sigma_m``: std of an end point's distance to the mapped surface (range noise, map discretisation
     and surface roughness together); the covariance scales with it, so it must be honest. Independent
     errors would give sqrt(0.01^2 + (0.05 / sqrt(12))^2) = 0.018 m for the LDS-01 on a 5 cm grid, but
-    neighbouring beams hit the same cells of a map built from scans as noisy, so the errors are correlated;
-    0.04 m gives a mean pose NEES of 2.9 (3 expected) over 200 matches on a turtlebot3_world map built from
-    LDS-01 scans (0.025 m gave 7.3; see benchmarks/bench_scan_match.py, which prints it).
+    neighbouring beams hit the same cells and a wall is stored at cell centres (a match on a 5 cm grid is
+    biased by up to ~1.5 cm where few walls are in view), so the errors are correlated. The default, one
+    cell (0.05 m), gives a mean pose NEES of 1.9 (3 expected) on turtlebot3_world and about 4 with its
+    pillars removed (walls only); 0.025 m gave 7.3 and 8-12 (benchmarks/bench_scan_match.py prints both).
     ``outlier_prob``: likelihood floor w in known space;
     ``unknown_prob``: floor u on unknown cells (w < u < 1). ``occupied_min_logodds``: a cell is occupied
     when observed and l > this. ``max_distance_m``: the distance field's cap. ``window_xy_m``/
@@ -61,7 +62,7 @@ class ScanMatchConfig:
     points, inliers (d < 3 sigma) or points on observed cells is not ``ok``.
     """
 
-    sigma_m: float = 0.04
+    sigma_m: float = 0.05
     outlier_prob: float = 0.02
     unknown_prob: float = 0.1
     occupied_min_logodds: float = 0.0
