@@ -1,23 +1,35 @@
 """Correlative scan-to-map matching against the occupancy grid (Olson 2009 style), with a covariance.
 
-Sensor model: each scan end point p_i (robot frame) seen from pose x lands at T(x) p_i in the map, and its
-distance d_i to the nearest occupied cell centre is N(0, sigma^2) for a hit on the mapped surface, with a
-floor w for anything else (clutter, dynamic objects, map error):
+Sensor model: each scan end point p_i (robot frame) seen from pose x lands at T(x) p_i in the map (eq. 4.7),
+and its distance d_i to the nearest occupied cell centre is N(0, sigma^2) for a hit on the mapped surface,
+with a floor w for anything else (clutter, dynamic objects, map error):
 
     s_i(x) = log((1 - w) exp(-d_i^2 / (2 sigma^2)) + w),      S(x) = sum_i s_i(x)   (log-likelihood)
 
 On a cell never observed (unknown) the floor is log(u) with u > w: an end point in unknown space is
 weaker evidence against the pose than one in space the map knows is free, and is never scored as free.
 
-Search (``match``): (1) a coarse lattice over a window around the prior pose, translations in whole
+Search (``match_scan``): (1) a coarse lattice over a window around the prior pose, translations in whole
 cells and rotations of one cell at the typical point range, scored by nearest-cell lookups of s with
 sigma blurred to at least one cell (Olson's smoothed lookup table); (2) Levenberg-Marquardt on S from the
-best lattice pose, d^2 read by cubic convolution so S is smooth; (3) the covariance of the pose from the
-score distribution: its curvature at the peak (the Gaussian fit to exp(S), Laplace), each principal
-information floored at a uniform distribution over the window (a direction the scan does not constrain,
-such as along a corridor, gets the window's variance), plus Olson's second moment of the lattice
-distribution exp(S_k) about the match over the lattice poses more than one step away from the best
-(a second mode or a flat valley the curvature cannot see). ``MatchResult.ok`` says whether to trust it.
+best lattice pose, d^2 read by cubic convolution so S is smooth, steps kept within one lattice step (first
+on the blurred model when sigma is well below a cell); (3) the covariance of the pose from the score
+distribution: its curvature at the peak (the Gaussian fit to exp(S), Laplace), each principal information
+floored at a uniform distribution over the window (a direction the scan does not constrain, such as along
+a corridor, gets the window's variance), plus Olson's second moment of the lattice distribution exp(S_k)
+about the match over the lattice poses more than one step away from the best (a second mode or a flat
+valley the curvature cannot see). ``MatchResult.ok`` says whether to trust it.
+
+Use (a pose measurement for :func:`navgym.slam.pose_update.pose_update_inplace`)::
+
+    mmap = MatchMap(grid)                                   # rebuild when the grid has changed enough
+    pts, ok = deskew_points(ranges, valid, beam_times(stamp), stamps, odom_poses, t_frame)
+    res = match_scan(mmap, pts[ok], prior_pose)             # match before adding this scan to the grid
+    if res.ok:
+        pose_update_inplace(x, P, res.pose, res.cov, gate_d2=chi2.ppf(0.999, 3))
+
+The measurement is relative to the map, which was built from earlier estimates: its covariance says how
+well the scan fits the map, not how well the map fits the world.
 """
 
 from __future__ import annotations
