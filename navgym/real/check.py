@@ -2,7 +2,8 @@
 
 Pings the OpenCR (model, firmware), prints battery, IMU and encoder readings, spins the LDS-01 for
 ``--scans`` revolutions and prints per-revolution statistics, then stops both devices. Exit code 0 if
-everything answered, 1 otherwise (the error says what to fix).
+everything answered within its limits, 1 otherwise (the error says what to fix): a battery below the
+cut-off or a lidar far from 300 rpm fails the check, a battery below the low-battery level is a warning.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from navgym.real.backend import TurtleBot3BackendConfig
 from navgym.real.clock import Clock, MonotonicClock
 from navgym.real.errors import RealRobotError
 from navgym.real.lds01 import LDS01, LDS01Config
@@ -32,7 +34,15 @@ def run(args: argparse.Namespace | Any, *, clock: Clock | None = None) -> int:
             f" ({'Burger' if fw.model_information == 1 else 'not a Burger'}), firmware {fw.firmware_version}"
         )
         st = board.read_state()
-        print(f"  battery {st.battery_v:.2f} V ({st.battery_pct:.0f} %), device status {st.device_status}")
+        limits = TurtleBot3BackendConfig()
+        verdict = (
+            f"BELOW the {limits.battery_cutoff_v:.1f} V cut-off"
+            if st.battery_v < limits.battery_cutoff_v
+            else f"low (below {limits.battery_low_v:.1f} V): charge soon"
+            if st.battery_v < limits.battery_low_v
+            else "ok"
+        )
+        print(f"  battery {st.battery_v:.2f} V ({st.battery_pct:.0f} %) {verdict}, device status {st.device_status}")
         print(
             f"  IMU gyro {np.round(st.gyro_radps, 4).tolist()} rad/s, orientation wxyz "
             f"{np.round(st.orientation_wxyz, 4).tolist()} (yaw {st.yaw_rad:+.3f} rad)"
@@ -40,6 +50,7 @@ def run(args: argparse.Namespace | Any, *, clock: Clock | None = None) -> int:
         print(f"  wheel ticks {st.ticks.tolist()}, velocity {st.wheel_velocity_units.tolist()} x 0.229 rpm")
         lidar.start()
         seq = -1
+        s = None
         for _ in range(int(args.scans)):
             s = lidar.wait_scan(seq, timeout_s=3.0)
             seq = s.seq
@@ -54,7 +65,16 @@ def run(args: argparse.Namespace | Any, *, clock: Clock | None = None) -> int:
             f"  packets ok {ls.packets_ok}, rejected {ls.packets_rejected}, dropped {ls.packets_dropped}, "
             f"garbage bytes {ls.garbage_bytes}"
         )
-        print(f"OpenCR comm: {board.stats.transactions} transactions, {board.stats.retries} retries")
+        print(
+            f"OpenCR comm: {board.stats.transactions} transactions, {board.stats.retries} retries, "
+            f"{board.stats.data_glitches} out-of-range reads retried"
+        )
+        if st.battery_v < limits.battery_cutoff_v:
+            print(f"check failed: battery {st.battery_v:.2f} V is below the {limits.battery_cutoff_v:.1f} V cut-off")
+            return 1
+        if s is not None and not lidar.config.rpm_ok(s.rpm):
+            print(f"check failed: LDS-01 motor at {s.rpm:.1f} rpm, expected {lidar.config.nominal_rpm:.0f} rpm")
+            return 1
         return 0
     except RealRobotError as e:
         print(f"check failed: {e}")

@@ -223,3 +223,25 @@ def test_a_glitch_mid_episode_does_not_close_the_backend(backend: TurtleBot3Back
     rig.opencr.inject_value(ct.ADDR_BATTERY_VOLTAGE, struct.pack("<I", 2100), 1)
     f = backend.step(Twist(0.1, 0.0), 0.2)
     assert not backend.closed and f.extras["opencr_data_glitches"] == 1 and f.extras["battery_v"] == 12.0
+
+
+@pytest.mark.parametrize(
+    ("battery_v", "rpm", "code", "expect"),
+    [
+        (12.0, 300.0, 0, "battery 12.00 V (83 %) ok"),
+        (11.05, 300.0, 0, "low (below 11.1 V): charge soon"),
+        (10.8, 300.0, 1, "check failed: battery 10.80 V is below the 11.0 V cut-off"),
+        (12.0, 240.0, 1, "check failed: LDS-01 motor at 240.0 rpm, expected 300 rpm"),
+    ],
+)
+def test_real_check_fails_on_a_flat_battery_or_an_off_speed_lidar(
+    clock: ScaledClock, capsys: pytest.CaptureFixture[str], battery_v: float, rpm: float, code: int, expect: str
+) -> None:
+    import argparse
+
+    from navgym.real import check
+
+    with EmulatedTurtleBot3(clock=clock, rpm=rpm, opencr_config=OpenCREmulatorConfig(battery_v=battery_v)) as rig:
+        args = argparse.Namespace(opencr_port=rig.opencr.port, lidar_port=rig.lds.port, scans=2)
+        assert check.run(args, clock=clock) == code
+    assert expect in capsys.readouterr().out

@@ -128,6 +128,11 @@ class OpenCREmulator(PtyDevice):
         self.faults_applied = 0
         self.reboots: list[float] = []
         self.crc_errors = 0
+        if plant is not None:
+            # the first plant step may compile kernels (numba: ~1 s): never inside the first status reply,
+            # where a driver with a 50 ms reply timeout would see a dead board
+            plant.advance(Twist(0.0, 0.0), self.config.tick_s)
+            plant.scan()
         self._init_table()
 
     # ------------------------------------------------------------------ lifecycle
