@@ -110,6 +110,7 @@ class SlamPipeline:
         if not isinstance(self.settings, SlamSettings):
             raise ValueError(f"settings must be a SlamSettings, got {type(self.settings).__name__}")
         self.ekf_config, self.landmark_config = self.settings.resolve(odometry, lidar, sensing)
+        self._gate_d2 = self.ekf_config.gate_d2  # chi2.ppf once, not per frame
         n = 360 if angles_rad is None else len(angles_rad)
         self.angles_rad: FloatArray = (
             np.arange(n) * (2.0 * np.pi / n) if angles_rad is None else np.asarray(angles_rad, dtype=np.float64)
@@ -284,7 +285,7 @@ class SlamPipeline:
         merged, pruned = self.book.maintain(self.ekf)
         localised = stats.associated > 0
         has_map = bool(self.book.confirmed.any())
-        if mon.observe(stats.nis, localised, gate_d2=self.ekf_config.gate_d2, has_map=has_map):
+        if mon.observe(stats.nis, localised, gate_d2=self._gate_d2, has_map=has_map):
             self.ekf.inflate_pose_cov(np.diag([st_.lost_inflation_xy_m**2] * 2 + [st_.lost_inflation_rad**2]))
             log.info("SLAM lost (%s): pose covariance inflated, re-localising", mon.reason)
         pose, cov = self.map_pose()
