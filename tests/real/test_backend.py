@@ -44,6 +44,7 @@ def test_frames_follow_the_contract_and_odometry_matches_the_emulated_motion(
     assert f0.scan.dtype == np.float32 and f0.valid.dtype == np.bool_ and f0.stamp_s == 0.0
     true0 = rig.opencr.pose()
     assert true0 is not None
+    wheels0 = rig.plant.ticks.copy()  # the plant's true wheel angles as encoder counts
     pose, prev = true0.copy(), f0
     for cmd in [Twist(0.15, 0.4)] * 6 + [Twist(0.1, -1.2)] * 4 + [Twist(0.0, 0.0)] * 2:  # stop, then compare
         f = backend.step(cmd, 0.2)
@@ -52,6 +53,8 @@ def test_frames_follow_the_contract_and_odometry_matches_the_emulated_motion(
         prev = f
     true = rig.opencr.pose()
     assert true is not None and np.hypot(*(true[:2] - true0[:2])) > 0.2
+    # the reported ticks are the wheels' true rotation since reset, exactly (whatever the host's timing)
+    assert (f.ticks - f0.ticks).tolist() == (rig.plant.ticks - wheels0).tolist()
     # dead reckoning from the reported ticks reproduces the emulated motion to tick quantisation
     assert np.hypot(*(pose[:2] - true[:2])) < 2e-3 and abs(pose[2] - true[2]) < 2e-3
 
