@@ -163,50 +163,52 @@ class SensingProfile:
 
     @classmethod
     def datasheet(cls) -> SensingProfile:
+        """Errors at the LDS-01 datasheet and plausible TurtleBot3 tolerances (the default)."""
         return cls(
             "datasheet",
             LidarErrors(
-                range_scale_bound=0.01,  # inside the +-5 % accuracy band (issue 11: +-1 %)
-                range_offset_bound_m=0.010,  # inside the +-15 mm band below 0.5 m (issue 11: +-10 mm)
-                precision_band_sigmas=2.0,  # the +-10 mm / +-3.5 % precision band as 2 sigma
-                dropout_prob=0.02,  # assumption: ~2 % of beams lost at any range
-                dropout_far_prob=0.10,  # assumption: +10 % at 3.5 m, rising from 2.5 m
-                mixed_none_prob=0.3,  # assumption
+                range_scale_bound=0.01,  # datasheet accuracy +-5.0 % (0.5-3.5 m); issue 11: +-1 % per unit
+                range_offset_bound_m=0.010,  # datasheet accuracy +-15 mm (0.12-0.5 m); issue 11: +-10 mm
+                precision_band_sigmas=2.0,  # datasheet precision +-10 mm / +-3.5 %, read as 2 sigma
+                dropout_prob=0.02,  # assumption (issue 11): ~2 % of beams lost at any range
+                dropout_far_prob=0.10,  # assumption: +10 % at 3.5 m, rising linearly from 2.5 m
+                mixed_none_prob=0.3,  # assumption: a straddling beam reads no return 3 times in 10
             ),
             OdometryErrors(
-                wheel_radius_bound=0.01,  # +-1 % per wheel (tyre wear, load)
-                track_bound=0.01,  # +-1 % (contact patch across the 18 mm tyre width)
-                slip_std=0.015,  # ~2 % in typical driving: 1.5 % + up to 1 % each with accel and turning
+                wheel_radius_bound=0.01,  # assumption (issue 11): +-1 % per wheel (tyre wear, load)
+                track_bound=0.01,  # assumption (issue 11): +-1 % (contact across the 18 mm tyre width)
+                slip_std=0.015,  # assumption (issue 11, ~2 %): 1.5 % + up to 1 % with accel, 1 % turning
                 slip_std_per_accel=0.01,
                 slip_std_per_turn=0.01,
-                imu_bias_bound_radps=0.0010642,  # one gyro LSB left after the start-up calibration
-                imu_noise_std_radps=2e-4,  # Gazebo's tb3_imu noise per 200 Hz sample
+                imu_bias_bound_radps=0.0010642,  # assumption: one gyro LSB (facts 3.3) left after calibration
+                imu_noise_std_radps=2e-4,  # Gazebo's tb3_imu gyro noise per 200 Hz sample (facts 7)
             ),
-            pillar_radius_bound_m=0.005,
+            pillar_radius_bound_m=0.005,  # assumption (issue 11): +-5 mm manufacturing tolerance
         )
 
     @classmethod
     def harsh(cls) -> SensingProfile:
+        """The datasheet's accuracy band at its edges, precision as 1 sigma, doubled wheel tolerances."""
         return cls(
             "harsh",
             LidarErrors(
-                range_scale_bound=0.03,  # issue 11: up to +-3 %
-                range_offset_bound_m=0.015,  # the +-15 mm accuracy band edge
-                precision_band_sigmas=1.0,  # precision band as 1 sigma
-                dropout_prob=0.04,
-                dropout_far_prob=0.20,
-                mixed_none_prob=0.5,
+                range_scale_bound=0.03,  # issue 11: scale up to +-3 % (inside the +-5 % accuracy band)
+                range_offset_bound_m=0.015,  # the +-15 mm accuracy band's edge
+                precision_band_sigmas=1.0,  # the precision band as 1 sigma
+                dropout_prob=0.04,  # assumption: twice the datasheet profile's
+                dropout_far_prob=0.20,  # assumption: twice the datasheet profile's
+                mixed_none_prob=0.5,  # assumption
             ),
             OdometryErrors(
-                wheel_radius_bound=0.02,
-                track_bound=0.02,
-                slip_std=0.03,  # 3 % .. 5 %
+                wheel_radius_bound=0.02,  # issue 11: +-2 % per wheel
+                track_bound=0.02,  # issue 11: +-2 %
+                slip_std=0.03,  # issue 11: 3 % .. 5 % (3 % + up to 1 % with accel, 1 % turning)
                 slip_std_per_accel=0.01,
                 slip_std_per_turn=0.01,
-                imu_bias_bound_radps=3 * 0.0010642,
-                imu_noise_std_radps=1e-3,
+                imu_bias_bound_radps=3 * 0.0010642,  # assumption: three gyro LSB
+                imu_noise_std_radps=1e-3,  # assumption: 5x Gazebo's
             ),
-            pillar_radius_bound_m=0.010,
+            pillar_radius_bound_m=0.010,  # issue 11: +-10 mm
         )
 
 

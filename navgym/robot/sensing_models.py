@@ -255,7 +255,7 @@ def measure_scan(
     variates per scan (5 per beam) whatever the geometry, so a seed gives the same draws everywhere."""
     r = np.ascontiguousarray(true_ranges_m, dtype=np.float64)
     u = rng.random((4, r.shape[0]))
-    noise = rng.standard_normal(r.shape[0])
+    noise = np.asarray(rng.standard_normal(r.shape[0]), dtype=np.float64)
     r = _mixed_kernel(r, u, errors.mixed_jump_m, errors.mixed_none_prob)
     std, far, cfg = _kernel_params(errors, config)
     return _measure_kernel(r, u, noise, truth.range_scale, truth.range_offset_m, std, far, cfg)  # type: ignore[no-any-return]
