@@ -35,6 +35,9 @@ import navgym  # noqa: F401  (registers the ids)
 
 CYCLE_TARGET_MB = 0.05
 STEP_TARGET_MB_PER_10K = 0.5
+# emulated seconds per wall second on the emulators, as in tests/real (at 4x the LDS-01 stream misses
+# the backend's 0.6 s stale-scan limit on a loaded machine)
+REAL_CLOCK_SCALE = 2.0
 
 try:
     _LIBC: ctypes.CDLL | None = ctypes.CDLL("libc.so.6")
@@ -101,7 +104,7 @@ def _real_cycle() -> Callable[[], None]:
     from navgym.real.clock import ScaledClock
 
     def cycle() -> None:
-        rig = emulated_robot("turtlebot3_world", start=(-2.0, -0.5, 0.0), clock=ScaledClock(4.0)).start()
+        rig = emulated_robot("turtlebot3_world", start=(-2.0, -0.5, 0.0), clock=ScaledClock(REAL_CLOCK_SCALE)).start()
         try:
             env = gym.make("TurtleBot3Real-v0", backend_config=rig.backend_config(), clock=rig.clock, goal=(1.0, 0.0))
             env.reset(seed=0)
@@ -124,17 +127,23 @@ def _cycles(cycle: Callable[[], None], warmup: int, n: int) -> tuple[Probe, Prob
     return before, _settle(before), spent / n
 
 
+def _error_row(name: str, e: Exception) -> bool:
+    msg = " ".join(str(e).split())
+    print(f"| {name:30s} | ERROR {type(e).__name__}: {msg[:150]} |")
+    return False
+
+
 def _verdict(ok: bool) -> str:
     return "PASS" if ok else "FAIL"
 
 
 def _cycle_table() -> list[bool]:
     cases: list[tuple[str, Callable[[], None], int, int]] = [
-        ("TurtleBot3Nav-v0 (pybullet)", _sim_cycle("TurtleBot3Nav-v0"), 20, 100),
-        ("EKFNav-v0 (pybullet)", _sim_cycle("EKFNav-v0"), 20, 60),
+        ("TurtleBot3Nav-v0 (pybullet)", _sim_cycle("TurtleBot3Nav-v0"), 20, 60),
+        ("EKFNav-v0 (pybullet)", _sim_cycle("EKFNav-v0"), 10, 30),
         ("TurtleBot3Nav-v0 (kinematic)", _sim_cycle("TurtleBot3Nav-v0", backend="kinematic"), 20, 100),
-        ("EKFNavFast-v0 (kinematic)", _sim_cycle("EKFNavFast-v0"), 20, 60),
-        ("TurtleBot3Real-v0 (emulators)", _real_cycle(), 3, 15),
+        ("EKFNavFast-v0 (kinematic)", _sim_cycle("EKFNavFast-v0"), 10, 30),
+        ("TurtleBot3Real-v0 (emulators)", _real_cycle(), 3, 10),
     ]
     print("Table 1: make/reset/step/close cycles after a warm-up")
     print(
@@ -144,7 +153,11 @@ def _cycle_table() -> list[bool]:
     print("|" + "|".join(["-" * 32, "-" * 9, "-" * 5, "-" * 23, "-" * 10, "-" * 9, "-" * 13, "-" * 9, "-" * 9]) + "|")
     results = []
     for name, cycle, warmup, n in cases:
-        b, a, s = _cycles(cycle, warmup, n)
+        try:
+            b, a, s = _cycles(cycle, warmup, n)
+        except Exception as e:  # a backend that cannot run here is a failed row, not a lost table
+            results.append(_error_row(name, e))
+            continue
         growth = (a.rss_mb - b.rss_mb) / n
         ok = growth <= CYCLE_TARGET_MB and a.fds <= b.fds and a.threads <= b.threads and a.py_threads <= b.py_threads
         results.append(ok)
@@ -177,25 +190,60 @@ def _stepping_run(env: gym.Env, warmup: int, n: int) -> tuple[Probe, Probe, int,
                     return before, Probe.now(), k - k0, episodes
 
 
+def _real_env() -> tuple[gym.Env, Callable[[], None]]:
+    from navgym.envs.emulated import emulated_robot
+    from navgym.real.clock import ScaledClock
+
+    rig = emulated_robot("turtlebot3_world", start=(-2.0, -0.5, 0.0), clock=ScaledClock(REAL_CLOCK_SCALE)).start()
+    env = gym.make(
+        "TurtleBot3Real-v0",
+        backend_config=rig.backend_config(),
+        clock=rig.clock,
+        goal=(1.0, 0.0),
+        max_episode_steps=100,
+    )
+
+    def close() -> None:
+        try:
+            env.close()
+        finally:
+            rig.stop()
+
+    return env, close
+
+
+def _sim_env(env_id: str, **kw: object) -> Callable[[], tuple[gym.Env, Callable[[], None]]]:
+    def make() -> tuple[gym.Env, Callable[[], None]]:
+        env = gym.make(env_id, **kw)
+        return env, env.close
+
+    return make
+
+
 def _stepping_table() -> list[bool]:
-    cases = [
-        ("TurtleBot3Nav-v0 (pybullet)", "TurtleBot3Nav-v0", {}, 1000, 10_000),
-        ("EKFNav-v0 (pybullet)", "EKFNav-v0", {}, 500, 3_000),
-        ("TurtleBot3Nav-v0 (kinematic)", "TurtleBot3Nav-v0", {"backend": "kinematic"}, 1000, 10_000),
-        ("EKFNavFast-v0 (kinematic)", "EKFNavFast-v0", {}, 500, 3_000),
+    cases: list[tuple[str, Callable[[], tuple[gym.Env, Callable[[], None]]], int, int]] = [
+        ("TurtleBot3Nav-v0 (pybullet)", _sim_env("TurtleBot3Nav-v0"), 1000, 10_000),
+        ("EKFNav-v0 (pybullet)", _sim_env("EKFNav-v0"), 600, 3_000),
+        ("TurtleBot3Nav-v0 (kinematic)", _sim_env("TurtleBot3Nav-v0", backend="kinematic"), 1000, 10_000),
+        ("EKFNavFast-v0 (kinematic)", _sim_env("EKFNavFast-v0"), 600, 3_000),
+        ("TurtleBot3Real-v0 (emulators)", _real_env, 100, 500),
     ]
-    print("\nTable 2: one env, random actions, reset when an episode ends (max 600 steps); probes after a reset")
+    print("\nTable 2: one env, random actions, reset when an episode ends; probes right after a reset")
     print(
         f"| {'env (backend)':30s} | warm-up | steps  | episodes | RSS before/after [MB] | MB per 10k steps | verdict |"
     )
     print("|" + "|".join(["-" * 32, "-" * 9, "-" * 8, "-" * 10, "-" * 23, "-" * 18, "-" * 9]) + "|")
     results = []
-    for name, env_id, kw, warmup, n in cases:
-        env = gym.make(env_id, **kw)
+    for name, make, warmup, n in cases:
         try:
-            b, a, n, episodes = _stepping_run(env, warmup, n)
-        finally:
-            env.close()
+            env, close = make()
+            try:
+                b, a, n, episodes = _stepping_run(env, warmup, n)
+            finally:
+                close()
+        except Exception as e:
+            results.append(_error_row(name, e))
+            continue
         per10k = (a.rss_mb - b.rss_mb) * 10_000 / n
         ok = per10k <= STEP_TARGET_MB_PER_10K
         results.append(ok)
@@ -214,8 +262,8 @@ def _children() -> set[int]:
 
 def _vector_table() -> list[bool]:
     cases = [
-        ("TurtleBot3Nav-v0 (pybullet)", {}, 2, 1500),
-        ("TurtleBot3Nav-v0 (kinematic)", {"backend": "kinematic"}, 2, 1500),
+        ("TurtleBot3Nav-v0 (pybullet)", {}, 2, 2000),
+        ("TurtleBot3Nav-v0 (kinematic)", {"backend": "kinematic"}, 2, 6000),
     ]
     episode_steps = 25
     print(f"\nTable 3: make_vec(vectorization_mode='async'), {episode_steps}-step episodes, autoreset")

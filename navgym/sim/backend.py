@@ -26,11 +26,11 @@ from navgym.robot.backend import SensorFrame, Twist
 from navgym.robot.sensing import SensingProfile, SensingTruth
 from navgym.robot.sensing_models import SimulatedSensors
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
-from navgym.sim.client import PhysicsConfig, Stepper, connect, steps_per_period
+from navgym.sim.client import PhysicsConfig, Stepper, connect, reset_client, steps_per_period
 from navgym.sim.lidar import SCAN_ORIGIN_M, PyBulletLidar, correct_pillar_ranges
 from navgym.sim.reset_options import check_world, parse_reset_options, start_pose
 from navgym.sim.robot import TurtleBot3, ramp_toward, twist_to_wheel_speeds
-from navgym.sim.scene import Scene, SceneConfig, build_scene, remove_scene
+from navgym.sim.scene import Scene, SceneConfig, build_scene
 from navgym.worlds import World
 
 logger = logging.getLogger(__name__)
@@ -108,13 +108,14 @@ class PyBulletBackend:
     def _build(self, world: World) -> None:
         """(Re)build the scene for ``world`` and park a settled robot outside it; the engine state is
         saved so every reset starts from the same state (same seed, same rollout, exactly)."""
-        if self._robot is not None:
-            self._client.removeBody(self._robot.body_id)
-            self._robot = None
-        if self._scene is not None:
-            remove_scene(self._client, self._scene)
-        if self._saved_state >= 0:
-            self._client.removeState(self._saved_state)
+        if self._scene is not None or self._robot is not None:
+            # removeBody would leave the old world's collision shapes allocated until disconnect (+2.0 MB
+            # per world change, benchmarks/bench_soak.py); resetSimulation frees bodies, shapes and states.
+            if self._saved_state >= 0:
+                self._client.removeState(self._saved_state)
+            reset_client(self._client)
+            self._stepper.apply()
+            self._scene, self._robot, self._saved_state = None, None, -1
         self.world = world
         self._scene = build_scene(self._client, world, self.scene_config, visual=self.gui)
         xmax, ymax = world.bounds[2], world.bounds[3]
