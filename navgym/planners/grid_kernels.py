@@ -18,10 +18,11 @@ The open set pops the exact minimum of (f, -g) (ties on f broken toward larger g
 - h = 0 and no gradient (Dijkstra on two step lengths): two FIFO queues, one per step length. Nodes leave
   in nondecreasing g, so each queue receives nondecreasing keys g + step and the smaller head is the
   exact minimum.
-- octile h and no gradient (A*): the increase f(m) - f(n) of a push takes one of six values, so six FIFO
-  queues (linked lists over the slot arrays) replace the heap by the same argument; ties between heads go
-  to the larger g. 4-7x faster than the heap below on the benchmark maps. Both FIFO kernels are in
-  ``navgym.planners.grid_queues``.
+- octile h and no gradient (A*): by default jump point search (``navgym.planners.grid_jps``: a heap over
+  jump points only, 3-15x faster than Dijkstra on the S-mazes); with ``jump_points=False`` A* over single
+  cells, where the increase f(m) - f(n) of a push takes one of six values, so six FIFO queues (linked lists
+  over the slot arrays) replace the heap by the same argument, ties between heads to the larger g. Both
+  FIFO kernels are in ``navgym.planners.grid_queues``.
 - otherwise (the cost gradient on): a bucket queue over f with a binary heap for the current bucket.
   Bucket b holds the entries with floor(f / delta) = b; a push whose bucket is at most the current one goes
   into the heap, later ones into their bucket's list, moved into the heap when the heap runs dry. Every heap
@@ -40,6 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.planners.base import GoalOccupiedError, OutOfMapError, StartOccupiedError
+from navgym.planners.grid_jps import jps_search
 from navgym.planners.grid_queues import (
     BLOCKED,
     BUDGET,
@@ -211,7 +213,7 @@ def _search(
 ) -> tuple[int, float, int, NDArray[np.int64]]:
     """Pad the grid into the workspace ``arrays``, run the search with its open set, reconstruct the cells;
     ``query`` as ``search_inputs`` returns it (cells already checked: no bounds test here)."""
-    weight, sr, sc, gr, gc, res, use_heuristic, max_expansions = query
+    weight, sr, sc, gr, gc, res, use_heuristic, max_expansions, jump_points = query
     gs, pp, parent, _, qg, qn, _, sg, sn, _, _ = arrays
     h_, w_ = free.shape
     wp = w_ + 2
@@ -227,6 +229,9 @@ def _search(
     gs[start] = 0.0
     if penalty is None and not use_heuristic:
         status, cost, expanded = _two_fifo(gs, parent, qg, qn, sg, sn, wp, start, goal, res, max_expansions)
+    elif penalty is None and jump_points:
+        qf = arrays.heap_f
+        status, cost, expanded = jps_search(gs, parent, qf, qg, qn, wp, start, goal, res, max_expansions)
     elif penalty is None:
         sf, snext = arrays.slot_f, arrays.slot_next
         status, cost, expanded = _astar_fifos(gs, parent, sf, sg, sn, snext, wp, start, goal, res, max_expansions)
@@ -237,14 +242,24 @@ def _search(
         return status, np.inf, expanded, np.zeros((0, 2), dtype=np.int64)
     k = 1
     n = goal
-    while n != start:
-        n = parent[n]
-        k += 1
+    while n != start:  # parents are neighbours, or jump points joined by one straight / diagonal segment (JPS)
+        p = parent[n]
+        k += max(abs(n // wp - p // wp), abs(n % wp - p % wp))
+        n = p
     cells = np.empty((k, 2), dtype=np.int64)
     n = goal
-    for i in range(k - 1, -1, -1):  # reconstruct path (line 12)
-        cells[i, 0], cells[i, 1] = n // wp - 1, n % wp - 1
-        n = parent[n]
+    r, c = n // wp, n % wp
+    i = k - 1
+    cells[i, 0], cells[i, 1] = r - 1, c - 1
+    while n != start:  # reconstruct path (line 12), every cell of each segment
+        p = parent[n]
+        pr, pc = p // wp, p % wp
+        sr_, sc_ = (pr > r) - (pr < r), (pc > c) - (pc < c)
+        while r != pr or c != pc:
+            r, c = r + sr_, c + sc_
+            i -= 1
+            cells[i, 0], cells[i, 1] = r - 1, c - 1
+        n = p
     return FOUND, cost, expanded, cells
 
 
@@ -276,6 +291,7 @@ class SearchQuery(NamedTuple):
     res: float
     use_heuristic: bool
     max_expansions: int  # 0: no budget
+    jump_points: bool  # plain-costmap A* by jump point search (else the six-FIFO A* over single cells)
 
 
 class SearchOutcome(NamedTuple):
@@ -335,6 +351,7 @@ def search_inputs(
     res: float,
     use_h: bool,
     max_exp: int,
+    jump_points: bool = True,
 ) -> tuple[NDArray[np.bool_], NDArray[np.float64] | None, SearchQuery]:
     """Checked arguments with one compiled signature per penalty mode (None: no gradient). Raises
     OutOfMapError for a start/goal cell outside ``free`` (the kernel indexes without bounds tests),
@@ -353,7 +370,8 @@ def search_inputs(
     sr, sc, gr, gc = (int(v) for v in cells)
     _check_cell(free, sr, sc, "start")
     _check_cell(free, gr, gc, "goal")
-    return free, penalty, SearchQuery(float(weight), sr, sc, gr, gc, float(res), bool(use_h), int(max_exp))
+    query = SearchQuery(float(weight), sr, sc, gr, gc, float(res), bool(use_h), int(max_exp), bool(jump_points))
+    return free, penalty, query
 
 
 def grid_search(
@@ -368,12 +386,15 @@ def grid_search(
     use_heuristic: bool,
     max_expansions: int,
     queue_factor: int = 2,
+    jump_points: bool = True,
 ) -> SearchOutcome:
     """(status, cost, expanded, cells (K, 2) start..goal) on a fresh workspace; status a SearchStatus
     (OVERFLOW: call again with ``queue_factor=8``, a bound that cannot overflow). ``penalty`` (H, W) >= 0
     (the costmap's p in [0, 1]), or None / (0, 0) for none; ``max_expansions`` 0 for no budget. Cells are
     checked first (OutOfMapError, Start/GoalOccupiedError), as ``search_inputs`` does."""
-    f, p, query = search_inputs(free, penalty, weight, (sr, sc, gr, gc), res, use_heuristic, max_expansions)
+    f, p, query = search_inputs(
+        free, penalty, weight, (sr, sc, gr, gc), res, use_heuristic, max_expansions, jump_points
+    )
     if p is not None and not (math.isfinite(weight) and np.all(np.isfinite(p)) and p.min() >= 0):
         raise ValueError(f"penalty must be finite and >= 0 and weight finite, got weight {weight}, min {p.min()}")
     return Workspace(f.shape, queue_factor).run(f, p, query)

@@ -62,6 +62,8 @@ class _GridSearchPlanner:
     name: str = "grid"
     queue_factor: int = 2  # first queue bound (entries per cell); an overflow reruns with 8, which cannot
 
+    jump_points: bool = False
+
     def __init__(self, *, max_expansions: int | None = None) -> None:
         if max_expansions is not None and max_expansions < 1:
             raise ValueError(f"max_expansions must be None or >= 1, got {max_expansions}")
@@ -115,6 +117,7 @@ class _GridSearchPlanner:
             cm.resolution_m,
             self.use_heuristic,
             self.max_expansions or 0,
+            self.jump_points,
         )
         status, cost, expanded, cells = self._search(free, pen, scalars)
         where = f"from ({s_xy[0]:.3f}, {s_xy[1]:.3f}) to ({g_xy[0]:.3f}, {g_xy[1]:.3f})"
@@ -130,10 +133,17 @@ class _GridSearchPlanner:
 
 
 class AStarPlanner(_GridSearchPlanner):
-    """A* on the costmap (Algorithm 2): f(n) = g(n) + h(n) (eq. 5.1), octile h (Euclidean with the gradient)."""
+    """A* on the costmap (Algorithm 2): f(n) = g(n) + h(n) (eq. 5.1), octile h (Euclidean with the gradient).
+    On a plain costmap it searches by jump points unless ``jump_points=False``: the same optimal cost,
+    ``expanded`` then counts jump points. With a cost gradient the step costs differ per cell, so jump points
+    do not apply and it searches cells whatever ``jump_points`` says (as documented here)."""
 
     use_heuristic = True
     name = "A*"
+
+    def __init__(self, *, max_expansions: int | None = None, jump_points: bool = True) -> None:
+        super().__init__(max_expansions=max_expansions)
+        self.jump_points = bool(jump_points)
 
 
 class DijkstraPlanner(_GridSearchPlanner):

@@ -86,13 +86,14 @@ def random_problem(seed: int, density: float, unknown: float):
     unknown_ok=st.booleans(),
     inflation=st.sampled_from([0.0, 0.05, 0.105]),
     band=st.sampled_from([0.0, 0.25]),
+    jps=st.booleans(),
 )
 def test_optimal_equal_costs_and_free_paths(
-    seed: int, density: float, unknown: float, unknown_ok: bool, inflation: float, band: float
+    seed: int, density: float, unknown: float, unknown_ok: bool, inflation: float, band: float, jps: bool
 ) -> None:
     rng, grid = random_problem(seed, density, unknown)
     cfg = CostmapConfig(inflation_radius_m=inflation, unknown_traversable=unknown_ok, gradient_radius_m=band)
-    astar, dijk = AStarPlanner(), DijkstraPlanner()
+    astar, dijk = AStarPlanner(jump_points=jps), DijkstraPlanner()  # jump point search or A* over cells
     cm = costmap_from_grid(grid, cfg)
     free_cells = np.argwhere(cm.free)
     assume(len(free_cells) >= 1)
@@ -118,6 +119,33 @@ def test_optimal_equal_costs_and_free_paths(
         assert polyline_free_reference(cm.free, res.path, cm.resolution_m, cm.origin_xy)
         assert path_graph_cost(cm, res.path) == pytest.approx(res.cost_m, rel=1e-9, abs=1e-12)
         assert res.time_s >= 0 and res.raw_path is None
+
+
+@pytest.mark.parametrize("density", [0.1, 0.2, 0.3])
+def test_jump_point_search_is_optimal_on_block_maps(density: float) -> None:
+    """On the comparison's 100 x 100 block maps (long straight runs, many forced neighbours) jump point search,
+    A* over cells and Dijkstra all return the csgraph optimum, through free cells, without corner cutting."""
+    from navgym.eval.planner_compare import random_obstacle_grid
+
+    rng = np.random.default_rng(int(density * 100))
+    cm = costmap_from_grid(random_obstacle_grid(rng, density))
+    graph_free = np.argwhere(cm.free)
+    for _ in range(8):
+        s_rc, g_rc = (tuple(graph_free[rng.integers(len(graph_free))]) for _ in range(2))
+        ref = reference_cost(cm.free, None, 1.0, cm.resolution_m, s_rc, g_rc)
+        s, g = cm.cell_to_world(np.array(s_rc)), cm.cell_to_world(np.array(g_rc))
+        planners = (AStarPlanner(), AStarPlanner(jump_points=False), DijkstraPlanner())
+        if not np.isfinite(ref):
+            for planner in planners:
+                with pytest.raises(NoPathError):
+                    planner.plan(cm, s, g)
+            continue
+        jps, cells, dijk = (p.plan(cm, s, g) for p in planners)
+        for res in (jps, cells, dijk):
+            assert res.cost_m == pytest.approx(ref, rel=1e-9)
+            assert path_graph_cost(cm, res.path) == pytest.approx(ref, rel=1e-9)
+            assert polyline_free_reference(cm.free, res.path, cm.resolution_m, cm.origin_xy)
+        assert jps.expanded <= cells.expanded <= dijk.expanded
 
 
 def test_walled_off_goal_raises_no_path() -> None:
@@ -166,9 +194,14 @@ def test_budget_same_cell_and_factory() -> None:
         DijkstraPlanner(max_expansions=5).plan(grid, (0.3, 0.3), (1.7, 1.7))
     r = AStarPlanner().plan(grid, (0.51, 0.51), (0.52, 0.53))
     assert r.cost_m == 0.0 and r.expanded == 1 and len(r.path) == 2
-    # open grid: A* with the consistent heuristic and g tie-break walks straight to the goal
-    r = AStarPlanner().plan(grid, (0.325, 0.325), (1.675, 0.325))
+    # open grid: A* over cells with the consistent heuristic and g tie-break walks straight to the goal;
+    # jump point search expands the start and the goal, one straight jump apart
+    r = AStarPlanner(jump_points=False).plan(grid, (0.325, 0.325), (1.675, 0.325))
     assert r.expanded == 28 and r.cost_m == pytest.approx(27 * 0.05)
+    r = AStarPlanner().plan(grid, (0.325, 0.325), (1.675, 0.325))
+    assert r.expanded == 2 and r.cost_m == pytest.approx(27 * 0.05) and len(r.path) == 28
+    with pytest.raises(TypeError):
+        DijkstraPlanner(jump_points=True)  # type: ignore[call-arg]  # an A* option, not accepted elsewhere
     assert isinstance(make_planner("astar"), AStarPlanner)
     assert isinstance(make_planner("Dijkstra", max_expansions=10), DijkstraPlanner)
     with pytest.raises(ValueError, match="unknown planner"):
