@@ -36,7 +36,9 @@ class SensorFrame:
     ``imu_yaw_rate_radps`` is the gyro's mean yaw rate over the control period [rad/s] (+ =
     counter-clockwise; the simulators model its bias and noise, see :mod:`navgym.robot.sensing`), None
     where the backend does not report one. The scan is stamped at the end of its revolution
-    (``extras["scan_stamp_s"]``); a rotating lidar measured its beams over the revolution before it.
+    (``extras["scan_stamp_s"]``); a rotating lidar measured its beams over the revolution before it
+    (the simulators say how long in ``extras["scan_period_s"]``: 0.2 s, or 0.0 for sensing="ideal",
+    whose beams are all taken at the stamp).
     """
 
     ticks: NDArray[np.int64]

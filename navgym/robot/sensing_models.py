@@ -369,6 +369,12 @@ class SimulatedSensors:
         """Whether each beam is taken at its own time over the revolution."""
         return self.profile.lidar is not None and self.profile.lidar.rotation_skew
 
+    @property
+    def scan_period_s(self) -> float:
+        """The revolution the scan's beams were spread over [s] (0.0: all taken at the scan's stamp), a
+        property of the simulated sensor as ``LidarGeometry.scan_period_s`` states it for a real one."""
+        return LIDAR_SCAN_PERIOD_S if self.skewed else 0.0
+
     def reset(
         self,
         rng: np.random.Generator,

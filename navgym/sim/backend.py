@@ -295,7 +295,11 @@ class PyBulletBackend:
             collision=collision,
             pose_true=pose,
             imu_yaw_rate_radps=self._imu,
-            extras={"scan_stamp_s": self._stamp_s, "ground_truth_sensing": self.sensors.truth},
+            extras={
+                "scan_stamp_s": self._stamp_s,
+                "scan_period_s": self.sensors.scan_period_s,
+                "ground_truth_sensing": self.sensors.truth,
+            },
         )
 
     def _require_open(self) -> None:

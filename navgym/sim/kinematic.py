@@ -304,5 +304,9 @@ class KinematicBackend:
             collision=collision,
             pose_true=self._pose.copy() if self._gt_enabled else None,
             imu_yaw_rate_radps=self._imu,
-            extras={"scan_stamp_s": self._stamp_s, "ground_truth_sensing": self.sensors.truth},
+            extras={
+                "scan_stamp_s": self._stamp_s,
+                "scan_period_s": self.sensors.scan_period_s,
+                "ground_truth_sensing": self.sensors.truth,
+            },
         )

@@ -310,3 +310,7 @@ def test_frames_carry_the_truth_marked_as_ground_truth(name: str, closing: list[
     assert b.sensing_truth.profile == "datasheet" and b.sensing_truth.range_scale != 1.0  # type: ignore[attr-defined]
     f = b.step(Twist(0.1, 0.0), 0.2)
     assert f.extras["scan_stamp_s"] == f.stamp_s and isinstance(f.imu_yaw_rate_radps, float)
+    assert f.extras["scan_period_s"] == 0.2
+    ideal = _make(name, sensing="ideal")
+    closing.append(ideal)
+    assert ideal.reset(seed=0, options={"start": START}).extras["scan_period_s"] == 0.0
