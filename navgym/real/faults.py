@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.constants import TICK_TO_RAD
-from navgym.real.opencr import wrap_tick_delta
+from navgym.real.opencr_data import wrap_tick_delta
 
 _UINT32 = 2**32
 
