@@ -241,9 +241,17 @@ class PyBulletBackend:
 
     # -------------------------------------------------------------- sensors
     def true_ranges(self) -> FloatArray:
-        """Exact distance of every beam from base_scan (inf = no obstacle within max range)."""
+        """Exact distance of every beam from base_scan at the current pose (inf = no obstacle within max
+        range), against this episode's pillar radii (as the kinematic backend's ``true_ranges``)."""
         p, r = self._require_robot().base_frame()
-        return self._lidar.true_ranges(p, r)
+        ranges = self._lidar.true_ranges(p, r)
+        return self._with_drawn_pillars(ranges, *self._lidar.rays(p, r))
+
+    def _with_drawn_pillars(self, ranges: FloatArray, fr: FloatArray, to: FloatArray) -> FloatArray:
+        cyl, radii = self.world.cylinders, self.sensors.truth.pillar_radii_m
+        if not len(cyl) or np.array_equal(radii, cyl[:, 2]):
+            return ranges
+        return correct_pillar_ranges(ranges, fr, to, cyl, radii, self._lidar.cast, self.lidar_config.max_range_m)
 
     def scan_origin(self) -> FloatArray:
         """base_scan position (x, y, z) in the world."""
@@ -271,13 +279,7 @@ class PyBulletBackend:
             yaw = math.atan2(r[1, 0], r[0, 0])
             poses = np.broadcast_to(np.array([p[0], p[1], yaw]), (self.lidar_config.beams, 3))
         fr, to = lid.beam_rays(poses, p, r)
-        ranges = lid.cast(fr, to)
-        cyl = self.world.cylinders
-        if len(cyl) and not np.array_equal(self.sensors.truth.pillar_radii_m, cyl[:, 2]):
-            ranges = correct_pillar_ranges(
-                ranges, fr, to, cyl, self.sensors.truth.pillar_radii_m, lid.cast, self.lidar_config.max_range_m
-            )
-        return ranges
+        return self._with_drawn_pillars(lid.cast(fr, to), fr, to)
 
     def _frame(self, *, collision: bool) -> SensorFrame:
         robot = self._require_robot()

@@ -209,6 +209,7 @@ def test_drawn_pillar_radii_are_what_the_lidar_sees(
     np.testing.assert_array_equal(f.valid, ok)
     tol = 1e-6 if name == "kinematic" else 1.5e-3  # PyBullet: a tilted robot and a 192-gon mesh
     np.testing.assert_allclose(f.scan[ok], ref[ok], atol=tol)
+    np.testing.assert_allclose(b.true_ranges()[ok], ref[ok], atol=tol)  # type: ignore[attr-defined]
     both = ok & np.isfinite(nominal)
     assert np.max(np.abs(f.scan[both] - nominal[both])) > 0.005  # and not the nominal pillars
 
