@@ -171,8 +171,11 @@ def grid_peers_table(maps: dict, n_runs: int) -> None:
     pyastar2d = _peer("pyastar2d")
     if pyastar2d is None:
         print("pyastar2d not installed (pip install -e .[bench]): its rows are skipped\n")
-    print("| map | planner | median [ms] | ratio to pyastar2d | cost [m] | octile-optimal | corner cuts | expanded |")
-    print("|---|---|---:|---:|---:|---|---:|---:|")
+    print(
+        "| map | planner | median [ms] | ratio to pyastar2d | ratio to navgym Dijkstra | cost [m] | octile-optimal "
+        "| corner cuts | expanded |"
+    )
+    print("|---|---|---:|---:|---:|---:|---|---:|---:|")
     for name, (cm, s, g) in maps.items():
         s_rc, g_rc = (tuple(int(v) for v in cm.world_to_cell(p)) for p in (s, g))
         graph = csgraph_of(cm.free, cm.resolution_m)
@@ -188,19 +191,28 @@ def grid_peers_table(maps: dict, n_runs: int) -> None:
             c = np.asarray(cells)
             py_len = octile_length(c, cm.resolution_m)
             print(
-                f"| {name} | pyastar2d (C++) | {1e3 * t_py:.2f} | 1.00 | {py_len:.3f} | "
+                f"| {name} | pyastar2d (C++) | {1e3 * t_py:.2f} | 1.00 | | {py_len:.3f} | "
                 f"{math.isclose(py_len, opt, rel_tol=1e-9)} ({py_len / opt:.3f}x) | {corner_cuts(cm.free, c)} | |"
             )
         print(
             f"| {name} | scipy csgraph Dijkstra (one source, all targets) | {1e3 * t_cs:.2f} | "
-            f"{t_cs / t_py:.2f} | {opt:.3f} | True | 0 | |"
+            f"{t_cs / t_py:.2f} | | {opt:.3f} | True | 0 | |"
         )
-        for planner in (AStarPlanner(), DijkstraPlanner()):
+        rows = []
+        for label, planner in (
+            ("navgym A* (jump points)", AStarPlanner()),
+            ("navgym A* (cells, jump_points=False)", AStarPlanner(jump_points=False)),
+            ("navgym Dijkstra", DijkstraPlanner()),
+        ):
             t, r = _median(functools.partial(planner.plan, cm, s, g), n_runs)
+            rows.append((label, t, r))
+        t_dij = rows[-1][1]
+        for label, t, r in rows:
             cells = cm.world_to_cell(r.path)  # type: ignore[union-attr]
             print(
-                f"| {name} | navgym {planner.name} | {1e3 * t:.2f} | {t / t_py:.2f} | {r.cost_m:.3f} | "  # type: ignore[union-attr]
-                f"{math.isclose(r.cost_m, opt, rel_tol=1e-9)} | {corner_cuts(cm.free, cells)} | {r.expanded} |"  # type: ignore[union-attr]
+                f"| {name} | {label} | {1e3 * t:.2f} | {t / t_py:.2f} | {t / t_dij:.2f} | "
+                f"{r.cost_m:.3f} | {math.isclose(r.cost_m, opt, rel_tol=1e-9)} | "  # type: ignore[union-attr]
+                f"{corner_cuts(cm.free, cells)} | {r.expanded} |"  # type: ignore[union-attr]
             )
 
 
