@@ -236,6 +236,14 @@ class KinematicBackend:
         radii = self.sensors.truth.pillar_radii_m
         same = np.array_equal(radii, self.world.cylinders[:, 2])
         self._true_caster = self.caster if same else self.caster.with_cylinder_radii(radii)
+        if not same:  # the robot moves among the drawn pillars: the start must clear them too
+            clear = self._true_caster.clearance(self._pose[:2])
+            if clear < ROBOT_RADIUS_M:
+                self._ready = False
+                raise ValueError(
+                    f"start {tuple(float(v) for v in self._pose)} is {clear:.3f} m from a pillar of this episode's "
+                    f"drawn radii in {self.world.name!r}; need >= ROBOT_RADIUS_M = {ROBOT_RADIUS_M}"
+                )
         self._ready = True
         return self._frame(collision=False)
 

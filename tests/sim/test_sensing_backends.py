@@ -315,3 +315,19 @@ def test_frames_carry_the_truth_marked_as_ground_truth(name: str, closing: list[
     ideal = _make(name, sensing="ideal")
     closing.append(ideal)
     assert ideal.reset(seed=0, options={"start": START}).extras["scan_period_s"] == 0.0
+
+
+def test_a_kinematic_start_must_clear_the_drawn_pillars() -> None:
+    # 0.256 m from the pillar at the origin: clear of its nominal 0.15 m radius by 0.106 m >= ROBOT_RADIUS_M
+    b = KinematicBackend(turtlebot3_world(), sensing="harsh")
+    outcomes = []
+    for seed in range(30):
+        try:
+            b.reset(seed=seed, options={"start": (0.0, 0.256, 0.0)})
+            outcomes.append(b.sensing_truth.pillar_radii_m[4] <= 0.151)
+        except ValueError as e:
+            assert "drawn radii" in str(e)
+            outcomes.append(False)
+            with pytest.raises(RuntimeError, match="before reset"):
+                b.step(Twist(0.0, 0.0), 0.2)
+    assert any(outcomes) and not all(outcomes)
