@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
@@ -286,16 +286,3 @@ class SB3Agent:
         o = self._normalize(transform_observation(obs, self.n_sectors))
         a, _ = self.model.predict(o, deterministic=True)
         return unit_to_action(a, self._space)
-
-
-def make_agent_factory(model_dir: str | Path) -> Callable[[], SB3Agent]:
-    """A picklable zero-argument factory (for process pools and Ray tasks)."""
-    return _AgentFactory(str(model_dir))
-
-
-@dataclass(frozen=True)
-class _AgentFactory:
-    model_dir: str
-
-    def __call__(self) -> SB3Agent:
-        return SB3Agent.load(self.model_dir)

@@ -7,8 +7,8 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
+from navgym.agents.base import Agent
 from navgym.eval.outputs import writable_dir
 
 __all__ = ["SlamEvalReport", "evaluate_model", "navigate_report", "slam_eval_report"]
@@ -110,7 +110,7 @@ def evaluate_model(
     check_agent_spec(f"sb3:{model_dir}")  # a missing folder fails before torch is imported
     from navgym.agents.sb3 import SB3Agent
 
-    agent: Any = SB3Agent.load(model_dir)
+    agent: Agent = SB3Agent.load(model_dir)  # one policy, reset per episode
     recs = run_navigation_episodes(
         episodes, env_id=env_id, world=world, seed=seed, make_agent=lambda: agent, progress=progress
     )

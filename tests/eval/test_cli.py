@@ -116,3 +116,29 @@ def test_quiet_prints_the_table_without_logs_or_progress_bars(
     assert not [r for r in caplog.records if r.name.startswith("navgym") and r.levelno < logging.WARNING]
     assert logging.getLogger("navgym").level == logging.WARNING
     logging.getLogger("navgym").setLevel(logging.NOTSET)
+
+
+def test_logs_go_through_tqdm_write_so_they_never_split_a_bar(monkeypatch: pytest.MonkeyPatch) -> None:
+    import logging
+    import sys
+
+    import tqdm.std
+
+    from navgym import cli
+
+    written: list[str] = []
+
+    def fake_write(cls: object, s: str, file: object = None, end: str = "\n", nolock: bool = False) -> None:
+        written.append(s)
+
+    monkeypatch.setattr(tqdm.std.tqdm, "write", classmethod(fake_write))
+    console = logging.StreamHandler(sys.stderr)
+    root = logging.getLogger()
+    root.addHandler(console)
+    try:
+        with cli._logging(cli._parser().parse_args(["navigate"])):
+            logging.getLogger("navgym.eval.test").info("a log line during a bar")
+    finally:
+        root.removeHandler(console)
+        logging.getLogger("navgym").setLevel(logging.NOTSET)
+    assert any("a log line during a bar" in s for s in written)
