@@ -381,9 +381,10 @@ class EKFSLAM:
         self._ids = {key: new_index[j] for key, j in self._ids.items() if j in new_index}
         self._n_lm = len(keep_lm)
 
-    def pose_measurement_update(self, z: FloatArray, R: FloatArray) -> float:
+    def pose_measurement_update(self, z: FloatArray, R: FloatArray, gate_d2: float = math.inf) -> float:
         """Correct with a direct measurement of the pose z = (x, y, theta) + N(0, R): h(xi) = xi[:3],
-        H = [I_3 0] (eq. 3.9-3.12; heading innovation wrapped). Returns the NIS. O(N^2)."""
+        H = [I_3 0] (eq. 3.9-3.12; heading innovation wrapped). Returns the NIS; a NIS above ``gate_d2``
+        leaves the state unchanged (the caller compares the NIS with its gate). O(N^2)."""
         zz = np.asarray(z, dtype=np.float64).reshape(-1)
         RR = np.asarray(R, dtype=np.float64)
         if zz.shape != (3,) or RR.shape != (3, 3) or not (np.all(np.isfinite(zz)) and np.all(np.isfinite(RR))):
@@ -394,12 +395,15 @@ class EKFSLAM:
         S = L[:3] + 0.5 * (RR + RR.T)  # H P H^T + R
         nu = zz - x[:3]
         nu[2] = wrap_scalar(float(nu[2]))  # innovation, eq. 3.9
+        nis = float(nu @ np.linalg.solve(S, nu))
+        if not nis <= gate_d2:
+            return nis
         K = np.linalg.solve(S, L.T).T  # eq. 3.10
         x += K @ nu  # eq. 3.11
         x[2] = wrap_scalar(float(x[2]))
         P += K @ S @ K.T - K @ L.T - L @ K.T  # expanded Joseph form of eq. 3.12
         symmetrize_inplace(P, self._work[:n, :n])
-        return float(nu @ np.linalg.solve(S, nu))
+        return nis
 
     def inflate_pose_cov(self, extra: FloatArray) -> None:
         """P_rr += extra (3x3 PSD): admit extra pose uncertainty (a process-noise step with no motion)."""

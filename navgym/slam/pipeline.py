@@ -11,8 +11,10 @@ frame). Per frame (design document Algorithm 1 and section 4.4):
    not start a new one (it re-localises against it or is dropped);
 4. manage the landmarks (:mod:`navgym.slam.landmark_book`): confirm tentative ones after repeated
    detections, merge statistically identical ones, prune tentative ones never confirmed;
-5. raise or clear the lost flag (NIS persistently high, or no localising update for a long stretch);
-6. ray-cast the scan into the occupancy grid from the corrected pose (eq. 4.6-4.7).
+5. optionally (``scan_match``) match the scan against the grid and fuse the matched pose
+   (:mod:`navgym.slam.scan_match`), the localisation source where there are no pillars;
+6. raise or clear the lost flag (NIS persistently high, or no localising update for a long stretch);
+7. ray-cast the scan into the occupancy grid from the corrected pose (eq. 4.6-4.7).
 
 >>> pipe = SlamPipeline(SlamSettings())
 >>> est = pipe.reset(first_frame, start_pose=(x0, y0, th0), bounds=(xmin, ymin, xmax, ymax))
@@ -27,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.stats import chi2
 
 from navgym.geometry import FloatArray, as_pose
 from navgym.robot.backend import SensorFrame
@@ -45,6 +48,7 @@ from navgym.slam.motion import (
     ticks_to_wheel_increments,
     wheel_process_noise,
 )
+from navgym.slam.scan_match import MatchMap, match_scan, scan_points
 from navgym.slam.settings import SlamSettings
 from navgym.slam.types import Detection
 
@@ -67,7 +71,7 @@ class SlamEstimate:
     map_pose_cov: FloatArray
     stats: UpdateStats  # association outcome of this frame's detections
     n_detections: int
-    sources: tuple[str, ...]  # what updated the pose this frame: "odometry", "relocalisation", "landmarks"
+    sources: tuple[str, ...]  # what updated the pose: "odometry", "relocalisation", "landmarks", "scan_match"
     lost: bool
     steps_since_localised: int
     n_confirmed: int
@@ -111,6 +115,9 @@ class SlamPipeline:
             raise ValueError(f"settings must be a SlamSettings, got {type(self.settings).__name__}")
         self.ekf_config, self.landmark_config = self.settings.resolve(odometry, lidar, sensing)
         self._gate_d2 = self.ekf_config.gate_d2  # chi2.ppf once, not per frame
+        self._match_gate = float(chi2.ppf(self.settings.scan_match_gate_prob, 3))
+        self._mmap: MatchMap | None = None
+        self._frames_since_map = 0
         n = 360 if angles_rad is None else len(angles_rad)
         self.angles_rad: FloatArray = (
             np.arange(n) * (2.0 * np.pi / n) if angles_rad is None else np.asarray(angles_rad, dtype=np.float64)
@@ -137,6 +144,7 @@ class SlamPipeline:
         self.monitor = LostMonitor(self.settings)
         self._odom, self._odom_cov = start.copy(), np.zeros((3, 3))
         self._new_grid(start, bounds)
+        self._mmap = None
         return self.resume(frame)
 
     def resume(self, frame: SensorFrame) -> SlamEstimate:
@@ -236,6 +244,24 @@ class SlamPipeline:
         return self._true.copy(), np.zeros((3, 3))
 
     # ------------------------------------------------------------------ internals
+    def _scan_match(self, scan: FloatArray, valid: NDArray[np.bool_]) -> bool:
+        """Match the (de-skewed) scan against the grid built so far (:mod:`navgym.slam.scan_match`) and fuse
+        the matched pose as a pose measurement with the match's covariance, gated at
+        chi2.ppf(scan_match_gate_prob, 3); before this scan is added to the grid. True if fused."""
+        s = self.settings
+        if self._mmap is None or self._frames_since_map >= s.scan_match_rebuild_steps:
+            self._mmap = MatchMap(self.grid)
+            self._frames_since_map = 0
+        self._frames_since_map += 1
+        if self._mmap.n_occupied == 0:
+            return False
+        pts = scan_points(scan, valid, self.angles_rad, sensor_offset_xy=self.landmark_config.sensor_offset_xy)
+        res = match_scan(self._mmap, pts, self.ekf.pose)
+        if not res.ok:
+            return False
+        nis = self.ekf.pose_measurement_update(res.pose, res.cov, gate_d2=self._match_gate)
+        return nis <= self._match_gate
+
     def _new_grid(self, start: FloatArray, bounds: Bounds | None) -> None:
         s = self.settings
         if bounds is not None:
@@ -283,7 +309,10 @@ class SlamPipeline:
             stats = self.ekf.update(dets, new_allowed=allowed)  # Algorithm 1 lines 6-18
         self.book.record(stats, n_before)
         merged, pruned = self.book.maintain(self.ekf)
-        localised = stats.associated > 0
+        matched = False
+        if st_.scan_match and predicted and not searching:
+            matched = self._scan_match(scan, valid)
+        localised = stats.associated > 0 or matched
         has_map = bool(self.book.confirmed.any())
         if mon.observe(stats.nis, localised, gate_d2=self._gate_d2, has_map=has_map):
             self.ekf.inflate_pose_cov(np.diag([st_.lost_inflation_xy_m**2] * 2 + [st_.lost_inflation_rad**2]))
@@ -296,7 +325,8 @@ class SlamPipeline:
         sources = (
             (("odometry",) if predicted else ())
             + (("relocalisation",) if relocalised else ())
-            + (("landmarks",) if localised else ())
+            + (("landmarks",) if stats.associated > 0 else ())
+            + (("scan_match",) if matched else ())
         )
         self._last = SlamEstimate(
             pose=self.ekf.pose,

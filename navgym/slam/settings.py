@@ -143,6 +143,9 @@ class SlamSettings:
     | ``relocalise_std_xy_m`` / ``_rad`` | 0.1 / 0.05 | 1-sigma of a re-localisation applied as a pose measurement |
     | ``deskew`` | "auto" | de-skew scans ("on", "off"; "auto": unless ``extras["scan_deskewed"]`` is True) |
     | ``scan_period_s`` | 0.2 | nominal lidar revolution (LDS-01 at 300 rpm) for the beam times |
+    | ``scan_match`` | False | fuse a scan-to-grid match (navgym.slam.scan_match) as a pose measurement |
+    | ``scan_match_rebuild_steps`` | 5 | frames between rebuilds of the matcher's distance table |
+    | ``scan_match_gate_prob`` | 0.999 | a match whose NIS exceeds chi2.ppf(prob, 3) is not fused |
     """
 
     pose_source: str = "ekf"
@@ -167,11 +170,16 @@ class SlamSettings:
     relocalise_std_xy_m: float = 0.1
     relocalise_std_rad: float = 0.05
     deskew: str = "auto"
+    scan_match: bool = False
+    scan_match_rebuild_steps: int = 5
+    scan_match_gate_prob: float = 0.999
     scan_period_s: float = LIDAR_SCAN_PERIOD_S
 
     def __post_init__(self) -> None:
         if self.pose_source not in POSE_SOURCES:
             raise ValueError(f"pose_source must be one of {POSE_SOURCES}, got {self.pose_source!r}")
+        if not isinstance(self.scan_match, bool):
+            raise ValueError(f"scan_match must be a bool, got {self.scan_match!r}")
         if self.deskew not in ("auto", "on", "off"):
             raise ValueError(f"deskew must be 'auto', 'on' or 'off', got {self.deskew!r}")
         if self.noise_model not in NOISE_MODELS:
@@ -201,11 +209,12 @@ class SlamSettings:
             "lost_nis_window",
             "lost_after_steps",
             "relocalise_steps",
+            "scan_match_rebuild_steps",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-        for name in ("merge_prob", "lost_nis_prob"):
+        for name in ("merge_prob", "lost_nis_prob", "scan_match_gate_prob"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0.0 < v < 1.0):
                 raise ValueError(f"{name} must be in (0, 1), got {v!r}")

@@ -339,3 +339,29 @@ def test_synthetic_consistency_through_the_book_matches_the_plain_filter() -> No
         book.record(st, n0)
         book.maintain(managed)
     np.testing.assert_array_equal(plain.mean, managed.mean)
+
+
+def test_scan_matching_localises_without_pillars() -> None:
+    """No pillars, datasheet sensing: landmarks never update the pose; scan-to-grid matching does
+    ("scan_match" in the sources) and keeps the estimate well below the odometry error."""
+    from navgym.sim.kinematic import KinematicBackend
+    from navgym.worlds import make_world
+
+    b = KinematicBackend(make_world("turtlebot3_world-nopillars"), sensing="datasheet")
+    frames = [b.reset(seed=4, options={"start": (-2.0, -0.5, 0.0)})]
+    for k in range(150):
+        frames.append(b.step(Twist(0.15, 0.5 * math.sin(0.05 * k)), 0.2))
+    b.close()
+    err = {}
+    for sm in (False, True):
+        pipe = SlamPipeline(SlamSettings(scan_match=sm))
+        pipe.reset(frames[0], (-2.0, -0.5, 0.0), bounds=(-2.5, -2.5, 2.5, 2.5))
+        e, used = [], 0
+        for f in frames[1:]:
+            est = pipe.step(f)
+            used += "scan_match" in est.sources
+            assert "landmarks" not in est.sources
+            e.append(np.hypot(*(est.pose[:2] - f.pose_true[:2])))  # type: ignore[index]
+        err[sm] = float(np.sqrt(np.mean(np.square(e))))
+        assert (used > 100) if sm else (used == 0)
+    assert err[True] < 0.05 and err[True] < err[False] / 2, err
