@@ -12,13 +12,14 @@ distances is averaged over the scans. Pure numpy + scipy's KD-tree.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-__all__ = ["ConsistencyResult", "leave_one_out_residual", "scan_points_world"]
+__all__ = ["ConsistencyResult", "leave_one_out_residual", "mean_map_entropy", "scan_points_world"]
 
 FloatArray = NDArray[np.float64]
 
@@ -106,3 +107,25 @@ def leave_one_out_residual(
     if scored.size == 0:
         raise ValueError("no scan had a valid beam")
     return ConsistencyResult(float(scored.mean()), float(np.median(scored)), per_scan, cell_m, min_scans, cap_m)
+
+
+def mean_map_entropy(points: FloatArray, *, radius_m: float = 0.3, min_neighbours: int = 5, stride: int = 4) -> float:
+    """Mean map entropy of a registered point cloud (Razlaw et al., ECMR 2015): for every ``stride``-th point,
+    h = 0.5 ln det(2 pi e Sigma) of the points within ``radius_m``; the mean over points. Lower is crisper
+    (one wall drawn once, not smeared by drift). Compare trajectories over the same scans only."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if not (radius_m > 0 and min_neighbours >= 3 and stride >= 1):
+        raise ValueError(
+            f"need radius_m > 0, min_neighbours >= 3, stride >= 1; got {radius_m}, {min_neighbours}, {stride}"
+        )
+    tree = cKDTree(p)
+    h = []
+    for idx in tree.query_ball_point(p[::stride], radius_m):
+        if len(idx) < min_neighbours:
+            continue
+        det = float(np.linalg.det(2.0 * np.pi * np.e * np.cov(p[idx].T)))
+        if det > 0:
+            h.append(0.5 * math.log(det))
+    if not h:
+        raise ValueError("no point has enough neighbours for an entropy")
+    return float(np.mean(h))

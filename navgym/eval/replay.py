@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from navgym.eval.consistency import ConsistencyResult, leave_one_out_residual, scan_points_world
+from navgym.eval.consistency import ConsistencyResult, leave_one_out_residual, mean_map_entropy, scan_points_world
 from navgym.geometry import FloatArray, se2_compose, se2_inverse
 from navgym.replay.logs import RobotLog
 from navgym.slam.grid import OccupancyGrid
@@ -128,6 +128,16 @@ def write_replay_report(out: str | Path, log_: RobotLog, result: ReplayResult) -
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     slam_res, odom_res = score_replay(log_, result)
+    ang = log_.laser.angles_rad
+
+    def cloud(poses: FloatArray) -> FloatArray:
+        return np.vstack(
+            [
+                scan_points_world(p, s.ranges_m, s.valid, ang, log_.laser_x_m)
+                for p, s in zip(poses, log_.scans, strict=True)
+            ]
+        )
+
     plot_trajectories(
         out_dir / "trajectories.png",
         None,
@@ -155,6 +165,8 @@ def write_replay_report(out: str | Path, log_: RobotLog, result: ReplayResult) -
         "residual_odometry_m": round(odom_res.mean_m, 4),
         "residual_ratio": round(slam_res.mean_m / odom_res.mean_m, 3) if odom_res.mean_m > 0 else None,
         "residual_settings": {"window_s": 30.0, "cell_m": slam_res.cell_m, "cap_m": slam_res.cap_m},
+        "map_entropy_slam": round(mean_map_entropy(cloud(result.slam_poses)), 3),
+        "map_entropy_odometry": round(mean_map_entropy(cloud(result.odom_poses)), 3),
         "settings": {k: v for k, v in asdict(ScanSlamSettings()).items() if k != "match"},
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -65,3 +65,14 @@ def test_bad_arguments_are_named() -> None:
         leave_one_out_residual([])
     with pytest.raises(ValueError, match="non-decreasing"):
         leave_one_out_residual([np.zeros((1, 2)), np.zeros((1, 2))], np.array([1.0, 0.0]))
+
+
+def test_map_entropy_is_lower_for_a_crisp_map() -> None:
+    from navgym.eval.consistency import mean_map_entropy
+
+    true, _stamps = _loop()
+    crisp = mean_map_entropy(np.vstack(_points(true, true)))
+    smeared = mean_map_entropy(np.vstack(_points(true, _over_read(true, 0.10))))
+    assert crisp < smeared - 0.3  # nats: drift smears the walls
+    with pytest.raises(ValueError, match="radius_m > 0"):
+        mean_map_entropy(np.zeros((10, 2)), radius_m=0.0)
