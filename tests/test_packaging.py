@@ -17,6 +17,7 @@ from __future__ import annotations
 import ast
 import fcntl
 import importlib.metadata
+import importlib.util
 import os
 import re
 import shutil
@@ -26,6 +27,7 @@ import sys
 import sysconfig
 import zipfile
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -86,12 +88,12 @@ def _shadow_site_packages(dest: Path) -> list[Path]:
     return dirs
 
 
-@pytest.fixture(scope="module")
-def installed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Installed]:
+@contextmanager
+def _install(tmp: Path) -> Iterator[Installed]:
+    """Build the wheel from a copy of the sources and install it into a fresh venv."""
     setuptools_version = importlib.metadata.version("setuptools")
     if int(setuptools_version.split(".")[0]) < 77:
         pytest.fail(f"setuptools {setuptools_version} < 77 cannot build the SPDX license; pip install '.[dev]'")
-    tmp = tmp_path_factory.mktemp("packaging")
     # build from a copy: setuptools writes build/ and *.egg-info next to the sources, and a stale build/lib
     # in the repository could hide a file missing from the package data
     src = tmp / "src"
@@ -178,7 +180,7 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Installed]:
         yield Installed(wheel, build.stdout + build.stderr, python, venv / "bin" / "navgym", workdir, env)
 
 
-def test_wheel_contents_and_metadata(installed: Installed) -> None:
+def _check_wheel_contents_and_metadata(installed: Installed) -> None:
     with zipfile.ZipFile(installed.wheel) as z:
         names = set(z.namelist())
         meta = z.read(next(n for n in names if n.endswith(".dist-info/METADATA"))).decode().split("\n\n")[0]
@@ -221,7 +223,7 @@ def test_dev_only_packages_are_never_imported_by_the_package() -> None:
     assert found == []
 
 
-def test_installed_package_is_the_wheel(installed: Installed) -> None:
+def _check_installed_package_is_the_wheel(installed: Installed) -> None:
     out = _run(
         [
             str(installed.python),
@@ -237,7 +239,7 @@ def test_installed_package_is_the_wheel(installed: Installed) -> None:
     assert out[1:] == [importlib.metadata.version("navgym"), "True"]
 
 
-def test_version(installed: Installed) -> None:
+def _check_version(installed: Installed) -> None:
     out = _run([str(installed.navgym), "--version"], installed.workdir, installed.env)
     assert out.stdout.strip() == f"navgym {importlib.metadata.version('navgym')}"
     with zipfile.ZipFile(installed.wheel) as z:
@@ -245,7 +247,7 @@ def test_version(installed: Installed) -> None:
     assert re.search(rf"^Version: {re.escape(navgym.__version__)}$", meta, flags=re.M)  # one source of truth
 
 
-def test_demo_runs_from_the_wheel(installed: Installed) -> None:
+def _check_demo(installed: Installed) -> None:
     out = installed.workdir / "demo"
     _run(
         [
@@ -269,9 +271,7 @@ def test_demo_runs_from_the_wheel(installed: Installed) -> None:
         assert (out / name).stat().st_size > 0, name
 
 
-@pytest.mark.rl
-def test_train_runs_from_the_wheel(installed: Installed) -> None:
-    pytest.importorskip("stable_baselines3")
+def _check_train(installed: Installed) -> None:
     out = installed.workdir / "run"
     _run(
         [str(installed.navgym), "train", "--timesteps", "2048", "--n-envs", "1", "--out", str(out)],
@@ -280,3 +280,15 @@ def test_train_runs_from_the_wheel(installed: Installed) -> None:
     )
     assert (out / "model.zip").stat().st_size > 0
     assert (out / "learning_curve.png").stat().st_size > 0
+
+
+def test_wheel_installs_and_runs_outside_the_repo(tmp_path: Path) -> None:
+    """One test rather than one per command, so that `pytest -n 2` builds and installs the wheel once."""
+    with _install(tmp_path) as installed:
+        _check_wheel_contents_and_metadata(installed)
+        _check_installed_package_is_the_wheel(installed)
+        _check_version(installed)
+        _check_demo(installed)
+        if importlib.util.find_spec("stable_baselines3") is None:
+            pytest.skip("all but `navgym train` passed; train needs the rl extra (make test installs it)")
+        _check_train(installed)
