@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 from navgym.constants import (
     FIRMWARE_MAX_ANGULAR_RADPS,
     FIRMWARE_MAX_LINEAR_MPS,
+    LIDAR_SCAN_PERIOD_S,
     MAX_WHEEL_RADPS,
     ROBOT_RADIUS_M,
 )
@@ -389,6 +390,8 @@ class TurtleBot3Backend:
                 "scan_stamp_s": float(scan.stamp_s - self._t_reset),
                 "scan_seq": scan.seq,
                 "lidar_rpm": scan.rpm,
+                "scan_period_s": 60.0 / scan.rpm if scan.rpm > 0 else LIDAR_SCAN_PERIOD_S,
+                "scan_deskewed": self.config.deskew_scan,  # already moved into the frame pose: not again
                 "battery_v": state.battery_v,
                 "gyro_radps": state.gyro_radps.copy(),
                 "imu_orientation_wxyz": state.orientation_wxyz.copy(),

@@ -85,6 +85,8 @@ def test_stationary_scan_is_the_world_seen_from_the_true_pose(
     np.testing.assert_array_equal(f.valid, expect_valid)
     np.testing.assert_allclose(f.scan[f.valid], true[expect_valid], atol=1e-3)  # integer millimetres
     assert f.valid.sum() > 100 and f.extras["lidar_rpm"] == pytest.approx(300.0)
+    # the scan is already in the frame pose: the SLAM pipeline must not de-skew it again
+    assert f.extras["scan_deskewed"] is True and f.extras["scan_period_s"] == pytest.approx(0.2)
 
 
 def test_commands_are_clamped_to_the_burger_limits(backend: TurtleBot3Backend, rig: EmulatedTurtleBot3) -> None:
