@@ -60,7 +60,8 @@ def test_planner_agent_reaches_a_goal_on_ekf_slam_over_the_real_backend(env: Any
     obs, info = env.reset(seed=0)
     agent.reset(env, obs, info)
     true0 = rig.opencr.pose()
-    assert true0 is not None and np.allclose(true0, START) and info["judge"] == "odometry"  # no SLAM verdict yet
+    assert true0 is not None and np.allclose(true0, START)
+    assert info["judge"] == "slam"  # the wrapper's estimate judges from the first frame (NavEnv's PoseEstimator)
     ours = [t for t in threading.enumerate() if t.name in THREADS]  # emulators, heartbeat, lidar reader
     assert {t.name for t in ours} == THREADS
     min_clearance, terminated, truncated, steps = np.inf, False, False, 0
