@@ -192,6 +192,13 @@ def test_budget_same_cell_and_factory() -> None:
     grid = OccupancyGrid.from_array(np.zeros((40, 40), dtype=int), 0.05)
     with pytest.raises(BudgetExhaustedError, match="max_expansions=5"):
         DijkstraPlanner(max_expansions=5).plan(grid, (0.3, 0.3), (1.7, 1.7))
+    walled = np.zeros((40, 40), dtype=int)
+    walled[:30, 20] = 100  # the jump point search needs the start, a corner jump point and the goal
+    for jps in (True, False):
+        with pytest.raises(BudgetExhaustedError, match="max_expansions=2"):
+            AStarPlanner(max_expansions=2, jump_points=jps).plan(
+                OccupancyGrid.from_array(walled, 0.05), (0.3, 0.3), (1.7, 0.3)
+            )
     r = AStarPlanner().plan(grid, (0.51, 0.51), (0.52, 0.53))
     assert r.cost_m == 0.0 and r.expanded == 1 and len(r.path) == 2
     # open grid: A* over cells with the consistent heuristic and g tie-break walks straight to the goal;
@@ -210,7 +217,7 @@ def test_budget_same_cell_and_factory() -> None:
         AStarPlanner(max_expansions=0)
 
 
-@pytest.mark.parametrize("name", ["astar", "dijkstra", "rrt", "rrtstar"])
+@pytest.mark.parametrize("name", ["astar", "dijkstra", "rrt", "rrtstar", "rrtconnect"])
 def test_planners_take_search_parameters_only(name: str) -> None:
     """Nav2's split: an inflation radius given to a planner is refused (it used to be ignored silently
     whenever a costmap was passed); the costmap carries it, and a raw grid means the default costmap."""
