@@ -26,6 +26,7 @@ from navgym.envs.nav_env import GOAL_BOUND_M, NavConfig
 from navgym.envs.slam_support import local_map_patch
 from navgym.geometry import FloatArray, wrap_angle
 from navgym.robot.backend import RobotBackend, SensorFrame
+from navgym.robot.sensing import SensingProfile, resolve_sensing
 from navgym.slam.ekf import EKFSLAM, EKFConfig
 from navgym.slam.grid import OccupancyGrid
 from navgym.slam.landmarks import LandmarkConfig
@@ -92,6 +93,12 @@ class ObservationSettings:
 
     def to_dict(self) -> dict[str, Any]:
         return json.loads(json.dumps(dataclasses.asdict(self)))
+
+
+def _rotating_scan(sensing: str | SensingProfile) -> bool:
+    """Whether the simulated lidar of this sensing profile measures its beams over the revolution."""
+    lid = resolve_sensing(sensing).lidar
+    return lid is not None and lid.rotation_skew
 
 
 def _split_options(options: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
@@ -229,13 +236,17 @@ class EKFSLAMWrapper(
         if n_beams % k:
             raise ValueError(f"scan_downsample must divide the {n_beams} beams, got {k}")
         odometry = lidar = sensing = None
+        cfg = env.get_wrapper_attr("config")
         if self.settings.noise_model == "oracle":  # the explicit ablation: told the simulator's error models
-            cfg = env.get_wrapper_attr("config")
             if not isinstance(cfg, NavConfig):
                 raise ValueError("noise_model='oracle' needs a NavEnv (its config holds the simulator's error models)")
             odometry, lidar, sensing = cfg.odometry, cfg.lidar, cfg.sensing
+        pipe_settings = self.settings
+        if pipe_settings.deskew == "auto" and isinstance(cfg, NavConfig) and not _rotating_scan(cfg.sensing):
+            # scan timing, not an error magnitude: the "ideal" simulator casts every beam at the frame's end
+            pipe_settings = dataclasses.replace(pipe_settings, deskew="off")
         self.pipeline = SlamPipeline(
-            self.settings,
+            pipe_settings,
             odometry=odometry,
             lidar=lidar,
             sensing=sensing,

@@ -441,3 +441,19 @@ def test_nav_env_judges_with_the_registered_estimator_without_ground_truth() -> 
         env.close()
     with pytest.raises(ValueError, match="PoseEstimator"):
         env.set_pose_estimator(object())  # type: ignore[arg-type]
+
+
+def test_scan_deskew_follows_the_simulated_scan_timing() -> None:
+    """deskew='auto': a rotating scan (datasheet) is de-skewed, the 'ideal' one-instant scan is not; an
+    explicit choice wins."""
+    envs = [
+        make_ekf_nav(backend="kinematic"),
+        make_ekf_nav(backend="kinematic", sensing="ideal"),
+        make_ekf_nav(backend="kinematic", sensing="ideal", deskew="on"),
+    ]
+    try:
+        assert [e.pipeline.settings.deskew for e in envs] == ["auto", "off", "on"]
+        assert all(e.settings.deskew == d for e, d in zip(envs, ("auto", "auto", "on"), strict=True))
+    finally:
+        for e in envs:
+            e.close()
