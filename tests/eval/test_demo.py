@@ -27,10 +27,17 @@ def _table(md: str, head: str) -> list[list[str]]:
     return rows
 
 
-def test_demo_writes_the_report(tmp_path) -> None:
+def test_demo_writes_the_report(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from navgym.eval import warmup
+
+    events: list[str] = []  # the planning kernels are compiled before the tour, so no plan time includes it
+    warm, tour = warmup.warm_up_kernels, demo.run_tour
+    monkeypatch.setattr(warmup, "warm_up_kernels", lambda *a: events.append("warm") or warm(*a))
+    monkeypatch.setattr(demo, "run_tour", lambda *a, **k: events.append("tour") or tour(*a, **k))
     out = tmp_path / "report"
     report = demo.run_demo(out, world="turtlebot3_world", backend="kinematic", seed=0, minutes=0.25, planner_pairs=4)
     assert report == out / "report.md"
+    assert events[:2] == ["warm", "tour"]
     for name in (
         "trajectories.png",
         "landmarks.png",
