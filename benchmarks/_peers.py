@@ -66,6 +66,9 @@ def corner_cuts(free: NDArray[np.bool_], cells: NDArray[np.integer]) -> int:
     return n
 
 
+_OMPL_SEEDED: list[bool] = []
+
+
 class OMPLAdapter:
     """OMPL RRT / RRT-Connect on the costmap. The Python bindings take validity checks only as Python
     callables, so OMPL gets the fastest form they allow: a Python state check that is one array lookup, and
@@ -77,6 +80,9 @@ class OMPLAdapter:
         from ompl import util as ou
 
         ou.setLogLevel(ou.LOG_NONE)
+        if not _OMPL_SEEDED:  # OMPL's RNGs take one process-wide seed, before the first one is built
+            ou.RNG.setSeed(1)
+            _OMPL_SEEDED.append(True)
         self.ob = ob
         x0, x1, y0, y1 = cm.extent_m
         space = ob.RealVectorStateSpace(2)
