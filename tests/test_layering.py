@@ -25,10 +25,26 @@ ALLOWED: dict[str, set[str]] = {
     "sim": BASE | {"worlds", "robot", "slam"},
     "real": BASE | {"robot", "slam"},
     "replay": BASE | {"robot", "slam"},
+    "scenarios": BASE | {"worlds", "robot", "slam", "planners"},  # world generators; path checks plan on rasters
     "envs": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "replay"},
-    "agents": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "replay", "envs"},
-    "eval": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "replay", "envs", "agents"},
-    "cli": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "replay", "envs", "agents", "eval"},
+    "agents": BASE | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "replay", "scenarios", "envs"},
+    "eval": BASE
+    | {"worlds", "robot", "slam", "planners", "control", "sim", "real", "replay", "scenarios", "envs", "agents"},
+    "cli": BASE
+    | {
+        "worlds",
+        "robot",
+        "slam",
+        "planners",
+        "control",
+        "sim",
+        "real",
+        "replay",
+        "scenarios",
+        "envs",
+        "agents",
+        "eval",
+    },
 }
 ROOT_INIT = "__init__"  # navgym/__init__.py registers env ids by entry-point *string*: it imports nothing of ours
 

@@ -1,0 +1,215 @@
+"""The scenario suite: five named, versioned families and their fixed seed ranges.
+
+| family | worlds | start -> goal | max steps (5 Hz) | map given |
+|---|---|---|---|---|
+| ``office`` | seeded floors >= 15 x 10 m, corridor, doors 0.6-1.0 m | room -> another room, path 10-30 m | 2500 | yes |
+| ``clutter`` | 6-9 x 5-7 m rooms, boxes, tables on 2.2-3.0 cm legs, 0-2 pillars | path 3-15 m | 1500 | yes |
+| ``unknown`` | office floors | room -> another room, path 8-25 m, goal occluded from the start | 3000 | no |
+| ``tb3`` | even seeds turtlebot3_world, odd seeds ``random-<seed>`` | the catalog sampler (>= 1 m apart) | 600 | yes |
+| ``crowd`` | 8-12 x 6-9 m halls, 4-8 walking pedestrians (not rendered yet) | path 5-15 m | 1500 | yes |
+
+Held-out (``test``) seeds are [9000, 10000) in every family and training seeds [0, 9000); for ``tb3`` this
+keeps ``navgym compare``'s held-out ``random-9000`` on out of training. The path length is the shortest
+collision-free length with the robot's 0.105 m inflation (:func:`navgym.scenarios.paths.shortest_path_m`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from navgym.constants import LANDMARK_RADIUS_M
+from navgym.scenarios.base import Episode, EpisodeSettings, Scenario, SeedRange, episode_rng
+from navgym.scenarios.clutter import clutter_room
+from navgym.scenarios.crowd import sample_pedestrians
+from navgym.scenarios.office import OfficeLayout, office_floor
+from navgym.scenarios.paths import shortest_path_m, world_costmap
+from navgym.scenarios.sampling import Sampled, sample_start_goal
+from navgym.worlds.catalog import make_world
+from navgym.worlds.catalog import sample_start_goal as catalog_sample
+from navgym.worlds.world import FloatArray, World
+
+TEST_SEEDS = SeedRange(9000, 10000)
+TRAIN_SEEDS = SeedRange(0, 9000)
+OFFICE_PATH_M = (10.0, 30.0)
+UNKNOWN_PATH_M = (8.0, 25.0)
+CLUTTER_PATH_M = (3.0, 15.0)
+CROWD_PATH_M = (5.0, 15.0)
+_ATTEMPTS = 20  # worlds drawn per seed before giving up (each retry is itself seeded)
+
+
+def _episode(
+    family: str, version: int, seed: int, world: World, s: Sampled, settings: EpisodeSettings, **extras: object
+) -> Episode:
+    world = dataclasses.replace(world, default_start=(float(s.start[0]), float(s.start[1]), float(s.start[2])))
+    return Episode(family, version, seed, world, s.start, s.goal, s.path_length_m, settings, dict(extras))
+
+
+def _other_room(layout: OfficeLayout) -> tuple[Callable[[FloatArray], np.ndarray], Callable[..., np.ndarray]]:
+    def start_ok(xy: FloatArray) -> np.ndarray:
+        return layout.room_of(xy) >= 1
+
+    def goal_ok(start: FloatArray, xy: FloatArray) -> np.ndarray:
+        room = layout.room_of(xy)
+        return (room >= 1) & (room != layout.room_of(start[None, :2])[0])
+
+    return start_ok, goal_ok
+
+
+def _fail(family: str, seed: int) -> RuntimeError:
+    return RuntimeError(f"{family}: no episode satisfied the constraints for seed {seed} in {_ATTEMPTS} worlds")
+
+
+OFFICE_SETTINGS = EpisodeSettings(max_steps=2500)
+
+
+def office_episode(seed: int) -> Episode:
+    for attempt in range(_ATTEMPTS):
+        rng = episode_rng("office", seed, attempt)
+        world, layout = office_floor(rng, f"office-v1-{seed}")
+        start_ok, goal_ok = _other_room(layout)
+        s = sample_start_goal(world, rng, OFFICE_PATH_M, start_ok=start_ok, goal_ok=goal_ok)
+        if s is not None:
+            return _episode("office", 1, seed, world, s, OFFICE_SETTINGS, layout=layout)
+    raise _fail("office", seed)
+
+
+UNKNOWN_SETTINGS = EpisodeSettings(max_steps=3000, map_given=False)
+
+
+def goal_hidden(world: World, start_xy: FloatArray, goal_xy: FloatArray, radius_m: float) -> bool:
+    """True when neither the goal nor any of 8 points ``radius_m`` around it is in line of sight of the start
+    (so the first scan sees no part of the goal area)."""
+    a = np.linspace(0.0, 2 * np.pi, 8, endpoint=False)
+    pts = np.vstack([goal_xy[None, :2], goal_xy[None, :2] + radius_m * np.column_stack([np.cos(a), np.sin(a)])])
+    d = pts - np.asarray(start_xy, dtype=np.float64)[None, :2]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    hit = world.ray_cast(start_xy[:2], np.arctan2(d[:, 1], d[:, 0]), float(dist.max()) + 1.0)
+    return bool(np.all(hit < dist))
+
+
+def unknown_episode(seed: int) -> Episode:
+    for attempt in range(_ATTEMPTS):
+        rng = episode_rng("unknown", seed, attempt)
+        world, layout = office_floor(rng, f"unknown-v1-{seed}")
+        start_ok, in_other_room = _other_room(layout)
+
+        def goal_ok(start: FloatArray, xy: FloatArray, world: World = world, f: Callable = in_other_room) -> np.ndarray:
+            ok = f(start, xy)
+            d = xy - start[None, :2]
+            dist = np.hypot(d[:, 0], d[:, 1])
+            hit = world.ray_cast(start[:2], np.arctan2(d[:, 1], d[:, 0]), float(dist.max(initial=0.0)) + 1.0)
+            return ok & (hit < dist)  # the goal centre is occluded (exact ray cast)
+
+        s = sample_start_goal(world, rng, UNKNOWN_PATH_M, start_ok=start_ok, goal_ok=goal_ok)
+        if s is not None and goal_hidden(world, s.start, s.goal, UNKNOWN_SETTINGS.goal_tolerance_m):
+            return _episode("unknown", 1, seed, world, s, UNKNOWN_SETTINGS, layout=layout)
+    raise _fail("unknown", seed)
+
+
+CLUTTER_SETTINGS = EpisodeSettings(max_steps=1500)
+
+
+def clutter_episode(seed: int) -> Episode:
+    for attempt in range(_ATTEMPTS):
+        rng = episode_rng("clutter", seed, attempt)
+        world, parts = clutter_room(rng, f"clutter-v1-{seed}")
+
+        def goal_ok(start: FloatArray, xy: FloatArray) -> np.ndarray:
+            return np.hypot(xy[:, 0] - start[0], xy[:, 1] - start[1]) >= CLUTTER_PATH_M[0]
+
+        s = sample_start_goal(world, rng, CLUTTER_PATH_M, goal_ok=goal_ok)
+        if s is not None:
+            return _episode("clutter", 1, seed, world, s, CLUTTER_SETTINGS, **parts)
+    raise _fail("clutter", seed)
+
+
+TB3_SETTINGS = EpisodeSettings(max_steps=600)
+
+
+def tb3_episode(seed: int) -> Episode:
+    """Even seeds: turtlebot3_world; odd seeds: ``random-<seed>`` (the catalog's 5 m rooms, 8 pillars)."""
+    world = make_world("turtlebot3_world") if seed % 2 == 0 else make_world(f"random-{seed}")
+    cm = world_costmap(world)
+    for attempt in range(_ATTEMPTS):
+        start, goal = catalog_sample(world, episode_rng("tb3", seed, attempt), min_distance_m=1.0)
+        length = shortest_path_m(cm, start, goal)
+        if math.isfinite(length):
+            return _episode("tb3", 1, seed, world, Sampled(start, goal, length), TB3_SETTINGS)
+    raise _fail("tb3", seed)
+
+
+CROWD_SETTINGS = EpisodeSettings(max_steps=1500)
+
+
+def hall(rng: np.random.Generator, name: str) -> World:
+    """A W x H hall (W in [8, 12] m, H in [6, 9] m) with 2-4 boxes (0.4-1.2 m) and 0-2 pillars."""
+    w_m, h_m = float(rng.uniform(8.0, 12.0)), float(rng.uniform(6.0, 9.0))
+    hx, hy, t = w_m / 2, h_m / 2, 0.15
+
+    def box(x0: float, y0: float, x1: float, y1: float) -> FloatArray:
+        return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
+
+    polys = [box(-hx - t, -hy - t, hx + t, -hy), box(-hx - t, hy, hx + t, hy + t)]
+    polys += [box(-hx - t, -hy, -hx, hy), box(hx, -hy, hx + t, hy)]
+    for _ in range(int(rng.integers(2, 5))):
+        sx, sy = rng.uniform(0.4, 1.2, size=2)
+        x0, y0 = rng.uniform(-hx + 1.0, hx - 1.0 - sx), rng.uniform(-hy + 1.0, hy - 1.0 - sy)
+        polys.append(box(float(x0), float(y0), float(x0 + sx), float(y0 + sy)))
+    n_p = int(rng.integers(0, 3))
+    cyl = np.column_stack(
+        [rng.uniform(-hx + 1.0, hx - 1.0, n_p), rng.uniform(-hy + 1.0, hy - 1.0, n_p), np.full(n_p, LANDMARK_RADIUS_M)]
+    )
+    return World(name, tuple(polys), cyl, bounds=(-hx - t, -hy - t, hx + t, hy + t))
+
+
+def crowd_episode(seed: int) -> Episode:
+    """A hall episode with ``extras["pedestrians"]``: 4-8 :class:`~navgym.scenarios.crowd.Pedestrian` loops,
+    none within 1 m of the start at t = 0. The world holds the static obstacles only."""
+    for attempt in range(_ATTEMPTS):
+        rng = episode_rng("crowd", seed, attempt)
+        world = hall(rng, f"crowd-v1-{seed}")
+        s = sample_start_goal(world, rng, CROWD_PATH_M)
+        if s is None:
+            continue
+        peds = sample_pedestrians(world, rng, int(rng.integers(4, 9)), keep_clear_xy=[s.start[:2]])
+        if len(peds) >= 4:
+            return _episode("crowd", 1, seed, world, s, CROWD_SETTINGS, pedestrians=peds)
+    raise _fail("crowd", seed)
+
+
+def _scenario(name: str, desc: str, settings: EpisodeSettings, gen: Callable[[int], Episode]) -> Scenario:
+    return Scenario(name, 1, desc, settings, TEST_SEEDS, TRAIN_SEEDS, gen)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        _scenario(
+            "office", "multi-room floors >= 15 x 10 m, doors >= 0.6 m, paths 10-30 m", OFFICE_SETTINGS, office_episode
+        ),
+        _scenario("clutter", "rooms of boxes, thin-legged tables, few pillars", CLUTTER_SETTINGS, clutter_episode),
+        _scenario(
+            "unknown", "office floors, no map given, goal occluded at the start", UNKNOWN_SETTINGS, unknown_episode
+        ),
+        _scenario("tb3", "turtlebot3_world and 5 m random rooms (continuity)", TB3_SETTINGS, tb3_episode),
+        _scenario(
+            "crowd", "halls with walking pedestrians (simulators do not render them yet)", CROWD_SETTINGS, crowd_episode
+        ),
+    )
+}
+
+
+def list_scenarios() -> tuple[str, ...]:
+    """The suite's family names, in table order."""
+    return tuple(SCENARIOS)
+
+
+def get_scenario(name: str) -> Scenario:
+    """A family by name; ValueError naming the known ones otherwise."""
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; known: {list(SCENARIOS)}")
+    return SCENARIOS[name]
