@@ -242,9 +242,11 @@ class EKFSLAMWrapper(
                 raise ValueError("noise_model='oracle' needs a NavEnv (its config holds the simulator's error models)")
             odometry, lidar, sensing = cfg.odometry, cfg.lidar, cfg.sensing
         pipe_settings = self.settings
-        if pipe_settings.deskew == "auto" and isinstance(cfg, NavConfig) and not _rotating_scan(cfg.sensing):
-            # scan timing, not an error magnitude: the "ideal" simulator casts every beam at the frame's end
-            pipe_settings = dataclasses.replace(pipe_settings, deskew="off")
+        if pipe_settings.deskew == "auto" and isinstance(cfg, NavConfig):
+            # scan timing, not an error magnitude: the "ideal" simulator casts every beam at the frame's end,
+            # and the real robot's backend (no world) de-skews its scans itself (navgym.real.backend)
+            if env.get_wrapper_attr("world") is None or not _rotating_scan(cfg.sensing):
+                pipe_settings = dataclasses.replace(pipe_settings, deskew="off")
         self.pipeline = SlamPipeline(
             pipe_settings,
             odometry=odometry,

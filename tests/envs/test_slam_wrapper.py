@@ -450,10 +450,11 @@ def test_scan_deskew_follows_the_simulated_scan_timing() -> None:
         make_ekf_nav(backend="kinematic"),
         make_ekf_nav(backend="kinematic", sensing="ideal"),
         make_ekf_nav(backend="kinematic", sensing="ideal", deskew="on"),
+        EKFSLAMWrapper(NavEnv(backend=NoWorldBackend(turtlebot3_world(), START), world=None, goal=(0.3, 0.0))),
     ]
-    try:
-        assert [e.pipeline.settings.deskew for e in envs] == ["auto", "off", "on"]
-        assert all(e.settings.deskew == d for e, d in zip(envs, ("auto", "auto", "on"), strict=True))
+    try:  # the last: no world = the real robot, whose backend de-skews its scans itself
+        assert [e.pipeline.settings.deskew for e in envs] == ["auto", "off", "on", "off"]
+        assert all(e.settings.deskew == d for e, d in zip(envs, ("auto", "auto", "on", "auto"), strict=True))
     finally:
         for e in envs:
             e.close()
