@@ -206,6 +206,8 @@ class EKFSLAMWrapper(
     | ``grid_resolution_m`` / ``grid_margin_m`` | 0.05 / 0.5 | grid cell and margin around the world bounds |
     | ``real_grid_size_m`` | 20.0 | grid side centred on the start when there is no world (real robot) |
     | ``landmark_max_range_m`` | 2.5 | detections farther than this are dropped (wall fragments at 3.5 m pass as arcs) |
+    | ``deskew`` | "auto" | de-skew rotating scans with the odometry ("auto": off for sensing="ideal", real robot) |
+    | ``scan_match`` | False | fuse scan-to-grid matches as pose measurements (the source without pillars) |
 
     ## Version History
     * v0: initial version.
