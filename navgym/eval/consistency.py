@@ -105,7 +105,10 @@ def leave_one_out_residual(
             per_scan[i] = float(np.mean(np.minimum(d, cap_m) if unmatched == "cap" else d[seen]))
     scored = per_scan[np.isfinite(per_scan)]
     if scored.size == 0:
-        raise ValueError("no scan had a valid beam")
+        raise ValueError(
+            f"no scan's points fall near scans more than window_s = {window_s} s away (a log shorter than the "
+            "window, or one that never revisits a place, has nothing to hold itself against)"
+        )
     return ConsistencyResult(float(scored.mean()), float(np.median(scored)), per_scan, cell_m, min_scans, cap_m)
 
 

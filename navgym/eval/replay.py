@@ -25,7 +25,7 @@ from navgym.replay.logs import RobotLog
 from navgym.slam.grid import OccupancyGrid
 from navgym.slam.scan_slam import ScanSlam, ScanSlamSettings
 
-__all__ = ["ReplayResult", "replay_log", "score_replay", "write_replay_report"]
+__all__ = ["ReplayResult", "replay_log", "replay_source", "score_replay", "write_replay_report"]
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +42,7 @@ class ReplayResult:
     n_rejected: int
     elapsed_s: float
     log_duration_s: float
+    pipeline: str = ""
 
     @property
     def speedup(self) -> float:
@@ -56,17 +57,30 @@ def _bounds(log_: RobotLog, margin_m: float) -> tuple[float, float, float, float
     return (p[:, 0].min() - pad, p[:, 1].min() - pad, p[:, 0].max() + pad, p[:, 1].max() + pad)
 
 
+def _check_rate(rate: float | None) -> None:
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        raise ValueError(f"rate must be a finite multiple of real time > 0, or None for full speed; got {rate!r}")
+
+
+def _pace(t0: float, t_log: float, rate: float | None) -> None:
+    if rate is not None:
+        wait = t0 + t_log / rate - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
+
+
 def replay_log(
     log_: RobotLog,
     settings: ScanSlamSettings | None = None,
     *,
     rate: float | None = None,
     progress: Callable[[int, int], None] | None = None,
+    on_step: Callable[[int, FloatArray, FloatArray, OccupancyGrid], None] | None = None,
 ) -> ReplayResult:
-    """SLAM over every scan of ``log_``. ``rate``: replay at that multiple of real time (sleeping between
-    scans), None = as fast as possible. ``progress(i, n)`` is called after each scan."""
-    if rate is not None and not (math.isfinite(rate) and rate > 0):
-        raise ValueError(f"rate must be a finite multiple of real time > 0, or None for full speed; got {rate!r}")
+    """Landmark-free SLAM (:class:`ScanSlam`) over every scan of ``log_``, any robot and lidar. ``rate``:
+    replay at that multiple of real time (sleeping between scans), None = as fast as possible.
+    ``progress(i, n)`` after each scan; ``on_step(i, pose, cov, grid)`` too (e.g. an MCAP recorder)."""
+    _check_rate(rate)
     s = settings or ScanSlamSettings()
     slam = ScanSlam(log_.laser, log_.laser_x_m, _bounds(log_, min(s.max_range_m, log_.laser.range_max_m) + 1.0), s)
     first = log_.scans[0]
@@ -75,13 +89,11 @@ def replay_log(
     poses, covs = np.zeros((n, 3)), np.zeros((n, 3, 3))
     t0 = time.perf_counter()
     for i, scan in enumerate(log_.scans):
-        if rate is not None:
-            due = t0 + (scan.stamp_s - first.stamp_s) / rate
-            wait = due - time.perf_counter()
-            if wait > 0:
-                time.sleep(wait)
+        _pace(t0, scan.stamp_s - first.stamp_s, rate)
         step = slam.step(scan.odom_pose, scan.ranges_m, scan.valid)
         poses[i], covs[i] = step.pose, step.cov
+        if on_step is not None:
+            on_step(i, step.pose, step.cov, slam.grid)
         if progress is not None:
             progress(i + 1, n)
     elapsed = time.perf_counter() - t0
@@ -96,7 +108,85 @@ def replay_log(
         n_rejected=slam.n_rejected,
         elapsed_s=elapsed,
         log_duration_s=log_.duration_s,
+        pipeline="scan-matching (landmark-free)",
     )
+
+
+def replay_turtlebot3(
+    log_: RobotLog,
+    *,
+    rate: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    on_step: Callable[[int, FloatArray, FloatArray, OccupancyGrid], None] | None = None,
+) -> ReplayResult:
+    """A TurtleBot3 log (LDS-01 scans + encoder counts) through the same :class:`SlamPipeline` as the live
+    env, frame by frame from a :class:`~navgym.replay.backend.ReplayBackend`, starting at the origin."""
+    from navgym.replay.backend import ReplayBackend
+    from navgym.robot.backend import Twist
+    from navgym.slam.pipeline import SlamPipeline
+    from navgym.slam.settings import SlamSettings
+
+    _check_rate(rate)
+    backend = ReplayBackend(log_)
+    pipe = SlamPipeline(SlamSettings())
+    n = len(log_.scans)
+    poses, covs, odom = np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3))
+    t0 = time.perf_counter()
+    frame = backend.reset()
+    est = pipe.reset(frame, np.zeros(3), None)
+    for i in range(n):
+        if i:
+            _pace(t0, log_.scans[i].stamp_s - log_.scans[0].stamp_s, rate)
+            est = pipe.step(backend.step(Twist(0.0, 0.0), 0.0))
+        poses[i], covs[i], odom[i] = est.pose, est.pose_cov, pipe.odom_pose
+        if on_step is not None:
+            on_step(i, est.pose, est.pose_cov, pipe.grid)
+        if progress is not None:
+            progress(i + 1, n)
+    elapsed = time.perf_counter() - t0
+    return ReplayResult(
+        name=log_.name,
+        stamps_s=np.array([sc.stamp_s for sc in log_.scans]),
+        slam_poses=poses,
+        slam_covs=covs,
+        odom_poses=odom,
+        grid=pipe.grid,
+        n_fused=0,
+        n_rejected=0,
+        elapsed_s=elapsed,
+        log_duration_s=log_.duration_s,
+        pipeline="EKF-SLAM pipeline (as the live env)",
+    )
+
+
+def replay_source(
+    log_: RobotLog,
+    *,
+    rate: float | None = None,
+    mcap: str | Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> ReplayResult:
+    """Replay through the pipeline the log fits: a TurtleBot3 log (360-beam LDS-01 with wheel angles) goes
+    through the live env's :class:`SlamPipeline`; any other robot's through the landmark-free
+    :class:`ScanSlam`. ``mcap``: also write the replay as a rosbag2/MCAP (the run's /scan, /odom, /tf, /map)."""
+    from navgym.robot.description import BURGER
+
+    tb3 = (
+        log_.laser.beams == BURGER.lidar.beams
+        and log_.laser.full_circle
+        and all(s.wheel_rad is not None for s in log_.scans)
+    )
+    if mcap is None:
+        return (replay_turtlebot3 if tb3 else replay_log)(log_, rate=rate, progress=progress)
+    from navgym.eval.ros_export import RosbagRecorder
+
+    with RosbagRecorder(mcap, lidar=log_.laser, lidar_x_m=log_.laser_x_m) as rec:
+
+        def record(i: int, pose: FloatArray, cov: FloatArray, grid: OccupancyGrid) -> None:
+            s = log_.scans[i]
+            rec.add_step(s.stamp_s, scan=s.ranges_m, odom_pose=s.odom_pose, slam_pose=pose, slam_cov=cov, grid=grid)
+
+        return (replay_turtlebot3 if tb3 else replay_log)(log_, rate=rate, progress=progress, on_step=record)
 
 
 def score_replay(log_: RobotLog, result: ReplayResult, **kw: float) -> tuple[ConsistencyResult, ConsistencyResult]:
@@ -127,7 +217,11 @@ def write_replay_report(out: str | Path, log_: RobotLog, result: ReplayResult) -
 
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    slam_res, odom_res = score_replay(log_, result)
+    try:
+        scores: tuple[ConsistencyResult, ConsistencyResult] | None = score_replay(log_, result)
+        why = ""
+    except ValueError as exc:  # too short or never revisits: no residual, and the summary says why
+        scores, why = None, str(exc)
     ang = log_.laser.angles_rad
 
     def cloud(poses: FloatArray) -> FloatArray:
@@ -156,15 +250,17 @@ def write_replay_report(out: str | Path, log_: RobotLog, result: ReplayResult) -
         "beams": log_.laser.beams,
         "fov_deg": round(math.degrees(log_.laser.fov_rad), 2),
         "odometry": log_.odometry,
+        "pipeline": result.pipeline,
         "log_duration_s": round(result.log_duration_s, 2),
         "replay_s": round(result.elapsed_s, 2),
         "speedup": round(result.speedup, 1),
         "matches_fused": result.n_fused,
         "matches_rejected": result.n_rejected,
-        "residual_slam_m": round(slam_res.mean_m, 4),
-        "residual_odometry_m": round(odom_res.mean_m, 4),
-        "residual_ratio": round(slam_res.mean_m / odom_res.mean_m, 3) if odom_res.mean_m > 0 else None,
-        "residual_settings": {"window_s": 30.0, "cell_m": slam_res.cell_m, "cap_m": slam_res.cap_m},
+        "residual_slam_m": None if scores is None else round(scores[0].mean_m, 4),
+        "residual_odometry_m": None if scores is None else round(scores[1].mean_m, 4),
+        "residual_ratio": None if scores is None else round(scores[0].mean_m / max(scores[1].mean_m, 1e-12), 3),
+        "residual_unavailable": why,
+        "residual_settings": {"window_s": 30.0, "cell_m": 0.05, "cap_m": 1.0},
         "map_entropy_slam": round(mean_map_entropy(cloud(result.slam_poses)), 3),
         "map_entropy_odometry": round(mean_map_entropy(cloud(result.odom_poses)), 3),
         "settings": {k: v for k, v in asdict(ScanSlamSettings()).items() if k != "match"},

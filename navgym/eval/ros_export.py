@@ -21,6 +21,7 @@ definitions embedded in the file.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -31,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.geometry import se2_compose, se2_inverse
-from navgym.robot.description import BURGER, RobotDescription
+from navgym.robot.description import BURGER, LidarGeometry, RobotDescription
 
 __all__ = ["TOPICS", "RosbagRecorder"]
 
@@ -60,6 +61,8 @@ class RosbagRecorder:
         *,
         storage: str = "mcap",
         robot: RobotDescription = BURGER,
+        lidar: LidarGeometry | None = None,
+        lidar_x_m: float | None = None,
         map_period_s: float = 1.0,
     ) -> None:
         if storage not in ("mcap", "sqlite3"):
@@ -73,6 +76,12 @@ class RosbagRecorder:
         plugin = rosbag2.StoragePlugin.MCAP if storage == "mcap" else rosbag2.StoragePlugin.SQLITE3
         self._writer = rosbag2.Writer(self.path, version=9, storage_plugin=plugin)
         self._writer.open()
+        if lidar is not None or lidar_x_m is not None:  # another robot's scanner (a replayed log)
+            robot = dataclasses.replace(
+                robot,
+                lidar=lidar if lidar is not None else robot.lidar,
+                lidar_x_m=robot.lidar_x_m if lidar_x_m is None else float(lidar_x_m),
+            )
         self._robot = robot
         self._map_period_s = float(map_period_s)
         self._last_map_s = -math.inf
