@@ -66,14 +66,14 @@ def test_nav_env_drives_the_emulated_robot_through_the_world(rig: EmulatedTurtle
         # reaching the goal stopped the robot at once (no latched command until reset/close)
         last = rig.opencr.last_command
         assert last is not None and (last.linear_raw, last.angular_raw) == (0, 0) and rig.opencr.torque_enabled
-        true = rig.opencr.pose()
-        assert start is not None and true is not None
-        # the robot really moved the odometry's distance, and the scan shows the world from there
-        assert true[0] - start[0] == pytest.approx(0.6 - info["goal_distance_m"], abs=5e-3)
+        assert start is not None
         assert 0.6 - info["goal_distance_m"] >= 0.4 - 1e-9  # stopped once inside the 0.2 m tolerance
         for _ in range(4):  # stand still long enough for a whole revolution from the final pose
-            obs, *_ = env.step(np.zeros(2, dtype=np.float32))
+            obs, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
         x, y, th = rig.opencr.pose()  # type: ignore[misc]
+        # the robot really moved the odometry's distance (both taken once it stands: the coast after the
+        # verdict, as long as the host took to send the stop, is in both), and the scan shows the world from there
+        assert x - start[0] == pytest.approx(0.6 - info["goal_distance_m"], abs=5e-3)
         ray = rig.world.ray_cast(
             (x - 0.032 * np.cos(th), y - 0.032 * np.sin(th)), th + np.deg2rad(np.arange(360.0)), 3.5
         )
