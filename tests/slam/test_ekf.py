@@ -419,3 +419,48 @@ def test_two_new_detections_of_one_object_in_a_scan_start_one_landmark() -> None
         ]
     )
     assert ekf.n_landmarks == 2 and stats.new == 1 and stats.associated == 1 and stats.rejected == 1
+
+
+def test_pose_measurement_update_equals_the_textbook_joseph_form() -> None:
+    """H = [I_3 0]: x + K nu and (I - K H) P (I - K H)^T + K R K^T with K = P H^T (H P H^T + R)^-1;
+    the heading innovation is wrapped; above the gate nothing changes."""
+    rng = np.random.default_rng(7)
+    slam = EKFSLAM((0.2, -0.1, 3.1), EKFConfig(), np.diag([0.01, 0.02, 0.005]))
+    pose = slam.pose
+    dets = [
+        Detection(np.array([np.hypot(*(m - pose[:2])), np.arctan2(*(m - pose[:2])[::-1]) - pose[2]]), np.eye(2) * 4e-4)
+        for m in (np.array([1.0, 0.5]), np.array([-0.5, 1.2]))
+    ]
+    slam.update(dets)
+    x, P = slam.mean, slam.cov
+    z = np.array([0.25, -0.05, -3.12])  # across the +-pi seam from theta = 3.1
+    a = rng.normal(size=(3, 3))
+    R = a @ a.T * 1e-3 + np.eye(3) * 1e-4
+    H = np.zeros((3, x.size))
+    H[:, :3] = np.eye(3)
+    S = H @ P @ H.T + R
+    K = P @ H.T @ np.linalg.inv(S)
+    nu = z - x[:3]
+    nu[2] = (nu[2] + np.pi) % (2 * np.pi) - np.pi
+    ikh = np.eye(x.size) - K @ H
+    nis = slam.pose_measurement_update(z, R)
+    assert np.isclose(nis, nu @ np.linalg.solve(S, nu))
+    expect = x + K @ nu
+    expect[2] = (expect[2] + np.pi) % (2 * np.pi) - np.pi
+    np.testing.assert_allclose(slam.mean, expect, atol=1e-12)
+    np.testing.assert_allclose(slam.cov, ikh @ P @ ikh.T + K @ R @ K.T, atol=1e-14)
+    before = slam.mean
+    assert slam.pose_measurement_update(z + np.array([5.0, 0, 0]), R, gate_d2=16.0) > 16.0
+    np.testing.assert_array_equal(slam.mean, before)  # gated: unchanged
+
+
+def test_inflate_pose_cov_adds_to_the_pose_block_only() -> None:
+    slam = EKFSLAM((0.0, 0.0, 0.0), EKFConfig(), np.eye(3) * 1e-4)
+    slam.update([Detection(np.array([1.0, 0.0]), np.eye(2) * 1e-4)])
+    P = slam.cov
+    slam.inflate_pose_cov(np.diag([1.0, 2.0, 3.0]))
+    diff = slam.cov - P
+    np.testing.assert_allclose(diff[:3, :3], np.diag([1.0, 2.0, 3.0]))
+    assert np.count_nonzero(diff[3:, :]) == 0 and np.count_nonzero(diff[:, 3:]) == 0
+    with pytest.raises(ValueError, match="positive semi-definite"):
+        slam.inflate_pose_cov(-np.eye(3))
