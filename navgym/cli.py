@@ -81,6 +81,14 @@ def _parser() -> argparse.ArgumentParser:
     _add_scene(nv, backend="pybullet")
     nv.add_argument("--out", default=None, help="also write navigate.md/json here")
 
+    rp = cmd("replay", "SLAM over a recorded log (rosbag2/MCAP, ROS 1 bag, CARMEN, Mines, CMU Wean)", _replay)
+    rp.add_argument("source", help="a bag folder or file, a CARMEN log (.gz too), a Mines .dat or a CMU Wean log")
+    rp.add_argument("--out", default="reports/replay", help="report folder (default: %(default)s)")
+    rp.add_argument(
+        "--rate", type=float, default=None, help="replay at this multiple of real time (default: full speed)"
+    )
+    rp.add_argument("--mcap", default=None, metavar="BAG", help="also write the replay as a rosbag2/MCAP folder")
+
     r = sub.add_parser("real", help="the physical TurtleBot3", parents=[common])
     rsub = r.add_subparsers(dest="real_command", required=True, metavar="COMMAND")
     rc = rsub.add_parser("check", help="ping the OpenCR, print firmware/battery/IMU, spin the lidar", parents=[common])
@@ -211,6 +219,47 @@ def _compare(args: argparse.Namespace) -> tuple[str, int]:
     return run_compare(args.out, agents, **opts), 0
 
 
+def _replay(args: argparse.Namespace) -> tuple[str, int]:
+    from pathlib import Path
+
+    from navgym.eval.outputs import writable_dir
+    from navgym.eval.replay import replay_source, write_replay_report
+    from navgym.replay import read_log
+
+    if not Path(args.source).exists():
+        raise FileNotFoundError(f"{args.source!r}: no such log")
+    if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
+        raise UsageError(f"--rate must be a finite number > 0, got {args.rate}")
+    if args.mcap is not None and Path(args.mcap).exists():
+        raise UsageError(f"--mcap {args.mcap!r} exists; rosbag2 writes a new folder")
+    out = writable_dir(args.out)
+    log_ = read_log(args.source)
+    bar = None
+    if not (args.quiet or args.no_progress):
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(log_.scans), unit="scan", desc=f"replay {log_.name}")
+    try:
+        result = replay_source(log_, rate=args.rate, mcap=args.mcap, progress=None if bar is None else _tick(bar))
+    finally:
+        if bar is not None:
+            bar.close()
+    s = write_replay_report(out, log_, result)
+    lines = [
+        f"{s['log']}: {s['scans']} scans, {s['log_duration_s']} s of log replayed in {s['replay_s']} s "
+        f"({s['speedup']}x) through the {s['pipeline']}",
+        f"leave-one-out map residual: SLAM {s['residual_slam_m']} m, odometry {s['residual_odometry_m']} m "
+        f"(ratio {s['residual_ratio']}); map entropy SLAM {s['map_entropy_slam']}, "
+        f"odometry {s['map_entropy_odometry']}",
+        f"report: {out}",
+    ]
+    return "\n".join(lines), 0
+
+
+def _tick(bar: Any) -> Callable[[int, int], None]:
+    return lambda _i, _n: bar.update(1)
+
+
 def _real_check(args: argparse.Namespace) -> tuple[str, int]:
     from navgym.real.check import run  # prints its own report as it goes (the devices answer one by one)
 
@@ -232,6 +281,7 @@ def _logging(args: argparse.Namespace) -> Iterator[None]:
 
 USER_ERRORS = (ValueError, OSError, ImportError)  # bad values, missing/unwritable files, a missing extra
 EXTRAS = {"stable_baselines3": "rl", "torch": "rl", "ray": "ray", "dynamixel_sdk": "real", "serial": "real"}
+EXTRAS |= {"rosbags": "ros"}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -108,7 +108,7 @@ def replay_log(
         n_rejected=slam.n_rejected,
         elapsed_s=elapsed,
         log_duration_s=log_.duration_s,
-        pipeline="scan-matching (landmark-free)",
+        pipeline="scan-matching SLAM (landmark-free)",
     )
 
 
