@@ -19,6 +19,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from navgym.geometry import transform_points
+
 __all__ = ["ConsistencyResult", "leave_one_out_residual", "mean_map_entropy", "scan_points_world"]
 
 FloatArray = NDArray[np.float64]
@@ -40,9 +42,9 @@ def scan_points_world(
     """(K, 2) world points of one scan's valid beams: laser ``offset_x_m`` ahead of the pose (eq. 4.7)."""
     r = np.asarray(ranges_m, dtype=np.float64)[valid]
     a = np.asarray(angles_rad, dtype=np.float64)[valid]
-    bx, by = offset_x_m + r * np.cos(a), r * np.sin(a)
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    return np.column_stack([pose[0] + c * bx - s * by, pose[1] + s * bx + c * by])
+    return transform_points(
+        np.asarray(pose, dtype=np.float64), np.column_stack([offset_x_m + r * np.cos(a), r * np.sin(a)])
+    )
 
 
 def leave_one_out_residual(
