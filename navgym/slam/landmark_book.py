@@ -188,11 +188,12 @@ def relocalise(
     confirmed ``landmarks`` (M, 2), or None when there is none or it is ambiguous.
 
     Hypotheses come from pairs of detections matched to pairs of landmarks of the same separation (the
-    2-point rigid alignment: theta from the two directions, t = m_1 - R(theta) p_1). The best has the most
-    inliers, then the smallest Mahalanobis distance D^2 to the current estimate (``pose``, ``pose_cov``;
-    heading wrapped). It is ambiguous, and rejected, if another hypothesis farther than ``distinct_m``
-    from it has as many inliers and D^2 within chi2.ppf(0.99, 2) = 9.21 of it (a regular pillar grid
-    shifted by one spacing), or if its own D^2 exceeds chi2.ppf(0.9999, 3): the estimate does not allow it.
+    2-point rigid alignment: theta from the two directions, t = m_1 - R(theta) p_1). Among those with at
+    least ``min_inliers`` inliers the best is the closest to the current estimate in Mahalanobis distance
+    D^2 (``pose``, ``pose_cov``; heading wrapped): more inliers do not win, since a pillar grid shifted by
+    one spacing can explain more detections with a partial map. It is ambiguous, and rejected, if any
+    other hypothesis (even one explaining only its own two detections) farther than ``distinct_m`` from it
+    has D^2 within chi2.ppf(0.99, 2) = 9.21 of it, or if its own D^2 exceeds chi2.ppf(0.999, 3).
     """
     if len(dets) < 2 or len(landmarks) < 2:
         return None
@@ -217,16 +218,17 @@ def relocalise(
     d = np.hypot(wx[:, :, None] - m[None, None, :, 0], wy[:, :, None] - m[None, None, :, 1]).min(axis=2)
     count = (d < inlier_m).sum(axis=1)
     hyp = np.column_stack([tx, ty, wrap_angle(th)])
-    keep = count >= max(min_inliers, int(count.max()))
-    if not keep.any() or int(count.max()) < min_inliers:
-        return None
-    hyp = hyp[keep]
     e = hyp - pose
     e[:, 2] = wrap_angle(e[:, 2])
     d2 = np.einsum("hi,hi->h", e, np.linalg.solve(pose_cov + 1e-12 * np.eye(3), e.T).T)
-    best = int(np.argmin(d2))
-    if d2[best] > chi2.ppf(0.9999, 3):
+    ok = count >= min_inliers
+    if not ok.any():
         return None
+    best = int(np.flatnonzero(ok)[np.argmin(d2[ok])])
+    if d2[best] > chi2.ppf(0.999, 3):
+        return None
+    # any other alignment of two detections (the true pose may explain only two with a partial map) that
+    # is about as close to the estimate vetoes it
     far = np.hypot(*(hyp[:, :2] - hyp[best, :2]).T) > distinct_m
     if np.any(far & (d2 < d2[best] + chi2.ppf(0.99, 2))):
         return None
