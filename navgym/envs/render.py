@@ -2,6 +2,9 @@
 
 World obstacles in dark grey on white, the path so far in blue, the scan endpoints in red, the goal as a
 green disc of the goal tolerance, the robot as an orange disc of ROBOT_RADIUS_M with a black heading tick.
+:meth:`TopDownRenderer.render_belief` draws what a SLAM agent believes instead: the SLAM occupancy grid
+as the background, the estimated pose with its 3-sigma position ellipse, the landmarks with theirs, and
+(in simulation, for comparison) the true pose as a grey ring.
 """
 
 from __future__ import annotations
@@ -27,6 +30,9 @@ SCAN_RGB = (220, 30, 30)
 GOAL_RGB = (40, 170, 60)
 ROBOT_RGB = (245, 150, 30)
 HEADING_RGB = (0, 0, 0)
+LANDMARK_RGB = (20, 140, 60)
+ELLIPSE_RGB = (150, 60, 200)
+TRUTH_RGB = (120, 120, 120)
 
 
 class TopDownRenderer:
@@ -101,6 +107,74 @@ class TopDownRenderer:
         frac = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
         samples = np.vstack([p[idx] + frac[:, None] * seg[idx], p[-1:]])
         self._put(img, self.to_pixels(samples), rgb)
+
+    def _ellipse(self, img: ImageArray, mean: PointLike, cov: FloatArray, rgb: tuple[int, int, int]) -> None:
+        """The 3-sigma ellipse of a (2, 2) position covariance, as an outline."""
+        c = np.asarray(cov, dtype=np.float64)[:2, :2]
+        vals, vecs = np.linalg.eigh(0.5 * (c + c.T))
+        if not np.all(np.isfinite(vals)):
+            return
+        t = np.linspace(0.0, 2.0 * math.pi, 97)
+        circle = np.stack([np.cos(t), np.sin(t)], axis=1) * 3.0 * np.sqrt(np.maximum(vals, 0.0))
+        self._polyline(img, np.asarray(mean, dtype=np.float64)[:2] + circle @ vecs.T, rgb)
+
+    def render_belief(
+        self,
+        grid: object,
+        pose: PointLike,
+        pose_cov: FloatArray,
+        *,
+        landmarks: FloatArray | None = None,
+        landmark_covs: FloatArray | None = None,
+        true_pose: PointLike | None = None,
+        path_xy: FloatArray | None = None,
+        goal_xy: PointLike | None = None,
+        goal_tolerance_m: float = 0.2,
+    ) -> ImageArray:
+        """One uint8 (H, W, 3) frame of the agent's belief: ``grid`` (an OccupancyGrid: occupied dark,
+        free white, never observed light grey) sampled at every pixel centre, the estimate ``pose`` with
+        its covariance, the landmarks (M, 2) with (M, 2, 2) covariances, and the truth if given."""
+        h, w = self.shape[:2]
+        rows, cols = np.mgrid[0:h, 0:w]
+        xy = np.stack(
+            [
+                self.origin_xy[0] + (cols.ravel() + 0.5) * self.resolution_m,
+                self.origin_xy[1] + (h - 1 - rows.ravel() + 0.5) * self.resolution_m,
+            ],
+            axis=1,
+        )
+        rc = grid.world_to_cell(xy)  # type: ignore[attr-defined]
+        inside = grid.in_bounds(rc)  # type: ignore[attr-defined]
+        ros = grid.to_ros()  # type: ignore[attr-defined]
+        v = np.full(len(xy), -1, dtype=np.int16)
+        v[inside] = ros[rc[inside, 0], rc[inside, 1]]
+        img = np.empty((h * w, 3), dtype=np.uint8)
+        img[:] = UNKNOWN_RGB  # outside the grid or never observed: unknown, never drawn as free
+        known = v >= 0
+        shade = (255 - np.clip(v[known], 0, 100) * (255 - OCCUPIED_RGB[0]) // 100).astype(np.uint8)
+        img[known] = shade[:, None]
+        img = img.reshape(h, w, 3)
+        if goal_xy is not None:
+            self._disc(img, goal_xy, goal_tolerance_m, GOAL_RGB)
+        if path_xy is not None:
+            self._polyline(img, path_xy, PATH_RGB)
+        if landmarks is not None:
+            lm = np.asarray(landmarks, dtype=np.float64).reshape(-1, 2)
+            for i, m in enumerate(lm):
+                for arm in (np.array([2 * self.resolution_m, 0.0]), np.array([0.0, 2 * self.resolution_m])):
+                    self._polyline(img, np.stack([m - arm, m + arm]), LANDMARK_RGB)  # a cross
+                if landmark_covs is not None:
+                    self._ellipse(img, m, np.asarray(landmark_covs)[i], LANDMARK_RGB)
+        if true_pose is not None:
+            t = np.linspace(0.0, 2.0 * math.pi, 73)
+            ring = np.stack([np.cos(t), np.sin(t)], axis=1) * ROBOT_RADIUS_M + np.asarray(true_pose, np.float64)[:2]
+            self._polyline(img, ring, TRUTH_RGB)
+        x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+        self._disc(img, (x, y), ROBOT_RADIUS_M, ROBOT_RGB)
+        tip = np.array([[x, y], [x + ROBOT_RADIUS_M * math.cos(th), y + ROBOT_RADIUS_M * math.sin(th)]])
+        self._polyline(img, tip, HEADING_RGB)
+        self._ellipse(img, (x, y), pose_cov, ELLIPSE_RGB)
+        return img
 
     def render(
         self,
