@@ -27,6 +27,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -190,26 +191,49 @@ def _stepping_run(env: gym.Env, warmup: int, n: int) -> tuple[Probe, Probe, int,
                     return before, Probe.now(), k - k0, episodes
 
 
-def _real_env() -> tuple[gym.Env, Callable[[], None]]:
-    from navgym.envs.emulated import emulated_robot
-    from navgym.real.clock import ScaledClock
+def _real_env(trim_emulator_logs: bool = False) -> Callable[[], tuple[gym.Env, Callable[[], None]]]:
+    """TurtleBot3Real-v0 on emulators. The emulators record what they sent and received for the tests
+    (``LDS01Emulator.sent``: ~2.1 kB per revolution; ``OpenCREmulator`` heartbeat/command logs), growing
+    ~2.6 kB per step; with ``trim_emulator_logs`` those records are cut at every reset, so the row
+    measures the real backend and NavEnv alone."""
 
-    rig = emulated_robot("turtlebot3_world", start=(-2.0, -0.5, 0.0), clock=ScaledClock(REAL_CLOCK_SCALE)).start()
-    env = gym.make(
-        "TurtleBot3Real-v0",
-        backend_config=rig.backend_config(),
-        clock=rig.clock,
-        goal=(1.0, 0.0),
-        max_episode_steps=100,
-    )
+    def make() -> tuple[gym.Env, Callable[[], None]]:
+        from navgym.envs.emulated import emulated_robot
+        from navgym.real.clock import ScaledClock
 
-    def close() -> None:
-        try:
-            env.close()
-        finally:
-            rig.stop()
+        rig = emulated_robot("turtlebot3_world", start=(-2.0, -0.5, 0.0), clock=ScaledClock(REAL_CLOCK_SCALE))
+        rig.start()
+        env: gym.Env = gym.make(
+            "TurtleBot3Real-v0",
+            backend_config=rig.backend_config(),
+            clock=rig.clock,
+            goal=(1.0, 0.0),
+            max_episode_steps=100,
+        )
+        if trim_emulator_logs:
+            env = _TrimEmulatorLogs(env, rig)
 
-    return env, close
+        def close() -> None:
+            try:
+                env.close()
+            finally:
+                rig.stop()
+
+        return env, close
+
+    return make
+
+
+class _TrimEmulatorLogs(gym.Wrapper):
+    def __init__(self, env: gym.Env, rig: Any) -> None:
+        super().__init__(env)
+        self._rig = rig
+
+    def reset(self, **kw: Any) -> Any:
+        del self._rig.lds.sent[:-1]  # the emulator reads the last revolution back
+        for name in ("heartbeat_log", "command_log", "torque_log"):
+            del getattr(self._rig.opencr, name)[:-1]
+        return self.env.reset(**kw)
 
 
 def _sim_env(env_id: str, **kw: object) -> Callable[[], tuple[gym.Env, Callable[[], None]]]:
@@ -226,7 +250,8 @@ def _stepping_table() -> list[bool]:
         ("EKFNav-v0 (pybullet)", _sim_env("EKFNav-v0"), 600, 3_000),
         ("TurtleBot3Nav-v0 (kinematic)", _sim_env("TurtleBot3Nav-v0", backend="kinematic"), 1000, 10_000),
         ("EKFNavFast-v0 (kinematic)", _sim_env("EKFNavFast-v0"), 600, 3_000),
-        ("TurtleBot3Real-v0 (emulators)", _real_env, 100, 500),
+        ("TurtleBot3Real-v0 (emulators)", _real_env(), 100, 500),
+        ("Real-v0 (emulators, logs cut)", _real_env(trim_emulator_logs=True), 100, 500),
     ]
     print("\nTable 2: one env, random actions, reset when an episode ends; probes right after a reset")
     print(
