@@ -191,9 +191,10 @@ def relocalise(
     2-point rigid alignment: theta from the two directions, t = m_1 - R(theta) p_1). Among those with at
     least ``min_inliers`` inliers the best is the closest to the current estimate in Mahalanobis distance
     D^2 (``pose``, ``pose_cov``; heading wrapped): more inliers do not win, since a pillar grid shifted by
-    one spacing can explain more detections with a partial map. It is ambiguous, and rejected, if any
-    other hypothesis (even one explaining only its own two detections) farther than ``distinct_m`` from it
-    has D^2 within chi2.ppf(0.99, 2) = 9.21 of it, or if its own D^2 exceeds chi2.ppf(0.999, 3).
+    one spacing can explain more detections with a partial map. It is ambiguous, and rejected, if another
+    hypothesis farther than ``distinct_m`` from it explains as many detections with D^2 within
+    chi2.ppf(0.99, 2) = 9.21 of it, or one fewer with a smaller D^2; or if its own D^2 exceeds
+    chi2.ppf(0.999, 3).
     """
     if len(dets) < 2 or len(landmarks) < 2:
         return None
@@ -227,9 +228,11 @@ def relocalise(
     best = int(np.flatnonzero(ok)[np.argmin(d2[ok])])
     if d2[best] > chi2.ppf(0.999, 3):
         return None
-    # any other alignment of two detections (the true pose may explain only two with a partial map) that
-    # is about as close to the estimate vetoes it
+    # vetoed by another alignment that explains as many detections and is about as close to the estimate,
+    # or explains one fewer (with a partial map the true pose may) and is closer to it
     far = np.hypot(*(hyp[:, :2] - hyp[best, :2]).T) > distinct_m
-    if np.any(far & (d2 < d2[best] + chi2.ppf(0.99, 2))):
+    rival = (count >= count[best]) & (d2 < d2[best] + chi2.ppf(0.99, 2))
+    rival |= (count == count[best] - 1) & (d2 < d2[best])
+    if np.any(far & rival):
         return None
     return np.asarray(hyp[best], dtype=np.float64)

@@ -365,3 +365,17 @@ def test_scan_matching_localises_without_pillars() -> None:
         err[sm] = float(np.sqrt(np.mean(np.square(e))))
         assert (used > 100) if sm else (used == 0)
     assert err[True] < 0.05 and err[True] < err[False] / 2, err
+
+
+def test_relocalise_refuses_a_shift_that_only_a_partial_map_prefers() -> None:
+    """The map lacks the x = 1.1 column; from the true pose one of three detections is of an unmapped
+    pillar (2 inliers), while the pose shifted by one spacing puts all three on mapped ones (3 inliers).
+    Near the true pose, that shift must not be taken."""
+    grid = np.array([(x, y) for x in (-1.1, 0.0, 1.1) for y in (-1.1, 0.0, 1.1)])
+    mapped = grid[grid[:, 0] < 1.0]
+    true = np.array([0.45, 0.5, 0.1])
+    dets = _dets_from(true, np.array([(0.0, 0.0), (0.0, 1.1), (1.1, 0.0)]))
+    cov = np.diag([0.25**2, 0.25**2, 0.1**2])
+    assert relocalise(true + np.array([0.05, -0.05, 0.02]), cov, dets, mapped) is None
+    # with the full map the true pose explains all three and is recovered
+    np.testing.assert_allclose(relocalise(true + np.array([0.05, -0.05, 0.02]), cov, dets, grid), true, atol=1e-9)
