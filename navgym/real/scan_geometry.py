@@ -43,7 +43,14 @@ def deskew_scan(
     t_beam = beam_times(scan.stamp_s, 360, period_from_rpm(scan.rpm))
     stamps, poses = np.array([h[0] for h in history]), np.array([h[1] for h in history])
     out = deskew_beams(
-        scan.ranges_m, scan.valid, t_beam, stamps, poses, t_frame, min_range_m=min_range_m, max_range_m=max_range_m
+        np.asarray(scan.ranges_m, dtype=np.float64),
+        scan.valid,
+        t_beam,
+        stamps,
+        poses,
+        t_frame,
+        min_range_m=min_range_m,
+        max_range_m=max_range_m,
     )
     if not out.moved:  # no motion since the revolution began: nothing to move
         return scan
