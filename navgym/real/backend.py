@@ -89,8 +89,8 @@ class TurtleBot3BackendConfig:
     # XL430's speed at its Velocity Limit: a push by hand or wheel slip still fits)
     plausible_wheel_radps: float = 2.0 * MAX_WHEEL_RADPS
     stall_timeout_s: float = 1.0  # a wheel commanded to turn whose encoder stays still this long has stalled
-    # OpenCR turtlebot3_ros2 firmware (turtlebot3_diagnosis.cpp): the low-battery LED below 11.1 V; below
-    # 11.0 V (its 1 s average) the firmware cuts the servos' power (and sounds the alarm)
+    # ROBOTIS OpenCR turtlebot3_ros2 firmware, turtlebot3_diagnosis.cpp: the low-battery LED lights below
+    # 11.1 V; a 1 s average below 11.0 V for ~5 s cuts the Dynamixel power and sounds the alarm (the cut-off)
     battery_low_v: float = 11.1
     battery_cutoff_v: float = 11.0
     frozen_scan_steps: int | None = 3  # identical revolutions in a row while moving (None: no check)
