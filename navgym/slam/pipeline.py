@@ -294,7 +294,8 @@ class SlamPipeline:
         mon, st_ = self.monitor, self.settings
         relocalised = False
         if mon.lost and not mon.fixed:  # search a pose against the map instead of trusting the gates
-            hyp = relocalise(self.ekf.pose, self.ekf.pose_cov, dets, self.landmarks)
+            lm = self.landmarks
+            hyp = relocalise(self.ekf.pose, self.ekf.pose_cov, dets, lm, min_inliers=min(3, max(2, len(lm))))
             if hyp is not None:
                 r = np.diag([st_.relocalise_std_xy_m**2] * 2 + [st_.relocalise_std_rad**2])
                 self.ekf.pose_measurement_update(hyp, r)
@@ -302,8 +303,16 @@ class SlamPipeline:
                 log.info("SLAM re-localised at %s", np.round(hyp, 3).tolist())
         searching = mon.lost and not mon.fixed
         n_before = self.ekf.n_landmarks
-        if searching:  # no association and no mapping from a pose known to be wrong
-            stats = UpdateStats(rejected=len(dets), assignments=(-1,) * len(dets))
+        if searching:  # no association with the map from a pose known to be wrong; new territory is mapped
+            far = self.book.new_allowed(self.ekf, dets, lost=True)
+            keep = [i for i in range(len(dets)) if far is None or far[i]]
+            st_far = self.ekf.update([dets[i] for i in keep]) if keep else UpdateStats()
+            assign = [-1] * len(dets)
+            for i, j in zip(keep, st_far.assignments, strict=True):
+                assign[i] = j
+            stats = UpdateStats(
+                st_far.associated, st_far.new, st_far.rejected + len(dets) - len(keep), st_far.nis, tuple(assign)
+            )
         else:
             allowed = self.book.new_allowed(self.ekf, dets, lost=mon.lost)
             stats = self.ekf.update(dets, new_allowed=allowed)  # Algorithm 1 lines 6-18
