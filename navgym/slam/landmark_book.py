@@ -18,10 +18,13 @@ when it was born and whether it is confirmed:
 ``LostMonitor`` raises the lost flag when the estimate is inconsistent (the mean of the last
 ``lost_nis_window`` NIS values above the chi2.ppf(lost_nis_prob, 2 W) / W band) or has gone
 ``lost_after_steps`` frames without a localising update while there is a map. While lost, the pipeline
-neither corrects with nearest-neighbour association nor maps; it searches a pose that explains the
-detections with the confirmed landmarks (:func:`relocalise`, unambiguous or nothing), applies it as a
-pose measurement, resumes the normal updates and clears the flag after ``relocalise_steps`` consecutive
-frames whose corrections all pass the association gate.
+starts no landmark near a confirmed one. Lost for want of updates, the pose covariance is inflated and
+the pipeline neither corrects with nearest-neighbour association nor maps near the map; it searches a
+pose that explains the detections with the confirmed landmarks (:func:`relocalise`, unambiguous or
+nothing) and applies it as a pose measurement. Lost for a high NIS while still localising, it keeps
+correcting (a search with an inflated covariance on a regular pillar grid did more harm than good under
+the harsh profile). Either way the flag clears after ``relocalise_steps`` consecutive frames whose
+corrections all pass the association gate.
 """
 
 from __future__ import annotations
@@ -161,7 +164,9 @@ class LostMonitor:
                 self.reason = "no_update"
             else:
                 return False
-            self.lost, self.fixed, self._good = True, False, 0
+            # inconsistent but still localising (NIS): keep correcting, only no new landmarks near the map;
+            # no localising update for long: the pose is unknown, search (fixed False)
+            self.lost, self.fixed, self._good = True, self.reason == "nis", 0
             self._window.clear()
             self.times_lost += 1
             return True

@@ -323,7 +323,7 @@ class SlamPipeline:
             matched = self._scan_match(scan, valid)
         localised = stats.associated > 0 or matched
         has_map = bool(self.book.confirmed.any())
-        if mon.observe(stats.nis, localised, gate_d2=self._gate_d2, has_map=has_map):
+        if mon.observe(stats.nis, localised, gate_d2=self._gate_d2, has_map=has_map) and not mon.fixed:
             self.ekf.inflate_pose_cov(np.diag([st_.lost_inflation_xy_m**2] * 2 + [st_.lost_inflation_rad**2]))
             log.info("SLAM lost (%s): pose covariance inflated, re-localising", mon.reason)
         pose, cov = self.map_pose()

@@ -173,20 +173,24 @@ def test_lost_monitor_nis_and_no_update_and_recovery() -> None:
     for _ in range(4):
         assert not mon.observe([2.0], True, gate_d2=9.21)
     assert mon.observe([expect_hi * 5], True, gate_d2=9.21)  # the window mean jumps above the band
-    assert mon.lost and mon.reason == "nis"
-    assert not mon.observe([1.0], True, gate_d2=9.21) and mon.lost  # no re-localisation yet: stays lost
-    mon.fixed = True  # the pipeline applied a re-localisation
+    assert mon.lost and mon.reason == "nis" and mon.fixed  # still localising: no search
+    assert not mon.observe([1.0], True, gate_d2=9.21) and mon.lost
     mon.observe([1.0], True, gate_d2=9.21)
-    assert mon.lost
-    mon.observe([1.0], True, gate_d2=9.21)
-    assert not mon.lost  # two consistent localising frames after the fix
+    assert not mon.lost  # two consistent localising frames
     for _ in range(20):  # no map: nothing to re-localise against, never "lost" for want of updates
         assert not mon.observe([], False, gate_d2=9.21, has_map=False)
     mon.steps_since_localised = 0
     for k in range(10):
         raised = mon.observe([], False, gate_d2=9.21)
         assert raised == (k == 9)
-    assert mon.reason == "no_update"
+    assert mon.reason == "no_update" and not mon.fixed  # the pose is unknown: search
+    for _ in range(3):
+        mon.observe([1.0], True, gate_d2=9.21)
+    assert mon.lost  # consistent-looking corrections do not clear it before a re-localisation
+    mon.fixed = True  # the pipeline applied a re-localisation
+    mon.observe([1.0], True, gate_d2=9.21)
+    mon.observe([1.0], True, gate_d2=9.21)
+    assert not mon.lost
 
 
 def _dets_from(pose: np.ndarray, pts: np.ndarray) -> list[Detection]:
