@@ -7,7 +7,7 @@ settings, with fixed held-out seed ranges. Pure numpy/scipy: worlds are :class:`
 
 from navgym.scenarios.base import Episode, EpisodeSettings, Scenario, SeedRange
 from navgym.scenarios.crowd import Pedestrian, positions_at, world_at
-from navgym.scenarios.suite import SCENARIOS, TEST_SEEDS, TRAIN_SEEDS, get_scenario, list_scenarios
+from navgym.scenarios.suite import SCENARIOS, TEST_SEEDS, TRAIN_SEEDS, describe, get_scenario, list_scenarios
 
 __all__ = [
     "SCENARIOS",
@@ -18,6 +18,7 @@ __all__ = [
     "Pedestrian",
     "Scenario",
     "SeedRange",
+    "describe",
     "get_scenario",
     "list_scenarios",
     "positions_at",

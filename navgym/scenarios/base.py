@@ -95,7 +95,7 @@ class Episode:
         return f"{self.scenario}/v{self.version}/{self.seed}"
 
 
-Generator = Callable[[int], Episode]
+EpisodeGenerator = Callable[[int], Episode]
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,7 @@ class Scenario:
     settings: EpisodeSettings
     test_seeds: SeedRange
     train_seeds: SeedRange
-    generate: Generator = field(repr=False)
+    generate: EpisodeGenerator = field(repr=False)
 
     def __post_init__(self) -> None:
         if self.test_seeds.overlaps(self.train_seeds):

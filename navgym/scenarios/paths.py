@@ -86,7 +86,7 @@ def line_of_sight(world: World, a_xy: Sequence[float] | FloatArray, b_xy: Sequen
     d = float(np.hypot(*(b - a)))
     if d == 0.0:
         return True
-    hit = world.ray_cast(a, np.array([math.atan2(b[1] - a[1], b[0] - a[0])]), d)
+    hit = world.ray_cast((float(a[0]), float(a[1])), np.array([math.atan2(b[1] - a[1], b[0] - a[0])]), d)
     return not bool(np.isfinite(hit[0]))
 
 

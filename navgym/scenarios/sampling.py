@@ -15,9 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.constants import ROBOT_RADIUS_M
-from navgym.planners import Costmap
-from navgym.scenarios.paths import RESOLUTION_M, geodesic_from, shortest_path_m, world_costmap
-from navgym.worlds.catalog import free_space_mask
+from navgym.planners import Costmap, CostmapConfig, build_costmap
+from navgym.scenarios.paths import geodesic_from, shortest_path_m, world_costmap
 from navgym.worlds.world import FloatArray, World
 
 START_GOAL_MARGIN_M = ROBOT_RADIUS_M + 0.1  # start and goal cells keep 0.1 m beyond the footprint
@@ -49,9 +48,13 @@ def sample_start_goal(
     if not (0.0 <= lo < hi):
         raise ValueError(f"path_range_m must be (lo, hi) with 0 <= lo < hi, got {path_range_m}")
     cm = costmap if costmap is not None else world_costmap(world)
-    margin, origin = free_space_mask(world, RESOLUTION_M, START_GOAL_MARGIN_M)
-    if margin.shape != cm.free.shape or tuple(origin) != tuple(cm.origin_xy):
-        raise ValueError("costmap must be the world's default raster at RESOLUTION_M (as world_costmap builds)")
+    # start/goal cells: the same obstacle raster inflated by the larger margin (no second rasterisation)
+    margin = build_costmap(
+        np.where(cm.obstacle, 100, 0),
+        cm.resolution_m,
+        cm.origin_xy,
+        CostmapConfig(inflation_radius_m=START_GOAL_MARGIN_M),
+    ).free
     cells = np.argwhere(margin & cm.free)
     if len(cells) == 0:
         return None

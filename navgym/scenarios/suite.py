@@ -87,7 +87,9 @@ def goal_hidden(world: World, start_xy: FloatArray, goal_xy: FloatArray, radius_
     pts = np.vstack([goal_xy[None, :2], goal_xy[None, :2] + radius_m * np.column_stack([np.cos(a), np.sin(a)])])
     d = pts - np.asarray(start_xy, dtype=np.float64)[None, :2]
     dist = np.hypot(d[:, 0], d[:, 1])
-    hit = world.ray_cast(start_xy[:2], np.arctan2(d[:, 1], d[:, 0]), float(dist.max()) + 1.0)
+    hit = world.ray_cast(
+        (float(start_xy[0]), float(start_xy[1])), np.arctan2(d[:, 1], d[:, 0]), float(dist.max()) + 1.0
+    )
     return bool(np.all(hit < dist))
 
 
@@ -101,7 +103,9 @@ def unknown_episode(seed: int) -> Episode:
             ok = f(start, xy)
             d = xy - start[None, :2]
             dist = np.hypot(d[:, 0], d[:, 1])
-            hit = world.ray_cast(start[:2], np.arctan2(d[:, 1], d[:, 0]), float(dist.max(initial=0.0)) + 1.0)
+            hit = world.ray_cast(
+                (float(start[0]), float(start[1])), np.arctan2(d[:, 1], d[:, 0]), float(dist.max(initial=0.0)) + 1.0
+            )
             return ok & (hit < dist)  # the goal centre is occluded (exact ray cast)
 
         s = sample_start_goal(world, rng, UNKNOWN_PATH_M, start_ok=start_ok, goal_ok=goal_ok)
@@ -213,3 +217,20 @@ def get_scenario(name: str) -> Scenario:
     if name not in SCENARIOS:
         raise ValueError(f"unknown scenario {name!r}; known: {list(SCENARIOS)}")
     return SCENARIOS[name]
+
+
+def describe() -> list[dict[str, object]]:
+    """One row per family (for ``navgym scenarios``): name, version, seed ranges, step budget, sensing, map."""
+    return [
+        {
+            "name": s.name,
+            "version": s.version,
+            "description": s.description,
+            "test_seeds": f"[{s.test_seeds.start}, {s.test_seeds.stop})",
+            "train_seeds": f"[{s.train_seeds.start}, {s.train_seeds.stop})",
+            "max_steps": s.settings.max_steps,
+            "sensing": s.settings.sensing,
+            "map_given": s.settings.map_given,
+        }
+        for s in SCENARIOS.values()
+    ]

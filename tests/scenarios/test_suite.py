@@ -13,6 +13,7 @@ from navgym.scenarios import (
     EpisodeSettings,
     Scenario,
     SeedRange,
+    describe,
     get_scenario,
     list_scenarios,
 )
@@ -36,6 +37,9 @@ def _same(a: Episode, b: Episode) -> bool:
 
 def test_the_suite_lists_the_five_families() -> None:
     assert list_scenarios() == FAMILIES
+    rows = describe()
+    assert [r["name"] for r in rows] == list(FAMILIES)
+    assert rows[2]["map_given"] is False and rows[0]["test_seeds"] == "[9000, 10000)"
     with pytest.raises(ValueError, match=r"unknown scenario 'kitchen'.*office"):
         get_scenario("kitchen")
 
