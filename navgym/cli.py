@@ -73,7 +73,13 @@ def _parser() -> argparse.ArgumentParser:
     se.add_argument("--seeds", type=int, default=10, help="tours, seeded 0..N-1")
     se.add_argument("--minutes", type=float, default=5.0)
     _add_scene(se, backend="pybullet")
-    se.add_argument("--out", default=None, help="also write slam_eval.md here")
+    se.add_argument("--out", default=None, help="also write slam_eval.md here (with --matrix: stress.csv, stress.md)")
+    se.add_argument("--sensing", default=None, help="sensing profile(s), comma list (default: the env's; matrix: all)")
+    se.add_argument("--scan-match", action="store_true", help="fuse scan-to-map matches (SlamSettings.scan_match)")
+    se.add_argument("--matrix", action="store_true", help="stress matrix: sensing x worlds x backends x seeds")
+    se.add_argument("--worlds", default=None, help="matrix worlds, comma list (default: with and without pillars)")
+    se.add_argument("--backends", default=None, help="matrix backends, comma list (default: kinematic,pybullet)")
+    se.add_argument("--jobs", type=int, default=2, help="matrix worker processes (default: %(default)s)")
 
     nv = cmd("navigate", "PlannerAgent on seeded episodes: success, collisions, SPL, plan times", _navigate)
     nv.add_argument("--episodes", type=int, default=50)
@@ -123,7 +129,7 @@ def _parser() -> argparse.ArgumentParser:
 
 # ---------------------------------------------------------------------------------------------- checks
 # option -> the least value it takes, checked for every command that has the option (before anything runs)
-MINIMUM = {"episodes": 1, "seeds": 1, "pairs": 1, "goals": 1, "planner_pairs": 0, "workers": 1}
+MINIMUM = {"episodes": 1, "seeds": 1, "pairs": 1, "goals": 1, "planner_pairs": 0, "workers": 1, "jobs": 1}
 MINIMUM |= {"timesteps": 1, "n_envs": 1, "scans": 1}
 POSITIVE = ("minutes",)  # finite and > 0
 
@@ -178,9 +184,19 @@ def _planners(args: argparse.Namespace) -> tuple[str, int]:
 
 
 def _slam_eval(args: argparse.Namespace) -> tuple[str, int]:
-    from navgym.eval.acceptance import slam_eval_report
+    from navgym.eval.acceptance import slam_eval_report, stress_matrix_report
 
-    rep = slam_eval_report(args.seeds, args.minutes, **_kw(args, "backend", "world", "out"))
+    slam = {"scan_match": True} if args.scan_match else {}
+    if args.matrix:
+        opt = {k: _list(getattr(args, k), k) for k in ("sensing", "worlds", "backends") if getattr(args, k)}
+        rep = stress_matrix_report(
+            args.seeds, args.minutes, first_seed=args.seed, jobs=args.jobs, slam=slam, **opt, **_kw(args, "out")
+        )
+        return rep.text, 0 if rep.passed else 1
+    if args.worlds or args.backends:
+        raise UsageError("--worlds and --backends need --matrix (a single evaluation takes --world and --backend)")
+    env = slam | ({"sensing": args.sensing} if args.sensing else {})
+    rep = slam_eval_report(args.seeds, args.minutes, **_kw(args, "backend", "world", "out"), **env)
     return rep.text, 0 if rep.passed else 1
 
 

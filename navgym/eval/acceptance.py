@@ -1,17 +1,20 @@
-"""``navgym slam-eval``, ``navgym navigate`` and ``navgym evaluate``: the multi-seed acceptance runs behind
-the README tables. Each returns its report as text (the CLI prints it) and writes it when given a folder."""
+"""``navgym slam-eval`` (and its ``--matrix``), ``navgym navigate`` and ``navgym evaluate``: the multi-seed
+acceptance runs behind the README tables. Each returns its report as text (the CLI prints it) and writes it
+when given a folder."""
 
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from navgym.agents.base import Agent
 from navgym.eval.outputs import writable_dir
 
-__all__ = ["SlamEvalReport", "evaluate_model", "navigate_report", "slam_eval_report"]
+__all__ = ["SlamEvalReport", "evaluate_model", "navigate_report", "slam_eval_report", "stress_matrix_report"]
 
 
 @dataclass(frozen=True)
@@ -28,17 +31,20 @@ def slam_eval_report(
     world: str = "turtlebot3_world",
     out: str | Path | None = None,
     progress: bool = True,
+    **env_kwargs: Any,
 ) -> SlamEvalReport:
     """SLAM vs odometry over ``seeds`` tours (issue 4 acceptance): the table and the checks; also
-    ``slam_eval.md`` in ``out`` when given (checked before the tours run)."""
+    ``slam_eval.md`` in ``out`` when given (checked before the tours run). ``env_kwargs`` (e.g.
+    ``sensing``, ``scan_match``) go to the env."""
     from navgym.eval.slam_eval import evaluate_slam
 
     if seeds < 1:
         raise ValueError(f"seeds must be >= 1, got {seeds}")
     out_dir = writable_dir(out) if out is not None else None
-    ev = evaluate_slam(range(seeds), minutes, backend, world=world, progress=progress)
+    ev = evaluate_slam(range(seeds), minutes, backend, world=world, progress=progress, **env_kwargs)
+    extra = "".join(f", {k}={v}" for k, v in sorted(env_kwargs.items()))
     text = (
-        f"{seeds} seeds x {minutes:g} simulated minutes, backend {backend}, world {world}\n\n"
+        f"{seeds} seeds x {minutes:g} simulated minutes, backend {backend}, world {world}{extra}\n\n"
         f"{ev.table()}\n\nMonte-Carlo ANEES {ev.anees_mc:.2f}, "
         f"95 % band {ev.anees_band[0]:.2f}-{ev.anees_band[1]:.2f}, "
         f"steps with per-step ANEES in band: {ev.anees_steps_inside:.1%}\n\nchecks: "
@@ -47,6 +53,51 @@ def slam_eval_report(
     if out_dir is not None:
         (out_dir / "slam_eval.md").write_text(text + "\n", encoding="utf-8")
     return SlamEvalReport(text, bool(ev.passed))
+
+
+def stress_matrix_report(
+    seeds: int,
+    minutes: float,
+    *,
+    first_seed: int = 0,
+    sensing: Sequence[str] | None = None,
+    worlds: Sequence[str] | None = None,
+    backends: Sequence[str] | None = None,
+    jobs: int = 2,
+    slam: Mapping[str, Any] | None = None,
+    out: str | Path | None = None,
+    progress: bool = True,
+) -> SlamEvalReport:
+    """The SLAM stress matrix (issue 11): sensing x worlds x backends, ``seeds`` tours each, in ``jobs``
+    processes; the markdown table and issue 11's targets. With ``out`` (checked before anything runs):
+    ``stress.csv`` (one row per tour, written as each finishes) and ``stress.md``."""
+    from navgym.eval import stress
+    from navgym.eval.stress_report import CsvSink, check_targets, markdown_table, targets_table
+
+    if seeds < 1:
+        raise ValueError(f"seeds must be >= 1, got {seeds}")
+    out_dir = writable_dir(out) if out is not None else None
+    cases = stress.matrix_cases(
+        range(first_seed, first_seed + seeds),
+        sensing=tuple(sensing or stress.STRESS_SENSING),
+        worlds=tuple(worlds or stress.STRESS_WORLDS),
+        backends=tuple(backends or stress.STRESS_BACKENDS),
+        minutes=minutes,
+        slam=dict(slam or {}),
+    )
+    with ExitStack() as es:
+        sink = es.enter_context(CsvSink(out_dir / "stress.csv")) if out_dir is not None else None
+        runs = stress.run_matrix(cases, jobs=jobs, on_result=sink, progress=progress)
+    checks = check_targets(runs)
+    settings = ", ".join(f"{k}={v}" for k, v in sorted((slam or {}).items())) or "defaults"
+    text = (
+        f"SLAM stress matrix: {len(runs)} tours, seeds {first_seed}..{first_seed + seeds - 1} x {minutes:g} "
+        f"simulated minutes, noise model {runs[0].noise_model}, SLAM settings: {settings}\n\n"
+        f"{markdown_table(runs)}\n\nIssue 11 targets (stated for PyBullet):\n\n{targets_table(checks)}"
+    )
+    if out_dir is not None:
+        (out_dir / "stress.md").write_text(text + "\n", encoding="utf-8")
+    return SlamEvalReport(text, all(c.passed for c in checks))
 
 
 def navigate_report(

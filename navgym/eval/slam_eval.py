@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from navgym.constants import LIDAR_SCAN_PERIOD_S
 from navgym.eval.metrics import (
@@ -26,15 +27,16 @@ from navgym.eval.metrics import (
     map_quality,
     rpe,
 )
-from navgym.eval.tour import TOUR_GOALS, WaypointFollower, tour_waypoints
+from navgym.eval.tour import WaypointFollower, tour_goal, tour_waypoints
 from navgym.geometry import FloatArray
 
 if TYPE_CHECKING:
     from navgym.robot.backend import RobotBackend
+    from navgym.worlds import World
 
 log = logging.getLogger(__name__)
 
-__all__ = ["SlamEvaluation", "TourLog", "TourScore", "evaluate_slam", "run_tour", "score_tour"]
+__all__ = ["SlamEvaluation", "TourLog", "TourScore", "evaluate_slam", "run_tour", "score_tour", "true_world"]
 
 
 @dataclass
@@ -54,6 +56,9 @@ class TourLog:
     waypoints_reached: int
     distance_m: float
     env: Any = field(repr=False, default=None)  # the (open) wrapper, for the map and landmarks
+    lost: NDArray[np.bool_] | None = None  # (N,) the pipeline's lost flag after each step
+    relocalisations: int = 0  # steps whose pose sources include "relocalisation"
+    scan_match_updates: int = 0  # steps whose pose sources include "scan_match"
 
 
 def run_tour(
@@ -87,11 +92,11 @@ def run_tour(
 def _drive_tour(env: Any, seed: int, minutes: float, world: str, progress: Callable[[int], None] | None) -> TourLog:
     w = env.get_wrapper_attr("world")
     start = tuple(w.default_start)
-    obs, info = env.reset(seed=seed, options={"start": start, "goal": TOUR_GOALS[world]})
+    obs, info = env.reset(seed=seed, options={"start": start, "goal": tour_goal(world, w)})
     follower = WaypointFollower(tour_waypoints(world))
     follower.reset(obs["pose"])
     n_steps = round(minutes * 60.0 / LIDAR_SCAN_PERIOD_S)
-    rec: dict[str, list[Any]] = {k: [] for k in ("t", "gt", "est", "odom", "cov", "nees")}
+    rec: dict[str, list[Any]] = {k: [] for k in ("t", "gt", "est", "odom", "cov", "nees", "lost", "src")}
     nis: list[float] = []
 
     def log_step(i: dict[str, Any]) -> None:
@@ -101,6 +106,8 @@ def _drive_tour(env: Any, seed: int, minutes: float, world: str, progress: Calla
         rec["odom"].append(i["pose_odom"])
         rec["cov"].append(i["pose_est_cov"])
         rec["nees"].append(i.get("nees", np.nan))
+        rec["lost"].append(bool(i.get("lost", False)))
+        rec["src"].append(tuple(i.get("pose_sources", ())))
         nis.extend(i["nis"])
 
     log_step(info)
@@ -129,6 +136,9 @@ def _drive_tour(env: Any, seed: int, minutes: float, world: str, progress: Calla
         waypoints_reached=follower.reached,
         distance_m=float(np.sum(np.linalg.norm(np.diff(gt[:, :2], axis=0), axis=1))),
         env=env,
+        lost=np.array(rec["lost"], dtype=bool),
+        relocalisations=sum("relocalisation" in s for s in rec["src"]),
+        scan_match_updates=sum("scan_match" in s for s in rec["src"]),
     )
 
 
@@ -148,7 +158,8 @@ class TourScore:
     anees: float
     anis: float
     n_nis: int
-    landmarks: int
+    true_landmarks: int
+    landmarks: int  # confirmed
     landmarks_matched: int
     duplicates: int
     spurious: int
@@ -158,13 +169,24 @@ class TourScore:
     collided: bool
 
 
+def true_world(env: Any) -> World:
+    """The world as the simulator drew it this episode (pillar radii per the sensing profile): the
+    backend's ``world_true``. GROUND TRUTH, for scoring only; a backend without one (the real robot)
+    cannot be scored against a world."""
+    backend = env.get_wrapper_attr("backend")
+    try:
+        return backend.world_true  # type: ignore[no-any-return]
+    except AttributeError as e:
+        raise ValueError(f"scoring needs a simulated backend with world_true, got {type(backend).__name__}") from e
+
+
 def score_tour(tour: TourLog) -> TourScore:
-    """All metrics of one tour; needs ``tour.env`` (the wrapper) for the map and landmarks."""
+    """All metrics of one tour; needs ``tour.env`` (the wrapper) for the map and landmarks. Landmarks and
+    the map are scored against the episode's true world (:func:`true_world`), not the nominal one."""
     wrapper = tour.env
-    lm = landmark_score(wrapper.get_wrapper_attr("landmarks"), tour.world.cylinders[:, :2])
-    mq = map_quality(
-        wrapper.get_wrapper_attr("occupancy_grid"), tour.world, (float(tour.gt[0, 0]), float(tour.gt[0, 1]))
-    )
+    truth = true_world(wrapper)
+    lm = landmark_score(wrapper.get_wrapper_attr("landmarks"), truth.cylinders[:, :2])
+    mq = map_quality(wrapper.get_wrapper_attr("occupancy_grid"), truth, (float(tour.gt[0, 0]), float(tour.gt[0, 1])))
     a_s, a_o = ate(tour.est, tour.gt), ate(tour.odom, tour.gt)
     return TourScore(
         ate_slam_m=a_s.rmse_m,
@@ -179,6 +201,7 @@ def score_tour(tour: TourLog) -> TourScore:
         anees=anees(tour.nees),
         anis=anees(tour.nis),
         n_nis=int(np.sum(np.isfinite(tour.nis))),
+        true_landmarks=len(truth.cylinders),
         landmarks=len(wrapper.get_wrapper_attr("landmarks")),
         landmarks_matched=lm.matched,
         duplicates=lm.duplicates,

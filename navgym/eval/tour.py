@@ -13,9 +13,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.constants import FIRMWARE_MAX_ANGULAR_RADPS, FIRMWARE_MAX_LINEAR_MPS
+from navgym.eval.tour_routes import office_tour, route_through
 from navgym.geometry import FloatArray, wrap_angle
+from navgym.worlds import World, make_world
+from navgym.worlds.catalog import NO_PILLARS_SUFFIX
 
-__all__ = ["TOUR_GOALS", "TourConfig", "WaypointFollower", "tour_waypoints"]
+__all__ = ["TOUR_CLEARANCE_M", "TOUR_GOALS", "TourConfig", "WaypointFollower", "tour_goal", "tour_waypoints"]
+
+# Every leg of every tour keeps at least this much between the robot centre and any obstacle surface
+# (robot radius 0.105 m plus a margin for the error of the estimate the follower steers by).
+TOUR_CLEARANCE_M = 0.28
 
 # Lanes midway between the pillar rows of turtlebot3_world ({-1.1, 0, 1.1}^2, radius 0.15) and just
 # outside them: every leg keeps >= 0.28 m between the robot centre and any obstacle surface (the outer
@@ -36,16 +43,43 @@ def _stage_tour() -> FloatArray:
     return np.array([(a, a), (-a, a), (-a, b), (a, b), (a, -a), (-a, -a), (-a, b), (b, b), (b, a)], dtype=np.float64)
 
 
-_TOURS = {"turtlebot3_world": _tb3_tour, "stage": _stage_tour}
+_TOURS = {"turtlebot3_world": _tb3_tour, "stage": _stage_tour, "office": office_tour}
 # A goal for the env that the tour never comes within 0.2 m of (NavEnv would end the episode there).
 TOUR_GOALS = {"turtlebot3_world": (-2.5, 0.0), "stage": (0.0, 1.0)}
 
 
+def _base_name(world_name: str) -> str:
+    """'turtlebot3_world-nopillars' -> 'turtlebot3_world': removing pillars only widens a tour's clearance."""
+    if world_name.endswith(NO_PILLARS_SUFFIX):
+        return world_name[: -len(NO_PILLARS_SUFFIX)]
+    return world_name
+
+
 def tour_waypoints(world_name: str) -> FloatArray:
-    """The closed waypoint cycle (K, 2) for ``world_name`` ('turtlebot3_world' or 'stage')."""
-    if world_name not in _TOURS:
-        raise ValueError(f"no scripted tour for world {world_name!r}; available: {sorted(_TOURS)}")
-    return _TOURS[world_name]()
+    """The closed waypoint cycle (K, 2) for ``world_name``: hand-made for 'turtlebot3_world', 'stage' and
+    'office' (and their '-nopillars' variants, the same route); for a seeded 'random-<seed>[-p<k>]' room a
+    route through its free space from its default start (:func:`navgym.eval.tour_routes.route_through`)."""
+    base = _base_name(world_name)
+    if base in _TOURS:
+        return _TOURS[base]()
+    if world_name.startswith("random-"):
+        world = make_world(world_name)  # raises ValueError naming the allowed forms
+        return route_through(world, world.default_start[:2], clearance_m=TOUR_CLEARANCE_M + 0.07)
+    raise ValueError(
+        f"no scripted tour for world {world_name!r}; available: {sorted(_TOURS)}, their '{NO_PILLARS_SUFFIX}' "
+        "variants and 'random-<seed>[-p<k>]'"
+    )
+
+
+def tour_goal(world_name: str, world: World | None = None) -> tuple[float, float]:
+    """The env's goal during a tour: one the tour never comes near (NavEnv ends an episode at its goal).
+    The fixed ones of ``TOUR_GOALS``; otherwise 1 m west of the world's bounds (unreachable)."""
+    base = _base_name(world_name)
+    if base in TOUR_GOALS:
+        return TOUR_GOALS[base]
+    w = world if world is not None else make_world(world_name)
+    xmin, ymin, _, ymax = (float(v) for v in w.bounds)
+    return (xmin - 1.0, 0.5 * (ymin + ymax))
 
 
 @dataclass(frozen=True, slots=True)

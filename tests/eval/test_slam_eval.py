@@ -8,19 +8,19 @@ import pytest
 from navgym.eval import slam_eval
 from navgym.eval.metrics import chi2_band
 from navgym.eval.slam_eval import evaluate_slam, run_tour, score_tour
-from navgym.eval.tour import TOUR_GOALS, tour_waypoints
+from navgym.eval.tour import TOUR_CLEARANCE_M, tour_goal, tour_waypoints
 from navgym.robot.backend import SensorFrame, Twist
 from navgym.sim.kinematic import KinematicBackend
 from navgym.worlds import make_world
 
 
 def test_tour_waypoints_keep_clear_of_obstacles() -> None:
-    for name in ("turtlebot3_world", "stage"):
+    for name in ("turtlebot3_world", "stage", "office", "turtlebot3_world-nopillars", "random-0-p0"):
         world = make_world(name)
         wp = tour_waypoints(name)
         legs = np.concatenate([np.linspace(a, b, 50) for a, b in zip(wp, np.roll(wp, -1, axis=0), strict=True)])
-        assert world.clearance(legs).min() > 0.28  # robot radius 0.105 m + margin for estimate error
-        assert np.linalg.norm(legs - np.asarray(TOUR_GOALS[name]), axis=1).min() > 0.3  # never "reaches" the goal
+        assert world.clearance(legs).min() >= TOUR_CLEARANCE_M == 0.28  # robot radius 0.105 m + estimate error
+        assert np.linalg.norm(legs - np.asarray(tour_goal(name)), axis=1).min() > 0.3  # never "reaches" the goal
 
 
 def test_one_minute_tour_meets_the_slam_criteria() -> None:
