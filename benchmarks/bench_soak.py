@@ -230,9 +230,16 @@ class _TrimEmulatorLogs(gym.Wrapper):
         self._rig = rig
 
     def reset(self, **kw: Any) -> Any:
-        del self._rig.lds.sent[:-1]  # the emulator reads the last revolution back
+        last = self._rig.lds.sent[-1] if self._rig.lds.sent else None  # the emulator reads the last one back
+        self._rig.lds.sent.clear()
+        if last is not None:
+            self._rig.lds.sent.append(last)
         for name in ("heartbeat_log", "command_log", "torque_log"):
-            del getattr(self._rig.opencr, name)[:-1]
+            log_ = getattr(self._rig.opencr, name)
+            keep = log_[-1] if log_ else None
+            log_.clear()
+            if keep is not None:
+                log_.append(keep)
         return self.env.reset(**kw)
 
 

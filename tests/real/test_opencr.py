@@ -341,8 +341,16 @@ def test_backend_odometry_crosses_the_int32_tick_wrap(clock: ScaledClock) -> Non
             b.reset()
             for _ in range(4):
                 f = b.step(Twist(0.1, 0.0), 0.2)
+            for _ in range(3):  # stand still, so the frame's ticks and the plant's pose describe the same place
+                f = b.step(Twist(0.0, 0.0), 0.2)
             raw = rig.opencr.ticks
             assert np.all(((raw + 2**31) % 2**32) - 2**31 < 0)  # the board's int32 counters wrapped negative
-            assert np.all(f.ticks > 300) and np.all(f.ticks < 2000)  # ~0.08 m = ~1600 ticks, all counted
+            # every tick across the wrap is counted: the ticks are the distance the plant drove (not ~-2^32),
+            # whatever the host's timing (a loaded host drives longer than the nominal 0.08 m)
+            from navgym.constants import TICKS_PER_REV, WHEEL_RADIUS_M
+
+            driven_m = float(np.hypot(*rig.plant.pose[:2]))
+            assert driven_m > 0.04 and np.all(f.ticks > 300)
+            np.testing.assert_allclose(f.ticks, driven_m / (2 * np.pi * WHEEL_RADIUS_M) * TICKS_PER_REV, rtol=0.02)
         finally:
             b.close()

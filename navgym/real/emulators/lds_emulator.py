@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import struct
 import threading
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -25,6 +26,8 @@ from navgym.constants import LIDAR_BEAMS
 from navgym.real.clock import Clock, MonotonicClock
 from navgym.real.emulators.pty_link import PtyDevice
 from navgym.real.lds01 import INDEX_FIRST, PACKETS_PER_REV, READINGS_PER_PACKET, SYNC, packet_checksum
+
+SENT_KEPT = 1024  # revolutions the emulator remembers (~2 MB; a 200 s run at 5 Hz)
 
 ScanSource = Callable[[], tuple[NDArray[np.float32], NDArray[np.bool_]]]
 
@@ -77,7 +80,8 @@ class LDS01Emulator(PtyDevice):
         if spin_on_power:
             self._spinning.set()
         self.commands: list[bytes] = []
-        self.sent: list[tuple[int, NDArray[np.float32], NDArray[np.bool_], bool]] = []  # (rev, scan, valid, touched)
+        # (rev, scan, valid, touched) of the latest revolutions, for tests; bounded so a long run stays flat
+        self.sent: deque[tuple[int, NDArray[np.float32], NDArray[np.bool_], bool]] = deque(maxlen=SENT_KEPT)
         self.revolutions_sent = 0
         self.reported_rpm: float | None = None  # the speed field sent, if not the true rpm
         self._frozen: tuple[NDArray[np.float32], NDArray[np.bool_]] | None = None

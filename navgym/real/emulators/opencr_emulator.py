@@ -40,6 +40,8 @@ from navgym.real.emulators.plant import Plant
 from navgym.real.emulators.pty_link import PtyDevice
 from navgym.robot.backend import Twist
 
+LOG_KEPT = 8192  # heartbeat / command / torque records the emulator remembers for tests (bounded: soak-flat)
+
 log = logging.getLogger(__name__)
 
 ReplyFault = Literal["crc", "truncate", "garbage", "noise_prefix", "drop"]
@@ -120,10 +122,10 @@ class OpenCREmulator(PtyDevice):
         self._pending_cmd: Twist | None = None
         self._pending_s = 0.0
         # records for tests
-        self.command_log: list[CommandRecord] = []
-        self.torque_log: list[tuple[float, bool]] = []
+        self.command_log: deque[CommandRecord] = deque(maxlen=LOG_KEPT)
+        self.torque_log: deque[tuple[float, bool]] = deque(maxlen=LOG_KEPT)
         self.watchdog_trips: list[float] = []
-        self.heartbeat_log: list[tuple[float, int]] = []
+        self.heartbeat_log: deque[tuple[float, int]] = deque(maxlen=LOG_KEPT)
         self.wheel_stop_times: list[float] = []
         self.faults_applied = 0
         self.reboots: list[float] = []
