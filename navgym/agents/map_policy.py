@@ -45,6 +45,10 @@ VECTOR_KEYS = ("scan", "goal", "last_action", "pose_std")  # RLObservation's key
 PPO_MAP_YAML = HYPERPARAMS_DIR / "ppo_map.yml"
 
 
+def _shape(space: spaces.Space[Any]) -> tuple[int, ...]:
+    return tuple(int(v) for v in (space.shape or ()))
+
+
 class MapObservation(gym.ObservationWrapper):
     """EKFNav observation (with ``local_map_size`` = N > 0) -> ``RLObservation``'s Dict + ``local_map`` (1, N, N)
     uint8, the wrapper's egocentric P(occupied) x 255 (row 0 ahead, column 0 left, 128 unknown)."""
@@ -56,8 +60,10 @@ class MapObservation(gym.ObservationWrapper):
             raise ValueError(
                 f"MapObservation needs an EKFNav env with local_map_size > 0 (a {MAP_KEY!r} key), got {space}"
             )
-        n = int(space.spaces[MAP_KEY].shape[0])
+        n = int(_shape(space.spaces[MAP_KEY])[0])
         base = RLObservation(env, n_sectors=n_sectors).observation_space  # the same vector keys and bounds
+        if not isinstance(base, spaces.Dict):
+            raise TypeError(f"RLObservation's space must be a Dict, got {base}")
         self.n_sectors = int(n_sectors)
         self.observation_space = spaces.Dict(
             {**base.spaces, MAP_KEY: spaces.Box(0, 255, (1, n, n), np.uint8)}  # channel-first image
@@ -104,7 +110,7 @@ class MapFeaturesExtractor(BaseFeaturesExtractor):
                 f"{channels}, {map_features}, {vector_features}"
             )
         super().__init__(observation_space, features_dim=int(map_features) + int(vector_features))
-        shape = observation_space.spaces[MAP_KEY].shape
+        shape = _shape(observation_space.spaces[MAP_KEY])
         if len(shape) != 3 or shape[0] != 1 or shape[1] < 16:
             raise ValueError(f"{MAP_KEY} must be (1, N, N) with N >= 16, got {shape}")
         c1, c2, c3 = (int(c) for c in channels)
@@ -121,7 +127,7 @@ class MapFeaturesExtractor(BaseFeaturesExtractor):
             n_flat = int(self.cnn(torch.zeros(1, *shape)).shape[1])
         self.map_head = nn.Sequential(nn.Linear(n_flat, int(map_features)), nn.ReLU())
         self.vector_keys = tuple(keys)
-        n_vec = int(sum(int(np.prod(observation_space.spaces[k].shape)) for k in keys))
+        n_vec = sum(int(np.prod(_shape(observation_space.spaces[k]))) for k in keys)
         self.mlp = nn.Sequential(
             nn.Linear(n_vec, int(vector_features)),
             nn.ReLU(),
