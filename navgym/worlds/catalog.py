@@ -198,7 +198,12 @@ def make_world(name: str, seed: int = 0) -> World:
     ``random-<seed>``, ``random-<seed>-p<k>``, or ``turtlebot3_world-nopillars`` / ``stage-nopillars``.
 
     ``random-<seed>-p<k>`` is ``random-<seed>`` (same walls and start) keeping its first k pillars, for
-    k up to the 8 it has (k = 0: none); a larger k places up to k pillars in a room drawn for that count."""
+    k up to the 8 it has (k = 0: none); a larger k places up to k pillars in a room drawn for that count.
+    ``map:path/to/map.yaml`` builds a world from a map_server map (:mod:`navgym.worlds.from_map`)."""
+    if name.startswith("map:"):
+        from navgym.worlds.from_map import world_from_map
+
+        return world_from_map(name)
     if name == "turtlebot3_world":
         return turtlebot3_world()
     if name == "stage":
@@ -219,7 +224,7 @@ def make_world(name: str, seed: int = 0) -> World:
         return random_world(s, n_cylinders=k)
     raise ValueError(
         f"unknown world {name!r}; choose one of {WORLD_NAMES}, 'random-<seed>', 'random-<seed>-p<pillars>', "
-        f"'turtlebot3_world{NO_PILLARS_SUFFIX}' or 'stage{NO_PILLARS_SUFFIX}'"
+        f"'turtlebot3_world{NO_PILLARS_SUFFIX}', 'stage{NO_PILLARS_SUFFIX}' or 'map:path/to/map.yaml'"
     )
 
 

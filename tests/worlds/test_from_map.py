@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from navgym.constants import SCAN_OFFSET_X_M
 from navgym.slam.grid import OccupancyGrid
 from navgym.slam.map_io import save_map
 from navgym.worlds.from_map import occupied_rectangles, world_from_cells, world_from_map
@@ -82,3 +83,33 @@ def test_bad_map_worlds_are_refused(tmp_path: Path) -> None:
     (tmp_path / "m.pillars.yaml").write_text("[[1, 1, -0.2]]\n")
     with pytest.raises(ValueError, match=r"pillars must be a list of \[x, y, radius > 0\]"):
         world_from_map(tmp_path / "m.yaml")
+
+
+@pytest.mark.parametrize("backend", ["kinematic", "pybullet"])
+def test_gym_make_simulates_in_a_users_map(tmp_path: Path, backend: str) -> None:
+    import gymnasium as gym
+
+    import navgym  # noqa: F401
+
+    grid = OccupancyGrid.from_array(_asymmetric_cells(), RES, (0.0, 0.0))
+    save_map(grid, tmp_path / "lab.yaml")
+    from navgym.robot.sensor_models import LidarConfig
+
+    lidar = LidarConfig(noise="none")  # exact ranges (mm quantisation only), to compare with the ray cast
+    env = gym.make("EKFNav-v0", backend=backend, world=f"map:{tmp_path / 'lab.yaml'}", sensing="ideal", lidar=lidar)
+    try:
+        obs, info = env.reset(seed=0)
+        world = env.get_wrapper_attr("world")
+        assert world.name == f"map:{tmp_path / 'lab.yaml'}"
+        _check_orientation(world, (0.0, 0.0))
+        # the simulated lidar sees the map's walls: every beam's range is the ray cast into the map's world
+        pose = info["pose_true"]
+        origin = pose[:2] + SCAN_OFFSET_X_M * np.array([np.cos(pose[2]), np.sin(pose[2])])
+        expected = world.ray_cast(origin, pose[2] + np.deg2rad(np.arange(360.0)), 3.5)
+        seen = np.isfinite(expected) & (expected > 0.12)
+        assert seen.sum() > 100
+        np.testing.assert_allclose(obs["scan"][seen], expected[seen], atol=0.01)
+        _obs, _r, term, _trunc, info = env.step(np.zeros(2, dtype=np.float32))
+        assert not term
+    finally:
+        env.close()
