@@ -28,6 +28,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
@@ -381,3 +382,52 @@ class RosbagRecorder:
             self.close()
         else:
             self.abort()
+
+
+class RosbagRecordWrapper(gym.Wrapper):  # type: ignore[type-arg]
+    """Records every step of an EKF-SLAM env (``EKFNav-v0`` and friends) into a :class:`RosbagRecorder`:
+    the scan as the filter used it, odometry and SLAM poses from ``info``, the truth where the simulator
+    has it, the confirmed landmarks with covariances, the grid, and the agent's plan if one is set with
+    :meth:`set_plan`. Reads only ``info`` and the wrapper's public attributes. ``close()`` finishes the bag."""
+
+    def __init__(self, env: gym.Env, path: str | Path, **recorder_kw: Any) -> None:  # type: ignore[type-arg]
+        super().__init__(env)
+        self.recorder = RosbagRecorder(path, **recorder_kw)
+        self._plan: FloatArray | None = None
+
+    def set_plan(self, path_xy: FloatArray | None) -> None:
+        self._plan = None if path_xy is None else np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
+
+    def _record(self, info: dict[str, Any]) -> None:
+        pipe = self.env.get_wrapper_attr("pipeline")
+        scan = pipe.last_scan
+        if scan is None:
+            return
+        self.recorder.add_step(
+            float(info["stamp_s"]),
+            scan=np.where(scan[1], scan[0], 0.0),
+            odom_pose=info["pose_odom"],
+            slam_pose=info["pose_est"],
+            slam_cov=info["pose_est_cov"],
+            true_pose=info.get("pose_true"),
+            landmarks=self.env.get_wrapper_attr("landmarks"),
+            landmark_covs=self.env.get_wrapper_attr("landmark_covs"),
+            grid=self.env.get_wrapper_attr("occupancy_grid"),
+            plan=self._plan,
+        )
+
+    def reset(self, **kw: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kw)
+        self._record(info)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._record(info)
+        return obs, reward, terminated, truncated, info
+
+    def close(self) -> None:
+        try:
+            self.recorder.close()
+        finally:
+            super().close()

@@ -117,3 +117,39 @@ def test_stamps_carry_into_the_next_second(tmp_path: Path) -> None:
             if c.topic == "/scan"
         ]
     np.testing.assert_allclose(stamps, [1.8, 2.0, 2.2], atol=1e-9)
+
+
+def test_the_env_wrapper_records_a_slam_episode(tmp_path: Path) -> None:
+    import gymnasium as gym
+
+    import navgym  # noqa: F401
+    from navgym.eval.ros_export import RosbagRecordWrapper
+
+    env = RosbagRecordWrapper(gym.make("EKFNavFast-v0"), tmp_path / "ep")
+    _obs, info = env.reset(seed=1)
+    slam = [info["pose_est"]]
+    for _ in range(10):
+        _obs, _r, _term, _trunc, info = env.step(np.array([0.15, 0.3], dtype=np.float32))
+        slam.append(info["pose_est"])
+    env.close()
+    counts: dict[str, int] = {}
+    m_o = []
+    with Reader(tmp_path / "ep") as reader:
+        for conn, _t, raw in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == "/tf":
+                msg = TS.deserialize_cdr(raw, conn.msgtype)
+                m_o.append({tr.child_frame_id: tr.transform for tr in msg.transforms})
+    assert counts["/scan"] == counts["/odom"] == counts["/ground_truth"] == 11 and counts["/map"] >= 1
+    last = m_o[-1]
+    composed = se2_compose(
+        np.array([last["odom"].translation.x, last["odom"].translation.y, _yaw(last["odom"].rotation)]),
+        np.array(
+            [
+                last["base_footprint"].translation.x,
+                last["base_footprint"].translation.y,
+                _yaw(last["base_footprint"].rotation),
+            ]
+        ),
+    )
+    np.testing.assert_allclose(composed[:2], slam[-1][:2], atol=1e-9)
