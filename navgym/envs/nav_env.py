@@ -21,7 +21,7 @@ from navgym.geometry import as_pose
 from navgym.robot.backend import RobotBackend, SensorFrame, Twist
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.sim.factory import make_backend
-from navgym.worlds import World, make_world, sample_start_goal
+from navgym.worlds import World, check_reachable, make_world, sample_start_goal
 
 log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
@@ -89,6 +89,26 @@ class PoseEstimator(Protocol):
     def on_reset(self, frame: SensorFrame, start_pose: FloatArray, world: World | None) -> FloatArray: ...
 
     def on_step(self, frame: SensorFrame) -> FloatArray: ...
+
+
+# SensorFrame.extras a real backend sets that a caller must see in info (navgym.real.backend)
+FAULT_EXTRAS = (
+    "opencr_reboot", "opencr_reboots", "opencr_retries", "opencr_data_glitches", "battery_low", "battery_v",
+)  # fmt: skip
+
+
+def _as_action(action: Any) -> FloatArray:
+    """The action as float64, refusing what only looks numeric: strings, mappings, booleans, complex."""
+    what = "action must be (v [m/s], omega [rad/s]) as 2 real numbers"
+    if isinstance(action, (str, bytes, Mapping, bool, complex, np.bool_)):
+        raise ValueError(f"{what}, got a {type(action).__name__}: {action!r}")
+    try:
+        a = np.asarray(action)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what}, got {type(action).__name__}: {exc}") from None
+    if a.dtype.kind not in "iuf":  # b (bool), c (complex), U/S (strings), O (objects, e.g. dicts in a list)
+        raise ValueError(f"{what}, got an array of dtype {a.dtype} ({type(action).__name__})")
+    return a.astype(np.float64)
 
 
 def _as_goal(g: Any) -> FloatArray:
@@ -241,7 +261,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             self._backend_name = None
             self._backend = backend
             # a simulated backend keeps its own world unless a World is passed; the real robot has none
-            backend_world: World | None = getattr(backend, "world", None)
+            backend_world: World | None = backend.world
             self.world = world if isinstance(world, World) and backend_world is not None else backend_world
         lid = self.config.lidar
         self.observation_space = spaces.Dict(  # type: ignore[assignment]
@@ -334,7 +354,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             self.world = new_world
         if self.world is None:
             self._renderer = None  # no world: the canvas is centred on each episode's start and goal
-        if self.world is not None and self.world is not getattr(backend, "world", None):
+        if self.world is not None and self.world is not backend.world:
             backend_opts["world"] = self.world
         start = options.get("start", self.config.start)
         goal = options.get("goal", self.config.goal)
@@ -360,7 +380,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise RuntimeError("NavEnv.step() called before reset()")
-        a = np.asarray(action, dtype=np.float64)
+        a = _as_action(action)
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) = (v [m/s], omega [rad/s]), got shape {a.shape}")
         if not np.all(np.isfinite(a)):
@@ -387,9 +407,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         info["is_success"] = bool(reached and not collision)
         info["action_clipped"] = was_clipped
         if reached or collision:  # episode over: a real robot must not keep driving its last command
-            stop = getattr(self.backend, "stop", None)
-            if callable(stop):
-                stop()
+            self.backend.stop()
         return self._obs(frame), float(sum(terms.values())), bool(reached or collision), False, info
 
     def render(self) -> NDArray[np.uint8] | None:
@@ -431,16 +449,19 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         s = None if start is None else as_pose(start)
         g = None if goal is None else _as_goal(goal)
         if s is not None and g is not None:
+            if self.world is not None:
+                check_reachable(self.world, s, g, tolerance_m=c.goal_tolerance_m)
             return s, g
         if self.world is None:
             if g is None:
                 raise ValueError("a backend without a world (real robot) needs a goal: config.goal or options['goal']")
             return (np.zeros(3) if s is None else s), g
         kw = {"min_distance_m": c.min_start_goal_distance_m, "margin_m": c.start_margin_m}
-        if s is not None:  # fixed start: sample a goal reachable from it
+        if s is not None:  # fixed start: sample a goal reachable from it (a start outside the world is an error)
             _, g = sample_start_goal(self.world, self.np_random, start=tuple(s), **kw)  # type: ignore[arg-type]
             return s, g
         if g is not None:  # fixed goal: a start reachable from the goal, with a random heading
+            check_reachable(self.world, g, g, tolerance_m=c.goal_tolerance_m)  # inside the world, not in a wall
             _, s_xy = sample_start_goal(self.world, self.np_random, start=(g[0], g[1], 0.0), **kw)
             return np.array([s_xy[0], s_xy[1], self.np_random.uniform(-np.pi, np.pi)]), g
         return sample_start_goal(self.world, self.np_random, **kw)  # type: ignore[arg-type]
@@ -455,10 +476,22 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             return "ground_truth"
         return self._estimator.judge_name if self._estimator is not None else "odometry"
 
+    def _sanitised_scan(self, frame: SensorFrame) -> tuple[NDArray[np.float32], NDArray[np.bool_], int]:
+        """The frame's scan inside the observation space: a NaN, infinite, negative or beyond-max range (a
+        backend fault) reads as no return (0.0, not valid); returns how many beams were changed."""
+        r = np.asarray(frame.scan, dtype=np.float32)
+        v = np.asarray(frame.valid, dtype=bool)
+        with np.errstate(invalid="ignore"):
+            bad = ~np.isfinite(r) | (r < 0) | (r > self.config.lidar.max_range_m)
+        if not bad.any():
+            return r.copy(), v.copy(), 0
+        return np.where(bad, np.float32(0.0), r), v & ~bad, int(bad.sum())
+
     def _obs(self, frame: SensorFrame) -> dict[str, np.ndarray]:
+        scan, valid, _ = self._sanitised_scan(frame)
         return {
-            "scan": np.asarray(frame.scan, dtype=np.float32).copy(),
-            "valid": np.asarray(frame.valid, dtype=np.int8),
+            "scan": scan,
+            "valid": valid.astype(np.int8),
             "wheel_ticks": np.asarray(frame.ticks, dtype=np.int64).copy(),
             "goal": self.goal.astype(np.float32),
         }
@@ -473,7 +506,11 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "collision_judge": str(frame.extras.get("collision_source", "contacts")),
             "goal_distance_m": self._distance,
             "action_clipped": False,
+            "scan_beams_sanitised": self._sanitised_scan(frame)[2],  # NaN/inf/negative ranges a backend sent
         }
+        for key in FAULT_EXTRAS:  # what a real robot's backend flags (reboots, glitches, battery): passed on
+            if key in frame.extras:
+                info[key] = frame.extras[key]
         if frame.pose_true is not None:
             info["pose_true"] = np.asarray(frame.pose_true, dtype=np.float64).copy()
         return info

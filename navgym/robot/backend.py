@@ -56,11 +56,15 @@ class RobotBackend(Protocol):
     """Sim, real robot, and a fast kinematic fake: one interface.
 
     ``has_ground_truth`` says whether frames carry ``pose_true``. ``world`` is the simulated world
-    (None on the real robot). ``reset`` places the robot (sim) or re-zeroes odometry at the current
-    pose (real robot) and returns the first frame; options: ``start`` (x, y, theta), ``world``.
+    (None on the real robot and a replayed log). ``reset`` places the robot (sim) or re-zeroes odometry
+    at the current pose (real robot) and returns the first frame; options: ``start`` (x, y, theta),
+    ``world``. ``stop()`` commands zero velocity now (an ended episode must not leave the robot driving).
     """
 
     has_ground_truth: bool
+    world: Any  # navgym.worlds.World in simulation, else None (robot/ does not import worlds/)
+
+    def stop(self) -> None: ...
 
     def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None) -> SensorFrame: ...
 

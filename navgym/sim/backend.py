@@ -224,6 +224,9 @@ class PyBulletBackend:
         )
         return self._frame(collision=collided)
 
+    def stop(self) -> None:
+        """Nothing to do: the simulated robot moves only inside :meth:`step`, by the command it is given."""
+
     def close(self) -> None:
         """Disconnect the physics server (idempotent)."""
         if self._closed:

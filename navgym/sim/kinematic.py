@@ -277,6 +277,9 @@ class KinematicBackend:
         self._ticks, self._imu = self.sensors.step_odometry(self._angles, dtheta, duration, self._rng)
         return self._frame(collision=collided)
 
+    def stop(self) -> None:
+        """Nothing to do: the simulated robot moves only inside :meth:`step`, by the command it is given."""
+
     def close(self) -> None:
         self._ready = False
 

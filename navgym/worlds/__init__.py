@@ -2,6 +2,7 @@
 
 from navgym.worlds.catalog import (
     WORLD_NAMES,
+    check_reachable,
     free_space_mask,
     make_world,
     random_world,
@@ -14,6 +15,7 @@ from navgym.worlds.world import World
 __all__ = [
     "WORLD_NAMES",
     "World",
+    "check_reachable",
     "free_space_mask",
     "make_world",
     "random_world",

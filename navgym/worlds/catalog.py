@@ -280,7 +280,13 @@ def sample_start_goal(
             s = np.array([s_xy[0], s_xy[1], rng.uniform(-np.pi, np.pi)])
         else:
             s = np.asarray(start, dtype=np.float64)
-            s_rc = np.array([int((s[1] - origin[1]) / resolution_m), int((s[0] - origin[0]) / resolution_m)])
+            s_rc = np.floor(np.array([(s[1] - origin[1]), (s[0] - origin[0])]) / resolution_m).astype(np.int64)
+            if not (0 <= s_rc[0] < labels.shape[0] and 0 <= s_rc[1] < labels.shape[1]):  # never wrap around
+                xmin, ymin, xmax, ymax = world.bounds
+                raise ValueError(
+                    f"start {tuple(float(v) for v in s)} is outside {world.name!r} "
+                    f"(x in [{xmin}, {xmax}], y in [{ymin}, {ymax}])"
+                )
         lab = labels[s_rc[0], s_rc[1]]
         if lab == 0:
             if start is not None:
@@ -291,3 +297,45 @@ def sample_start_goal(
         if np.hypot(*(g - s[:2])) >= min_distance_m:
             return s, g
     raise ValueError(f"could not sample a start/goal pair {min_distance_m} m apart in {world.name!r}")
+
+
+def check_reachable(
+    world: World,
+    start: FloatArray,
+    goal: FloatArray,
+    *,
+    tolerance_m: float,
+    margin_m: float = ROBOT_RADIUS_M,
+    resolution_m: float = 0.05,
+) -> None:
+    """ValueError unless ``start`` and ``goal`` lie inside the world's bounds, the goal is not inside an
+    obstacle, and some cell within ``tolerance_m`` of the goal is in the start's free-space component (the
+    robot's centre kept ``margin_m`` from obstacles): what an episode with this start and goal needs."""
+    xmin, ymin, xmax, ymax = world.bounds
+    for name, p in (("start", start), ("goal", goal)):
+        x, y = float(p[0]), float(p[1])
+        if not (xmin <= x <= xmax and ymin <= y <= ymax):
+            raise ValueError(
+                f"{name} ({x:.3f}, {y:.3f}) is outside {world.name!r}: x in [{xmin}, {xmax}], y in [{ymin}, {ymax}]"
+            )
+    if world.contains(np.asarray(goal, dtype=np.float64)[None, :2])[0]:
+        raise ValueError(f"goal ({goal[0]:.3f}, {goal[1]:.3f}) is inside an obstacle of {world.name!r}")
+    _free, origin, labels = _free_space(world, resolution_m, margin_m)
+
+    def cell(p: FloatArray) -> tuple[int, int]:
+        return int(np.floor((p[1] - origin[1]) / resolution_m)), int(np.floor((p[0] - origin[0]) / resolution_m))
+
+    r, c = cell(np.asarray(start, dtype=np.float64))
+    lab = labels[r, c] if 0 <= r < labels.shape[0] and 0 <= c < labels.shape[1] else 0
+    if lab == 0:
+        return  # the start's own clearance is the backend's check (it names the distance); nothing to compare
+    gr, gc = cell(np.asarray(goal, dtype=np.float64))
+    k = int(np.ceil(tolerance_m / resolution_m))
+    r0, r1, c0, c1 = max(gr - k, 0), min(gr + k + 1, labels.shape[0]), max(gc - k, 0), min(gc + k + 1, labels.shape[1])
+    rr, cc = np.mgrid[r0:r1, c0:c1]
+    near = (np.hypot(rr - gr, cc - gc) * resolution_m <= tolerance_m) & (labels[r0:r1, c0:c1] == lab)
+    if not near.any():
+        raise ValueError(
+            f"goal ({goal[0]:.3f}, {goal[1]:.3f}) is not reachable from start ({start[0]:.3f}, {start[1]:.3f}) "
+            f"in {world.name!r}: no free cell within {tolerance_m} m of it connects to the start"
+        )

@@ -53,5 +53,8 @@ class NoWorldBackend:
     def step(self, cmd: Twist, duration_s: float) -> SensorFrame:
         return self.inner.step(cmd, duration_s)
 
+    def stop(self) -> None:
+        self.inner.stop()
+
     def close(self) -> None:
         self.inner.close()
