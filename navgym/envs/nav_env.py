@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
@@ -243,12 +244,16 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if bad:
             raise ValueError(f"unknown NavEnv option(s) {sorted(bad)}; allowed: {sorted(allowed)}")
         self.config = dataclasses.replace(base, **config_overrides) if config_overrides else base
-        if backend != "pybullet":  # "human" is the PyBullet GUI; other backends draw rgb_array frames only
+        # "human" is the PyBullet GUI: only on that backend, and only where a display exists (without one
+        # PyBullet's GUI exits the interpreter); other backends draw rgb_array frames only
+        headless = not bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+        if backend != "pybullet" or headless:
             self.metadata = {**type(self).metadata, "render_modes": ["rgb_array"]}
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            why = " ('human' opens the PyBullet GUI, which needs a display: DISPLAY is not set)" if headless else ""
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None for backend {backend!r}, "
-                f"got {render_mode!r}"
+                f"got {render_mode!r}{why}"
             )
         self.render_mode = render_mode
         if isinstance(backend, str):

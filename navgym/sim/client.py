@@ -90,8 +90,15 @@ def quiet_c_stdout() -> Iterator[None]:
         os.close(saved)
 
 
+def has_display() -> bool:
+    """Whether a GUI can open here (X11 or Wayland): PyBullet's GUI without one kills the interpreter."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def connect(gui: bool = False) -> BulletClient:
-    """A new physics server: DIRECT (headless) or GUI."""
+    """A new physics server: DIRECT (headless) or GUI (RuntimeError, not a dead interpreter, without a display)."""
+    if gui and not has_display():
+        raise RuntimeError("the PyBullet GUI needs a display (DISPLAY is not set); render headless with rgb_array")
     with quiet_c_stdout():
         client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
     _disable_file_cache(client)
