@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from navgym.constants import LIDAR_MAX_RANGE_M
 from navgym.envs.nav_env import GOAL_BOUND_M, NavConfig
+from navgym.envs.render import TopDownRenderer
 from navgym.envs.slam_support import local_map_patch
 from navgym.geometry import FloatArray, wrap_angle
 from navgym.robot.backend import RobotBackend, SensorFrame
@@ -285,6 +286,8 @@ class EKFSLAMWrapper(
         self._last_action = np.zeros(2, dtype=np.float32)
         self._keep_map = False
         self._has_reset = False
+        self._est_path: list[FloatArray] = []
+        self._belief_renderer: TopDownRenderer | None = None
 
     # ------------------------------------------------------------------ settings, read-only
     pose_source = property(lambda self: self.settings.pose_source, doc="Pose fed to the observation and map.")
@@ -369,6 +372,8 @@ class EKFSLAMWrapper(
         self._last_action = np.zeros(2, dtype=np.float32)
         self._goal = np.asarray(self.env.get_wrapper_attr("goal"), dtype=np.float64).copy()
         self._true = self._pose_true(info)
+        self._est_path = [self.pipeline.pose[:2].copy()]
+        self._belief_renderer = None  # the canvas follows the episode's start and goal
         return self._observation(obs), self._info(info)
 
     def step(self, action: NDArray[np.float32]) -> tuple[dict[str, Any], SupportsFloat, bool, bool, dict[str, Any]]:
@@ -376,7 +381,32 @@ class EKFSLAMWrapper(
         act = self.env.action_space
         self._last_action = np.clip(np.asarray(action, dtype=np.float32).reshape(2), act.low, act.high)  # type: ignore[attr-defined]
         self._true = self._pose_true(info)
+        self._est_path.append(self.pipeline.pose[:2].copy())
         return self._observation(obs), reward, terminated, truncated, self._info(info)
+
+    def render(self) -> Any:
+        """``rgb_array``: what the agent believes (the SLAM grid, the estimated pose with its 3-sigma
+        ellipse, the confirmed landmarks with theirs, the estimated path, the goal; the true pose as a grey
+        ring in simulation), not the ground-truth world. Other modes: the wrapped env's render."""
+        if self.render_mode != "rgb_array" or not self._has_reset:
+            return self.env.render()
+        if self._belief_renderer is None:
+            start = np.asarray(self._est_path[0])
+            centre = 0.5 * (start + self._goal)
+            half = 0.5 * float(np.hypot(*(self._goal - start))) + 4.0
+            res = float(self.env.get_wrapper_attr("config").render_resolution_m)
+            self._belief_renderer = TopDownRenderer(None, res, centre_xy=centre, half_extent_m=half)
+        est = self.pipeline.last
+        return self._belief_renderer.render_belief(
+            self.occupancy_grid,
+            est.pose,
+            est.pose_cov,
+            landmarks=self.landmarks,
+            landmark_covs=self.landmark_covs,
+            true_pose=self._true,
+            path_xy=np.asarray(self._est_path),
+            goal_xy=self._goal,
+        )
 
     # ------------------------------------------------------------------ internals
     @staticmethod

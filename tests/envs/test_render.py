@@ -45,3 +45,23 @@ def test_belief_draws_the_grid_pose_ellipse_landmarks_and_truth() -> None:
     assert px(0.15 + 1e-3, -0.5) == ELLIPSE_RGB  # 3 sigma along x = 0.15 m
     assert px(-0.6, 0.6) == LANDMARK_RGB
     assert px(0.3 + 0.105, -0.5) == TRUTH_RGB  # the true pose as a ring of the robot radius
+
+
+def test_the_slam_env_renders_its_belief_not_the_world() -> None:
+    import gymnasium as gym
+
+    import navgym  # noqa: F401
+    from navgym.envs.render import GOAL_RGB
+
+    env = gym.make("EKFNavFast-v0", render_mode="rgb_array")
+    try:
+        env.reset(seed=0)
+        for _ in range(5):
+            env.step(np.array([0.1, 0.0], dtype=np.float32))
+        img = env.render()
+        assert img is not None and img.dtype == np.uint8 and img.ndim == 3
+        colours = {tuple(int(v) for v in c) for c in np.unique(img.reshape(-1, 3), axis=0)}
+        assert UNKNOWN_RGB in colours  # space the SLAM map has not seen is drawn unknown (the world view has none)
+        assert ROBOT_RGB in colours and ELLIPSE_RGB in colours and GOAL_RGB in colours
+    finally:
+        env.close()
