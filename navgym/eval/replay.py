@@ -9,6 +9,7 @@ leave-one-out map residual (:mod:`navgym.eval.consistency`) of both trajectories
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -69,6 +70,49 @@ def _pace(t0: float, t_log: float, rate: float | None) -> None:
             time.sleep(wait)
 
 
+StepFn = Callable[[int], tuple[FloatArray, FloatArray, FloatArray, OccupancyGrid]]  # i -> pose, cov, odom, grid
+
+
+def _drive(
+    log_: RobotLog,
+    step: StepFn,
+    *,
+    pipeline: str,
+    rate: float | None,
+    progress: Callable[[int, int], None] | None,
+    on_step: Callable[[int, FloatArray, FloatArray, OccupancyGrid], None] | None,
+) -> ReplayResult:
+    """Run ``step(i)`` over every scan (paced to ``rate`` x real time if given) and collect the result."""
+    _check_rate(rate)
+    n = len(log_.scans)
+    poses, covs, odom = np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3))
+    grid: OccupancyGrid | None = None
+    t0 = time.perf_counter()
+    for i, scan in enumerate(log_.scans):
+        _pace(t0, scan.stamp_s - log_.scans[0].stamp_s, rate)
+        poses[i], covs[i], odom[i], grid = step(i)
+        if on_step is not None:
+            on_step(i, poses[i], covs[i], grid)
+        if progress is not None:
+            progress(i + 1, n)
+    elapsed = time.perf_counter() - t0
+    if grid is None:  # a RobotLog holds at least one scan (checked when it is built)
+        raise RuntimeError(f"log {log_.name!r} has no scans")
+    return ReplayResult(
+        name=log_.name,
+        stamps_s=np.array([sc.stamp_s for sc in log_.scans]),
+        slam_poses=poses,
+        slam_covs=covs,
+        odom_poses=odom,
+        grid=grid,
+        n_fused=0,
+        n_rejected=0,
+        elapsed_s=elapsed,
+        log_duration_s=log_.duration_s,
+        pipeline=pipeline,
+    )
+
+
 def replay_log(
     log_: RobotLog,
     settings: ScanSlamSettings | None = None,
@@ -80,36 +124,19 @@ def replay_log(
     """Landmark-free SLAM (:class:`ScanSlam`) over every scan of ``log_``, any robot and lidar. ``rate``:
     replay at that multiple of real time (sleeping between scans), None = as fast as possible.
     ``progress(i, n)`` after each scan; ``on_step(i, pose, cov, grid)`` too (e.g. an MCAP recorder)."""
-    _check_rate(rate)
     s = settings or ScanSlamSettings()
     slam = ScanSlam(log_.laser, log_.laser_x_m, _bounds(log_, min(s.max_range_m, log_.laser.range_max_m) + 1.0), s)
-    first = log_.scans[0]
-    slam.reset(first.odom_pose, first.odom_pose)
-    n = len(log_.scans)
-    poses, covs = np.zeros((n, 3)), np.zeros((n, 3, 3))
-    t0 = time.perf_counter()
-    for i, scan in enumerate(log_.scans):
-        _pace(t0, scan.stamp_s - first.stamp_s, rate)
-        step = slam.step(scan.odom_pose, scan.ranges_m, scan.valid)
-        poses[i], covs[i] = step.pose, step.cov
-        if on_step is not None:
-            on_step(i, step.pose, step.cov, slam.grid)
-        if progress is not None:
-            progress(i + 1, n)
-    elapsed = time.perf_counter() - t0
-    return ReplayResult(
-        name=log_.name,
-        stamps_s=np.array([sc.stamp_s for sc in log_.scans]),
-        slam_poses=poses,
-        slam_covs=covs,
-        odom_poses=log_.odom_poses,
-        grid=slam.grid,
-        n_fused=slam.n_fused,
-        n_rejected=slam.n_rejected,
-        elapsed_s=elapsed,
-        log_duration_s=log_.duration_s,
-        pipeline="scan-matching SLAM (landmark-free)",
+    slam.reset(log_.scans[0].odom_pose, log_.scans[0].odom_pose)
+
+    def step(i: int) -> tuple[FloatArray, FloatArray, FloatArray, OccupancyGrid]:
+        sc = log_.scans[i]
+        st = slam.step(sc.odom_pose, sc.ranges_m, sc.valid)
+        return st.pose, st.cov, sc.odom_pose, slam.grid
+
+    result, _ = _drive(
+        log_, step, pipeline="scan-matching SLAM (landmark-free)", rate=rate, progress=progress, on_step=on_step
     )
+    return dataclasses.replace(result, n_fused=slam.n_fused, n_rejected=slam.n_rejected)
 
 
 def replay_turtlebot3(
@@ -126,37 +153,17 @@ def replay_turtlebot3(
     from navgym.slam.pipeline import SlamPipeline
     from navgym.slam.settings import SlamSettings
 
-    _check_rate(rate)
     backend = ReplayBackend(log_)
     pipe = SlamPipeline(SlamSettings())
-    n = len(log_.scans)
-    poses, covs, odom = np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3))
-    t0 = time.perf_counter()
-    frame = backend.reset()
-    est = pipe.reset(frame, np.zeros(3), None)
-    for i in range(n):
-        if i:
-            _pace(t0, log_.scans[i].stamp_s - log_.scans[0].stamp_s, rate)
-            est = pipe.step(backend.step(Twist(0.0, 0.0), 0.0))
-        poses[i], covs[i], odom[i] = est.pose, est.pose_cov, pipe.odom_pose
-        if on_step is not None:
-            on_step(i, est.pose, est.pose_cov, pipe.grid)
-        if progress is not None:
-            progress(i + 1, n)
-    elapsed = time.perf_counter() - t0
-    return ReplayResult(
-        name=log_.name,
-        stamps_s=np.array([sc.stamp_s for sc in log_.scans]),
-        slam_poses=poses,
-        slam_covs=covs,
-        odom_poses=odom,
-        grid=pipe.grid,
-        n_fused=0,
-        n_rejected=0,
-        elapsed_s=elapsed,
-        log_duration_s=log_.duration_s,
-        pipeline="EKF-SLAM pipeline (as the live env)",
+
+    def step(i: int) -> tuple[FloatArray, FloatArray, FloatArray, OccupancyGrid]:
+        est = pipe.reset(backend.reset(), np.zeros(3), None) if i == 0 else pipe.step(backend.step(Twist(0, 0), 0.0))
+        return est.pose, est.pose_cov, pipe.odom_pose, pipe.grid
+
+    result, _ = _drive(
+        log_, step, pipeline="EKF-SLAM pipeline (as the live env)", rate=rate, progress=progress, on_step=on_step
     )
+    return result
 
 
 def replay_source(

@@ -8,6 +8,7 @@ The TurtleBot3 Burger, Waffle and Waffle Pi are presets from ROBOTIS's published
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -135,17 +136,7 @@ WAFFLE = RobotDescription(
     lidar_z_m=0.010 + 0.122,
     base_link_z_m=0.010,
 )
-WAFFLE_PI = RobotDescription(
-    name="waffle_pi",
-    wheel_radius_m=0.033,
-    wheel_separation_m=0.287,
-    ticks_per_rev=4096,
-    robot_radius_m=0.220,
-    lidar=LDS01,
-    lidar_x_m=-0.064,
-    lidar_z_m=0.010 + 0.122,
-    base_link_z_m=0.010,
-)
+WAFFLE_PI = dataclasses.replace(WAFFLE, name="waffle_pi")  # the same base, wheels and LDS-01 mounting
 PRESETS = {d.name: d for d in (BURGER, WAFFLE, WAFFLE_PI)}
 
 
