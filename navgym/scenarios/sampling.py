@@ -56,9 +56,12 @@ def sample_start_goal(
         CostmapConfig(inflation_radius_m=START_GOAL_MARGIN_M),
     ).free
     cells = np.argwhere(margin & cm.free)
+    xy = cm.cell_to_world(cells)
+    xmin, ymin, xmax, ymax = world.bounds  # the raster reaches a cell or two past the bounds
+    inside = (xy[:, 0] >= xmin) & (xy[:, 0] <= xmax) & (xy[:, 1] >= ymin) & (xy[:, 1] <= ymax)
+    cells, xy = cells[inside], xy[inside]
     if len(cells) == 0:
         return None
-    xy = cm.cell_to_world(cells)
     starts = np.ones(len(cells), dtype=bool) if start_ok is None else start_ok(xy)
     start_idx = np.flatnonzero(starts)
     if len(start_idx) == 0:

@@ -5,7 +5,7 @@
 | ``office`` | seeded floors >= 15 x 10 m, corridor, doors 0.6-1.0 m | room -> another room, path 10-30 m | 2500 | yes |
 | ``clutter`` | 6-9 x 5-7 m rooms, boxes, tables on 2.2-3.0 cm legs, 0-2 pillars | path 3-15 m | 1500 | yes |
 | ``unknown`` | office floors | room -> another room, path 8-25 m, goal occluded from the start | 3000 | no |
-| ``tb3`` | even seeds turtlebot3_world, odd seeds ``random-<seed>`` | the catalog sampler (>= 1 m apart) | 600 | yes |
+| ``tb3`` | even seeds turtlebot3_world, odd seeds ``random-<seed>`` | inside the arena, >= 1 m apart | 600 | yes |
 | ``crowd`` | 8-12 x 6-9 m halls, 4-8 walking pedestrians (not rendered yet) | path 5-15 m | 1500 | yes |
 
 Held-out (``test``) seeds are [9000, 10000) in every family and training seeds [0, 9000); for ``tb3`` this
@@ -16,7 +16,6 @@ collision-free length with the robot's 0.105 m inflation (:func:`navgym.scenario
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable
 
 import numpy as np
@@ -26,10 +25,9 @@ from navgym.scenarios.base import Episode, EpisodeSettings, Scenario, SeedRange,
 from navgym.scenarios.clutter import clutter_room
 from navgym.scenarios.crowd import sample_pedestrians
 from navgym.scenarios.office import OfficeLayout, office_floor
-from navgym.scenarios.paths import shortest_path_m, world_costmap
+from navgym.scenarios.paths import geodesic_from, world_costmap
 from navgym.scenarios.sampling import Sampled, sample_start_goal
 from navgym.worlds.catalog import make_world
-from navgym.worlds.catalog import sample_start_goal as catalog_sample
 from navgym.worlds.world import FloatArray, World
 
 TEST_SEEDS = SeedRange(9000, 10000)
@@ -135,14 +133,28 @@ TB3_SETTINGS = EpisodeSettings(max_steps=600)
 
 
 def tb3_episode(seed: int) -> Episode:
-    """Even seeds: turtlebot3_world; odd seeds: ``random-<seed>`` (the catalog's 5 m rooms, 8 pillars)."""
+    """Even seeds: turtlebot3_world; odd seeds: ``random-<seed>`` (the catalog's 5 m rooms, 8 pillars).
+
+    Start and goal lie in the free-space component of the world's default start, at least 1 m apart: in
+    turtlebot3_world the corners of the bounding box outside the hexagonal wall are free space too, and a
+    sampler over the whole raster can start the robot there, outside the arena."""
     world = make_world("turtlebot3_world") if seed % 2 == 0 else make_world(f"random-{seed}")
     cm = world_costmap(world)
+    arena = np.isfinite(geodesic_from(cm, world.default_start[:2]))
+
+    def start_ok(xy: FloatArray) -> np.ndarray:
+        rc = cm.world_to_cell(xy)
+        return arena[rc[:, 0], rc[:, 1]]
+
+    def goal_ok(start: FloatArray, xy: FloatArray) -> np.ndarray:
+        return np.hypot(xy[:, 0] - start[0], xy[:, 1] - start[1]) >= 1.0
+
     for attempt in range(_ATTEMPTS):
-        start, goal = catalog_sample(world, episode_rng("tb3", seed, attempt), min_distance_m=1.0)
-        length = shortest_path_m(cm, start, goal)
-        if math.isfinite(length):
-            return _episode("tb3", 1, seed, world, Sampled(start, goal, length), TB3_SETTINGS)
+        s = sample_start_goal(
+            world, episode_rng("tb3", seed, attempt), (1.0, 1e3), start_ok=start_ok, goal_ok=goal_ok, costmap=cm
+        )
+        if s is not None:
+            return _episode("tb3", 1, seed, world, s, TB3_SETTINGS)
     raise _fail("tb3", seed)
 
 

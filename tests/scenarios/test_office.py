@@ -12,6 +12,7 @@ from navgym.scenarios import Episode
 from navgym.scenarios.office import MIN_DOOR_M, OfficeLayout
 from navgym.scenarios.paths import geodesic_from, shortest_path_m, world_costmap
 from navgym.scenarios.suite import OFFICE_PATH_M
+from navgym.worlds.catalog import check_reachable
 
 
 def _gap_m(ep: Episode, x: float, y: float, axis: str) -> float:
@@ -59,3 +60,4 @@ def test_goals_are_in_another_room_at_10_to_30_m(episodes: dict[str, list[Episod
         assert geo * math.cos(math.pi / 8) - 1e-9 <= length <= geo + 1e-9
         assert length >= float(np.hypot(*(ep.goal - ep.start[:2])))
         assert ep.world.is_free(ep.start[:2], ROBOT_RADIUS_M) and ep.world.is_free(ep.goal, ROBOT_RADIUS_M)
+        check_reachable(ep.world, ep.start, ep.goal, tolerance_m=ep.settings.goal_tolerance_m)  # NavEnv's check

@@ -18,6 +18,7 @@ from navgym.scenarios import (
     list_scenarios,
 )
 from navgym.worlds import World
+from navgym.worlds.catalog import check_reachable
 
 FAMILIES = ("office", "clutter", "unknown", "tb3", "crowd")
 
@@ -94,6 +95,16 @@ def test_bad_requests_name_what_is_allowed() -> None:
     with pytest.raises(ValueError, match="max_steps"):
         EpisodeSettings(0)
     assert "datasheet" in SENSING_NAMES
+
+
+@pytest.mark.parametrize("name", ["tb3", "clutter", "crowd"])
+def test_episodes_pass_the_envs_own_reachability_check(name: str) -> None:
+    # NavEnv refuses a start/goal that check_reachable refuses: every episode must pass it
+    for ep in get_scenario(name).episodes("test", 6):
+        check_reachable(ep.world, ep.start, ep.goal, tolerance_m=ep.settings.goal_tolerance_m)
+        if ep.world.name == "turtlebot3_world":  # inside the hexagonal wall (inner circumradius 2.933 m)
+            assert np.hypot(*ep.start[:2]) < 2.933  # the bounding box corners outside the wall are farther
+            assert np.hypot(*ep.goal) < 2.933
 
 
 def test_tb3_keeps_the_continuity_worlds() -> None:
