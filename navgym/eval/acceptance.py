@@ -70,9 +70,9 @@ def stress_matrix_report(
 ) -> SlamEvalReport:
     """The SLAM stress matrix (issue 11): sensing x worlds x backends, ``seeds`` tours each, in ``jobs``
     processes; the markdown table and issue 11's targets. With ``out`` (checked before anything runs):
-    ``stress.csv`` (one row per tour, written as each finishes) and ``stress.md``."""
+    ``stress.csv`` (one row per tour, written as each finishes) and ``stress.md`` (the report and every tour)."""
     from navgym.eval import stress
-    from navgym.eval.stress_report import CsvSink, check_targets, markdown_table, targets_table
+    from navgym.eval.stress_report import CsvSink, check_targets, markdown_table, runs_table, targets_table
 
     if seeds < 1:
         raise ValueError(f"seeds must be >= 1, got {seeds}")
@@ -96,7 +96,7 @@ def stress_matrix_report(
         f"{markdown_table(runs)}\n\nIssue 11 targets (stated for PyBullet):\n\n{targets_table(checks)}"
     )
     if out_dir is not None:
-        (out_dir / "stress.md").write_text(text + "\n", encoding="utf-8")
+        (out_dir / "stress.md").write_text(f"{text}\n\nEvery tour:\n\n{runs_table(runs)}\n", encoding="utf-8")
     return SlamEvalReport(text, all(c.passed for c in checks))
 
 

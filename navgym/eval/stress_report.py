@@ -14,7 +14,16 @@ import numpy as np
 
 from navgym.eval.stress import StressRun
 
-__all__ = ["CsvSink", "TargetCheck", "check_targets", "markdown_table", "read_csv", "write_csv"]
+__all__ = [
+    "CsvSink",
+    "TargetCheck",
+    "check_targets",
+    "markdown_table",
+    "read_csv",
+    "runs_table",
+    "targets_table",
+    "write_csv",
+]
 
 PILLAR_WORLD = "turtlebot3_world"
 
@@ -68,6 +77,24 @@ def markdown_table(runs: Iterable[StressRun]) -> str:
             f"{sum(r.collided for r in rs)}/{len(rs)} | "
             f"{_mean(rs, 'lost_steps'):.0f} | {sum(r.relocalisations for r in rs)} |"
         )
+    return "\n".join(rows)
+
+
+def runs_table(runs: Iterable[StressRun]) -> str:
+    """One row per tour: what a failing cell's seeds did."""
+    rows = [
+        "| backend | sensing | world | seed | steps | ATE SLAM al. / unal. [m] | ATE odom al. [m] | NEES/3 (tau) "
+        "| conf. / dup / spur | IoU occ | collided | lost steps (events) | re-loc. | scan-match updates |",
+        "|" + "---|" * 14,
+    ]
+    for (_, _, _), rs in _group(runs).items():
+        for r in sorted(rs, key=lambda r: r.seed):
+            rows.append(
+                f"| {r.backend} | {r.sensing} | {r.world} | {r.seed} | {r.steps} | {r.ate_slam_m:.3f} / "
+                f"{r.ate_slam_unaligned_m:.3f} | {r.ate_odom_m:.3f} | {r.nees_ratio:.2f} ({r.nees_tau:.0f}) | "
+                f"{r.landmarks} / {r.duplicates} / {r.spurious} | {r.iou_occupied:.2f} | {r.collided} | "
+                f"{r.lost_steps} ({r.lost_events}) | {r.relocalisations} | {r.scan_match_updates} |"
+            )
     return "\n".join(rows)
 
 

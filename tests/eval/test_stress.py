@@ -243,6 +243,7 @@ def test_cli_matrix_writes_csv_and_markdown(tmp_path, capsys: pytest.CaptureFixt
     out = capsys.readouterr().out
     assert status == 1  # a 1-second tour cannot beat odometry by 3x: the target fails and the status says so
     assert "| kinematic | datasheet | office | 1 |" in out and "FAIL" in out
-    assert (tmp_path / "stress.md").read_text().strip() == out.strip()
+    md = (tmp_path / "stress.md").read_text()
+    assert md.startswith(out.strip()) and "| kinematic | datasheet | office | 0 | 6 |" in md
     (run,) = read_csv(tmp_path / "stress.csv")
     assert run.world == "office" and run.steps == 6
