@@ -21,6 +21,120 @@ FloatArray = NDArray[np.float64]
 
 
 # ----------------------------------------------------------------------------- numba kernels
+@numba.njit(cache=True, inline="always")
+def _seg_dist2(seg: FloatArray, j: int, px: float, py: float) -> float:
+    """Squared distance from (px, py) to segment j (the closest point clamped to the segment)."""
+    ax = seg[j, 0]
+    ay = seg[j, 1]
+    ex = seg[j, 2] - ax
+    ey = seg[j, 3] - ay
+    ee = max(ex * ex + ey * ey, 1e-18)
+    u = min(max(((px - ax) * ex + (py - ay) * ey) / ee, 0.0), 1.0)
+    qx = px - (ax + u * ex)
+    qy = py - (ay + u * ey)
+    return qx * qx + qy * qy
+
+
+@numba.njit(cache=True, inline="always")
+def _cull(
+    cx0: float,
+    cy0: float,
+    spread: float,
+    max_range: float,
+    seg: FloatArray,
+    seg_poly: NDArray[np.int64],
+    n_poly: int,
+    cyl: FloatArray,
+) -> tuple[NDArray[np.int64], int, NDArray[np.int64], int]:
+    """(active segments, their count, active cylinders, their count) for rays from origins all within
+    ``spread`` of (cx0, cy0) (spread 0: one origin). An edge is culled as back-facing only when (cx0, cy0)
+    is more than ``spread`` inside its line and its polygon is seen from outside by every origin (some edge
+    has (cx0, cy0) more than ``spread`` beyond its line; a polygon containing an origin keeps every edge:
+    the ray exits), and an edge or cylinder as out of range only when it is more than max_range + spread
+    from (cx0, cy0)."""
+    ns = seg.shape[0]
+    outside = np.zeros(n_poly, dtype=np.bool_)
+    sd = np.empty(ns)
+    for j in range(ns):
+        ex = seg[j, 2] - seg[j, 0]
+        ey = seg[j, 3] - seg[j, 1]
+        el = max(math.sqrt(ex * ex + ey * ey), 1e-12)
+        sd[j] = (ex * (cy0 - seg[j, 1]) - ey * (cx0 - seg[j, 0])) / el  # signed distance, > 0 inner side (CCW)
+        if sd[j] < -spread:
+            outside[seg_poly[j]] = True
+    active = np.empty(ns, dtype=np.int64)
+    na = 0
+    reach = max_range + spread
+    for j in range(ns):
+        if sd[j] > spread and outside[seg_poly[j]]:
+            continue
+        if _seg_dist2(seg, j, cx0, cy0) > reach * reach:
+            continue
+        active[na] = j
+        na += 1
+    nc = cyl.shape[0]
+    cact = np.empty(nc, dtype=np.int64)
+    nca = 0
+    for k in range(nc):
+        cx = cyl[k, 0] - cx0
+        cy = cyl[k, 1] - cy0
+        if math.sqrt(cx * cx + cy * cy) - cyl[k, 2] <= reach:
+            cact[nca] = k
+            nca += 1
+    return active, na, cact, nca
+
+
+@numba.njit(cache=True, inline="always")
+def _first_hit(
+    px: float,
+    py: float,
+    bx: float,
+    by: float,
+    max_range: float,
+    seg: FloatArray,
+    active: NDArray[np.int64],
+    na: int,
+    cyl: FloatArray,
+    cact: NDArray[np.int64],
+    nca: int,
+) -> float:
+    """Distance from (px, py) along the unit direction (bx, by) to the first active segment or cylinder, inf
+    beyond max_range (the formulas of World.ray_cast)."""
+    best = np.inf
+    for m in range(na):
+        j = active[m]
+        ax = seg[j, 0]
+        ay = seg[j, 1]
+        ex = seg[j, 2] - ax
+        ey = seg[j, 3] - ay
+        denom = bx * ey - by * ex
+        if abs(denom) <= 1e-12:
+            continue
+        aox = ax - px
+        aoy = ay - py
+        t = (aox * ey - aoy * ex) / denom
+        s = (aox * by - aoy * bx) / denom
+        if t >= 0.0 and s >= 0.0 and s <= 1.0 and t < best:
+            best = t
+    for m in range(nca):
+        k = cact[m]
+        cx = cyl[k, 0] - px
+        cy = cyl[k, 1] - py
+        r = cyl[k, 2]
+        b = bx * cx + by * cy
+        cc = (cx * cx + cy * cy) - r * r
+        disc = b * b - cc
+        if disc < 0.0:
+            continue
+        sq = math.sqrt(disc)
+        t1 = b - sq
+        t2 = b + sq
+        t = t1 if t1 >= 0.0 else (t2 if t2 >= 0.0 else np.inf)
+        if t < best:
+            best = t
+    return best if best <= max_range else np.inf
+
+
 @numba.njit(cache=True)
 def _cast_kernel(
     ox: float,
@@ -33,81 +147,12 @@ def _cast_kernel(
     n_poly: int,
     cyl: FloatArray,
 ) -> FloatArray:
+    """Ray i from (ox, oy) along (dx[i], dy[i]), after culling for that one origin."""
+    active, na, cact, nca = _cull(ox, oy, 0.0, max_range, seg, seg_poly, n_poly, cyl)
     nb = dx.shape[0]
-    ns = seg.shape[0]
-    # which polygons contain the origin (then every one of their edges must stay: the ray exits)
-    inside = np.ones(n_poly, dtype=np.bool_)
-    side = np.empty(ns)
-    for j in range(ns):
-        ex = seg[j, 2] - seg[j, 0]
-        ey = seg[j, 3] - seg[j, 1]
-        side[j] = ex * (oy - seg[j, 1]) - ey * (ox - seg[j, 0])  # > 0: origin on the inner side (CCW)
-        if side[j] < 0.0:
-            inside[seg_poly[j]] = False
-    # cull: back-facing edges of polygons seen from outside, and edges farther than max_range
-    active = np.empty(ns, dtype=np.int64)
-    na = 0
-    for j in range(ns):
-        if side[j] > 0.0 and not inside[seg_poly[j]]:
-            continue
-        ax = seg[j, 0]
-        ay = seg[j, 1]
-        ex = seg[j, 2] - ax
-        ey = seg[j, 3] - ay
-        ee = max(ex * ex + ey * ey, 1e-18)
-        u = min(max(((ox - ax) * ex + (oy - ay) * ey) / ee, 0.0), 1.0)
-        qx = ax + u * ex - ox
-        qy = ay + u * ey - oy
-        if qx * qx + qy * qy > max_range * max_range:
-            continue
-        active[na] = j
-        na += 1
-    nc = cyl.shape[0]
-    cact = np.empty(nc, dtype=np.int64)
-    nca = 0
-    for k in range(nc):
-        cx = cyl[k, 0] - ox
-        cy = cyl[k, 1] - oy
-        if math.sqrt(cx * cx + cy * cy) - cyl[k, 2] <= max_range:
-            cact[nca] = k
-            nca += 1
     out = np.empty(nb)
     for i in range(nb):
-        bx = dx[i]
-        by = dy[i]
-        best = np.inf
-        for m in range(na):  # same formulas as World.ray_cast
-            j = active[m]
-            ax = seg[j, 0]
-            ay = seg[j, 1]
-            ex = seg[j, 2] - ax
-            ey = seg[j, 3] - ay
-            denom = bx * ey - by * ex
-            if abs(denom) <= 1e-12:
-                continue
-            aox = ax - ox
-            aoy = ay - oy
-            t = (aox * ey - aoy * ex) / denom
-            s = (aox * by - aoy * bx) / denom
-            if t >= 0.0 and s >= 0.0 and s <= 1.0 and t < best:
-                best = t
-        for m in range(nca):
-            k = cact[m]
-            cx = cyl[k, 0] - ox
-            cy = cyl[k, 1] - oy
-            r = cyl[k, 2]
-            b = bx * cx + by * cy
-            cc = (cx * cx + cy * cy) - r * r
-            disc = b * b - cc
-            if disc < 0.0:
-                continue
-            sq = math.sqrt(disc)
-            t1 = b - sq
-            t2 = b + sq
-            t = t1 if t1 >= 0.0 else (t2 if t2 >= 0.0 else np.inf)
-            if t < best:
-                best = t
-        out[i] = best if best <= max_range else np.inf
+        out[i] = _first_hit(ox, oy, dx[i], dy[i], max_range, seg, active, na, cyl, cact, nca)
     return out
 
 
@@ -124,12 +169,9 @@ def _cast_multi_kernel(
     cyl: FloatArray,
 ) -> FloatArray:
     """Ray i from (ox[i], oy[i]) along (dx[i], dy[i]): the formulas of ``_cast_kernel``, with culling that
-    holds for every origin: all origins lie within ``spread`` of their centroid, so an edge is culled as
-    back-facing only when the centroid is more than ``spread`` inside its line and the polygon is seen from
-    outside by all of them (some edge has the centroid more than ``spread`` beyond its line), and an edge
-    or cylinder as out of range only when it is more than max_range + spread from the centroid."""
+    holds for every origin: ``_cull`` around the origins' centroid with ``spread`` their largest distance
+    from it."""
     nb = dx.shape[0]
-    ns = seg.shape[0]
     cx0 = 0.0
     cy0 = 0.0
     for i in range(nb):
@@ -140,79 +182,10 @@ def _cast_multi_kernel(
     spread = 0.0
     for i in range(nb):
         spread = max(spread, math.sqrt((ox[i] - cx0) ** 2 + (oy[i] - cy0) ** 2))
-    outside = np.zeros(n_poly, dtype=np.bool_)
-    sd = np.empty(ns)
-    for j in range(ns):
-        ex = seg[j, 2] - seg[j, 0]
-        ey = seg[j, 3] - seg[j, 1]
-        el = max(math.sqrt(ex * ex + ey * ey), 1e-12)
-        sd[j] = (ex * (cy0 - seg[j, 1]) - ey * (cx0 - seg[j, 0])) / el  # signed distance, > 0 inner side
-        if sd[j] < -spread:
-            outside[seg_poly[j]] = True
-    active = np.empty(ns, dtype=np.int64)
-    na = 0
-    reach = max_range + spread
-    for j in range(ns):
-        if sd[j] > spread and outside[seg_poly[j]]:
-            continue
-        ax = seg[j, 0]
-        ay = seg[j, 1]
-        ex = seg[j, 2] - ax
-        ey = seg[j, 3] - ay
-        ee = max(ex * ex + ey * ey, 1e-18)
-        u = min(max(((cx0 - ax) * ex + (cy0 - ay) * ey) / ee, 0.0), 1.0)
-        qx = ax + u * ex - cx0
-        qy = ay + u * ey - cy0
-        if qx * qx + qy * qy > reach * reach:
-            continue
-        active[na] = j
-        na += 1
-    nc = cyl.shape[0]
-    cact = np.empty(nc, dtype=np.int64)
-    nca = 0
-    for k in range(nc):
-        if math.sqrt((cyl[k, 0] - cx0) ** 2 + (cyl[k, 1] - cy0) ** 2) - cyl[k, 2] <= reach:
-            cact[nca] = k
-            nca += 1
+    active, na, cact, nca = _cull(cx0, cy0, spread, max_range, seg, seg_poly, n_poly, cyl)
     out = np.empty(nb)
     for i in range(nb):
-        px = ox[i]
-        py = oy[i]
-        bx = dx[i]
-        by = dy[i]
-        best = np.inf
-        for m in range(na):
-            j = active[m]
-            ax = seg[j, 0]
-            ay = seg[j, 1]
-            ex = seg[j, 2] - ax
-            ey = seg[j, 3] - ay
-            denom = bx * ey - by * ex
-            if abs(denom) <= 1e-12:
-                continue
-            aox = ax - px
-            aoy = ay - py
-            t = (aox * ey - aoy * ex) / denom
-            s = (aox * by - aoy * bx) / denom
-            if t >= 0.0 and s >= 0.0 and s <= 1.0 and t < best:
-                best = t
-        for m in range(nca):
-            k = cact[m]
-            cx = cyl[k, 0] - px
-            cy = cyl[k, 1] - py
-            r = cyl[k, 2]
-            b = bx * cx + by * cy
-            cc = (cx * cx + cy * cy) - r * r
-            disc = b * b - cc
-            if disc < 0.0:
-                continue
-            sq = math.sqrt(disc)
-            t1 = b - sq
-            t2 = b + sq
-            t = t1 if t1 >= 0.0 else (t2 if t2 >= 0.0 else np.inf)
-            if t < best:
-                best = t
-        out[i] = best if best <= max_range else np.inf
+        out[i] = _first_hit(ox[i], oy[i], dx[i], dy[i], max_range, seg, active, na, cyl, cact, nca)
     return out
 
 
@@ -253,17 +226,9 @@ def clearance_kernel(
     best = np.inf
     inside = np.ones(n_poly, dtype=np.bool_)
     for j in range(seg.shape[0]):
-        ax = seg[j, 0]
-        ay = seg[j, 1]
-        ex = seg[j, 2] - ax
-        ey = seg[j, 3] - ay
-        if ex * (py - ay) - ey * (px - ax) < 0.0:
+        if (seg[j, 2] - seg[j, 0]) * (py - seg[j, 1]) - (seg[j, 3] - seg[j, 1]) * (px - seg[j, 0]) < 0.0:
             inside[seg_poly[j]] = False
-        ee = max(ex * ex + ey * ey, 1e-18)
-        u = min(max(((px - ax) * ex + (py - ay) * ey) / ee, 0.0), 1.0)
-        qx = px - (ax + u * ex)
-        qy = py - (ay + u * ey)
-        d = math.sqrt(qx * qx + qy * qy)
+        d = math.sqrt(_seg_dist2(seg, j, px, py))
         if d < best:
             best = d
     contained = n_poly > 0 and bool(inside.any())
