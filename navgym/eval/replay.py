@@ -133,7 +133,7 @@ def replay_log(
         st = slam.step(sc.odom_pose, sc.ranges_m, sc.valid)
         return st.pose, st.cov, sc.odom_pose, slam.grid
 
-    result, _ = _drive(
+    result = _drive(
         log_, step, pipeline="scan-matching SLAM (landmark-free)", rate=rate, progress=progress, on_step=on_step
     )
     return dataclasses.replace(result, n_fused=slam.n_fused, n_rejected=slam.n_rejected)
@@ -160,10 +160,9 @@ def replay_turtlebot3(
         est = pipe.reset(backend.reset(), np.zeros(3), None) if i == 0 else pipe.step(backend.step(Twist(0, 0), 0.0))
         return est.pose, est.pose_cov, pipe.odom_pose, pipe.grid
 
-    result, _ = _drive(
+    return _drive(
         log_, step, pipeline="EKF-SLAM pipeline (as the live env)", rate=rate, progress=progress, on_step=on_step
     )
-    return result
 
 
 def replay_source(
