@@ -38,13 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from navgym.robot.sensor_models import (
-    LDS01_PRECISION_FAR_FRAC,
-    LDS01_PRECISION_NEAR_M,
-    LDS01_PRECISION_SWITCH_M,
-    LidarConfig,
-    OdometryNoiseConfig,
-)
+from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig, lds01_range_std_m
 
 __all__ = [
     "SENSING_NAMES",
@@ -102,9 +96,7 @@ class LidarErrors:
     def precision_std_m(self, r: FloatArray) -> FloatArray:
         """1-sigma precision noise [m] at true range r: the datasheet band (+-10 mm below 0.5 m, +-3.5 %
         from 0.5 m; ``navgym.robot.sensor_models``) read as ``precision_band_sigmas`` sigma."""
-        rr = np.asarray(r, dtype=np.float64)
-        band = np.where(rr < LDS01_PRECISION_SWITCH_M, LDS01_PRECISION_NEAR_M, LDS01_PRECISION_FAR_FRAC * rr)
-        return band / self.precision_band_sigmas
+        return lds01_range_std_m(r, self.precision_band_sigmas)  # the one LDS-01 model
 
     def dropout_probability(self, r: FloatArray, max_range_m: float) -> FloatArray:
         """Probability that a beam whose true range is r reads no return (before the range gate)."""
