@@ -269,10 +269,20 @@ def build_map_ppo(
     monitor_dir: str | Path | None = None,
     curriculum: bool = True,
     device: str = "cpu",
+    torch_threads: int | None = 1,
 ) -> tuple[PPO, VecEnv]:
     """The PPO model and its vectorised env from ``ppo_map.yml`` (``features_extractor_class`` added here,
     since the YAML's python-literal strings cannot name a class). ``curriculum=False`` drops the YAML's
-    ScenarioCurriculum (train in the env's own world). Returns (model, env); the caller closes the env."""
+    ScenarioCurriculum (train in the env's own world). Returns (model, env); the caller closes the env.
+
+    ``torch_threads`` sets torch's intra-op threads for the process (None: leave them). One is the default:
+    on the shared 2-core machine (load average ~7-9) two threads made a one-observation ``predict`` 15x
+    slower (28/s against 424/s) and a 256-sample update step of the 64 x 64 CNN 3.5x slower (1.01 s against
+    0.29 s), since the threads wait on each other behind other processes."""
+    if torch_threads is not None:
+        if isinstance(torch_threads, bool) or not isinstance(torch_threads, int) or torch_threads < 1:
+            raise ValueError(f"torch_threads must be an integer >= 1 or None, got {torch_threads!r}")
+        torch.set_num_threads(torch_threads)
     hp = load_hyperparams("ppo", env_id, hyperparams or PPO_MAP_YAML)
     n = int(n_envs or hp.pop("n_envs", 1))
     hp.pop("n_envs", None)

@@ -133,6 +133,7 @@ def test_ppo_builds_from_the_yaml_and_learns_a_few_steps(tmp_path: Path) -> None
     model, venv = build_map_ppo(n_envs=1, subproc=False, hyperparams=small)
     try:
         assert isinstance(model.policy.features_extractor, MapFeaturesExtractor)
+        assert torch.get_num_threads() == 1  # two threads on the shared 2-core machine: 15x slower acting
         before = [p.detach().clone() for p in model.policy.features_extractor.parameters()]
         model.learn(total_timesteps=32)
         after = list(model.policy.features_extractor.parameters())
@@ -143,3 +144,5 @@ def test_ppo_builds_from_the_yaml_and_learns_a_few_steps(tmp_path: Path) -> None
         assert venv.norm_obs_keys == ["scan", "goal", "last_action", "pose_std"]  # the image is not normalised
     finally:
         venv.close()
+    with pytest.raises(ValueError, match="torch_threads"):
+        build_map_ppo(n_envs=1, subproc=False, hyperparams=small, torch_threads=0)
