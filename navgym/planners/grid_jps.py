@@ -21,15 +21,22 @@ scipy's csgraph Dijkstra). The open set is a binary heap on (f, -g); ``expanded`
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from navgym.planners.grid_queues import BLOCKED, BUDGET, CLOSED, EXHAUSTED, FOUND, OVERFLOW
-
-_SQRT2 = math.sqrt(2.0)
+from navgym.planners.grid_queues import (
+    BLOCKED,
+    EXHAUSTED,
+    EXPAND,
+    FOUND,
+    OVERFLOW,
+    SKIP,
+    _heap_pop,
+    _heap_push,
+    _octile_len,
+    _settle,
+)
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
@@ -74,14 +81,6 @@ def _jump(gs: NDArray[np.float64], wp: int, n: int, dr: int, dc: int, goal: int)
         n = m
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
-def _octile_len(res: float, dr: int, dc: int) -> float:
-    a, b = abs(dr), abs(dc)
-    if a < b:
-        a, b = b, a
-    return res * ((a - b) + b * _SQRT2)
-
-
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def jps_search(
     gs: NDArray[np.float64],
@@ -106,32 +105,12 @@ def jps_search(
     parent[start] = -1
     expanded = 0
     while size > 0:
-        gn, n = qg[0], qn[0]  # pop the lowest (f, -g), sift the last row down
-        size -= 1
-        if size > 0:
-            lf, lg, ln = qf[size], qg[size], qn[size]
-            i = 0
-            while True:
-                a = 2 * i + 1
-                if a >= size:
-                    break
-                b = a + 1
-                if b < size and (qf[b] < qf[a] or (qf[b] == qf[a] and qg[b] > qg[a])):
-                    a = b
-                if qf[a] < lf or (qf[a] == lf and qg[a] > lg):
-                    qf[i], qg[i], qn[i] = qf[a], qg[a], qn[a]
-                    i = a
-                else:
-                    break
-            qf[i], qg[i], qn[i] = lf, lg, ln
-        if gn != gs[n]:
-            continue  # stale or closed entry (lazy deletion)
-        expanded += 1
-        if n == goal:
-            return FOUND, gn, expanded
-        if max_expansions > 0 and expanded >= max_expansions:
-            return BUDGET, np.inf, expanded
-        gs[n] = CLOSED
+        gn, n, size = _heap_pop(qf, qg, qn, size)  # the lowest (f, -g)
+        state, expanded = _settle(gs, gn, n, goal, expanded, max_expansions)
+        if state == SKIP:
+            continue
+        if state != EXPAND:
+            return state, (gn if state == FOUND else np.inf), expanded
         r, c = n // wp, n % wp
         k = 0
         p = parent[n]
@@ -176,14 +155,5 @@ def jps_search(
             f = ng + _octile_len(res, mr - gr, mc - gc)  # f = g + h (5.1)
             if size == cap:
                 return OVERFLOW, np.inf, expanded
-            jj = size  # push (f, ng, m)
-            while jj > 0:
-                pp = (jj - 1) >> 1
-                if f < qf[pp] or (f == qf[pp] and ng > qg[pp]):
-                    qf[jj], qg[jj], qn[jj] = qf[pp], qg[pp], qn[pp]
-                    jj = pp
-                else:
-                    break
-            qf[jj], qg[jj], qn[jj] = f, ng, m
-            size += 1
+            size = _heap_push(qf, qg, qn, size, f, ng, m)
     return EXHAUSTED, np.inf, expanded

@@ -43,39 +43,29 @@ from numpy.typing import NDArray
 from navgym.planners.base import GoalOccupiedError, OutOfMapError, StartOccupiedError
 from navgym.planners.grid_jps import jps_search
 from navgym.planners.grid_queues import (
+    _SQRT2,
     BLOCKED,
     BUDGET,
     CLOSED,
     EXHAUSTED,
+    EXPAND,
     FOUND,
     OVERFLOW,
+    SKIP,
     SearchStatus,
     _astar_fifos,
+    _heap_push,
+    _neighbours,
+    _settle,
     _two_fifo,
 )
 
-_SQRT2 = math.sqrt(2.0)
 __all__ = ["BLOCKED", "BUDGET", "CLOSED", "EXHAUSTED", "FOUND", "OVERFLOW", "SearchStatus", "Workspace", "grid_search"]
 
 
 RING_BUCKETS = 1 << 14  # largest bucket ring; delta grows past it for very large step costs
 BUCKETS_PER_CELL_H = 1024.0  # delta = res / this with the heuristic (A*): ~1 entry per bucket
 BUCKETS_PER_CELL_G = 64.0  # delta = res / this with h = 0 and the gradient: a wider g front per unit of cost
-
-
-@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
-def _heap_push(hf: NDArray, hg: NDArray, hn: NDArray, size: int, f: float, g: float, n: int) -> int:
-    """Insert (f, g, n) into the heap of ``size`` rows ordered by (f, -g); returns the new size."""
-    j = size
-    while j > 0:
-        p = (j - 1) >> 1
-        if f < hf[p] or (f == hf[p] and g > hg[p]):
-            hf[j], hg[j], hn[j] = hf[p], hg[p], hn[p]
-            j = p
-        else:
-            break
-    hf[j], hg[j], hn[j] = f, g, n
-    return size + 1
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
@@ -95,9 +85,7 @@ def _best_first(
     bucket queue over f, heap (qf, qg, qn) for the current bucket, list slots (sf, sg, sn, snext) for
     later buckets, ring heads ``head``. Returns (status, cost, expanded)."""
     gs, _, parent, qf, qg, qn, sf, sg, sn, snext, head = arrays
-    off = np.array((wp, -wp, 1, -1, wp + 1, wp - 1, -wp + 1, -wp - 1))  # 8 neighbours; 4..7 are diagonal
-    d_r = np.array((1, -1, 0, 0, 1, 1, -1, -1))
-    d_c = np.array((0, 0, 1, -1, 1, -1, 1, -1))  # a diagonal n -> m passes the side cells n + d_c, m - d_c
+    off, d_r, d_c = _neighbours(wp)
     step_d = _SQRT2 * res
     cap, scap = qg.shape[0], sg.shape[0]
     span = step_d * (1.0 + weight * pmax) + (step_d if use_heuristic else 0.0)  # largest bucket lead of a push
@@ -130,7 +118,9 @@ def _best_first(
                 size = _heap_push(qf, qg, qn, size, sf[e], sg[e], sn[e])
                 pending -= 1
                 e = snext[e]
-        gn, n = qg[0], qn[0]  # pop the lowest f (Algorithm 2 line 10), sift the last row down (inline: faster)
+        # pop the lowest f (Algorithm 2 line 10): grid_queues._heap_pop written out, since through the helper
+        # this loop ran 1.5-2x slower (A* with the gradient, 384 S-maze: 23 -> 34-51 ms median)
+        gn, n = qg[0], qn[0]
         size -= 1
         if size > 0:
             lf, lg, ln = qf[size], qg[size], qn[size]
@@ -148,14 +138,11 @@ def _best_first(
                 else:
                     break
             qf[i], qg[i], qn[i] = lf, lg, ln
-        if gn != gs[n]:
-            continue  # stale or closed entry (lazy deletion)
-        expanded += 1
-        if n == goal:
-            return FOUND, gn, expanded
-        if max_expansions > 0 and expanded >= max_expansions:
-            return BUDGET, np.inf, expanded
-        gs[n] = CLOSED
+        state, expanded = _settle(gs, gn, n, goal, expanded, max_expansions)
+        if state == SKIP:
+            continue
+        if state != EXPAND:
+            return state, (gn if state == FOUND else np.inf), expanded
         r, c = n // wp, n % wp
         for k in range(8):  # Algorithm 2 line 14: each 8-connected neighbour
             m = n + off[k]

@@ -8,7 +8,8 @@ smallest head is the exact minimum.
   (a + b sqrt 2) res: ``_astar_fifos``, six queues as linked lists over the slot arrays, ties between heads
   to the larger g.
 
-Also the status codes and cell states the kernels share.
+Also what every search kernel of the planners shares: the status codes and cell states, the neighbour
+offsets, the settle step of a popped node, the octile distance and the binary heap on (f, -g).
 """
 
 from __future__ import annotations
@@ -34,6 +35,74 @@ class SearchStatus(IntEnum):
 
 FOUND, EXHAUSTED, BUDGET, OVERFLOW = (int(s) for s in SearchStatus)  # plain ints inside the kernels
 CLOSED, BLOCKED = -1.0, -2.0  # g of closed / blocked cells: below every g, so `ng < g[m]` rejects both
+SKIP, EXPAND = -1, -2  # ``_settle`` outcomes besides FOUND / BUDGET
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _neighbours(wp: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """(offset, d_r, d_c) of the 8 neighbours on a padded grid of row width ``wp``; 4..7 are diagonal, and a
+    diagonal step n -> m passes the side cells n + d_c and m - d_c."""
+    off = np.array((wp, -wp, 1, -1, wp + 1, wp - 1, -wp + 1, -wp - 1))
+    d_r = np.array((1, -1, 0, 0, 1, 1, -1, -1))
+    d_c = np.array((0, 0, 1, -1, 1, -1, 1, -1))
+    return off, d_r, d_c
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _settle(
+    gs: NDArray[np.float64], gn: float, n: int, goal: int, expanded: int, max_expansions: int
+) -> tuple[int, int]:
+    """A popped entry (g ``gn``, node ``n``): (SKIP, expanded) for a stale or closed one (lazy deletion), else
+    counted and (FOUND at the goal | BUDGET at ``max_expansions`` > 0 | EXPAND with n now CLOSED, expanded)."""
+    if gn != gs[n]:
+        return SKIP, expanded
+    expanded += 1
+    if n == goal:
+        return FOUND, expanded
+    if max_expansions > 0 and expanded >= max_expansions:
+        return BUDGET, expanded
+    gs[n] = CLOSED
+    return EXPAND, expanded
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _heap_push(hf: NDArray, hg: NDArray, hn: NDArray, size: int, f: float, g: float, n: int) -> int:
+    """Insert (f, g, n) into the heap of ``size`` rows ordered by (f, -g); returns the new size."""
+    j = size
+    while j > 0:
+        p = (j - 1) >> 1
+        if f < hf[p] or (f == hf[p] and g > hg[p]):
+            hf[j], hg[j], hn[j] = hf[p], hg[p], hn[p]
+            j = p
+        else:
+            break
+    hf[j], hg[j], hn[j] = f, g, n
+    return size + 1
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _heap_pop(hf: NDArray, hg: NDArray, hn: NDArray, size: int) -> tuple[float, int, int]:
+    """Remove the lowest (f, -g) row of a heap of ``size`` >= 1 rows (the last row sifted down from the
+    top); returns its (g, n) and the new size."""
+    g, n = hg[0], hn[0]
+    size -= 1
+    if size > 0:
+        lf, lg, ln = hf[size], hg[size], hn[size]
+        i = 0
+        while True:
+            a = 2 * i + 1
+            if a >= size:
+                break
+            b = a + 1
+            if b < size and (hf[b] < hf[a] or (hf[b] == hf[a] and hg[b] > hg[a])):
+                a = b
+            if hf[a] < lf or (hf[a] == lf and hg[a] > lg):
+                hf[i], hg[i], hn[i] = hf[a], hg[a], hn[a]
+                i = a
+            else:
+                break
+        hf[i], hg[i], hn[i] = lf, lg, ln
+    return g, n, size
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
@@ -52,8 +121,7 @@ def _two_fifo(
 ) -> tuple[int, float, int]:
     """Dijkstra on two step lengths (h = 0, no gradient): FIFO (qg, qn) for orthogonal arrivals, (sg, sn)
     for diagonal ones; the smaller head is the exact minimum of g. Returns (status, cost, expanded)."""
-    off = np.array((wp, -wp, 1, -1, wp + 1, wp - 1, -wp + 1, -wp - 1))  # 8 neighbours; 4..7 are diagonal
-    d_c = np.array((0, 0, 1, -1, 1, -1, 1, -1))  # a diagonal n -> m passes the side cells n + d_c, m - d_c
+    off, _, d_c = _neighbours(wp)
     step_d = _SQRT2 * res
     cap, scap = qg.shape[0], sg.shape[0]
     qg[0], qn[0] = 0.0, start
@@ -66,14 +134,11 @@ def _two_fifo(
         else:
             gn, n = sg[b_head], sn[b_head]
             b_head += 1
-        if gn != gs[n]:
-            continue  # stale or closed entry (lazy deletion)
-        expanded += 1
-        if n == goal:
-            return FOUND, gn, expanded
-        if max_expansions > 0 and expanded >= max_expansions:
-            return BUDGET, np.inf, expanded
-        gs[n] = CLOSED
+        state, expanded = _settle(gs, gn, n, goal, expanded, max_expansions)
+        if state == SKIP:
+            continue
+        if state != EXPAND:
+            return state, (gn if state == FOUND else np.inf), expanded
         if a_tail + 4 > cap or b_tail + 4 > scap:
             return OVERFLOW, np.inf, expanded
         ng = gn + res  # tentative g = g(n) + step (Algorithm 4), orthogonal steps
@@ -100,6 +165,13 @@ def _octile_ab(dr: int, dc: int) -> tuple[int, int]:
     if x < y:
         x, y = y, x
     return x - y, y
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _octile_len(res: float, dr: int, dc: int) -> float:
+    """Octile distance res (a + b sqrt 2) of the offset (dr, dc) cells (h of eq. 5.1 on the plain grid)."""
+    a, b = _octile_ab(dr, dc)
+    return res * (a + b * _SQRT2)
 
 
 # f(m) - f(n) = step + h(m) - h(n) on a plain grid with the octile h takes six values (a + b sqrt 2) res:
@@ -129,9 +201,7 @@ def _astar_fifos(
     queue nondecreasing keys f(n) + delta_k, and the smallest head (ties: larger g) is the exact minimum of
     (f, -g) over the queues' heads. Queues are linked lists over the slot arrays. Returns (status, cost,
     expanded)."""
-    off = np.array((wp, -wp, 1, -1, wp + 1, wp - 1, -wp + 1, -wp - 1))  # 8 neighbours; 4..7 are diagonal
-    d_r = np.array((1, -1, 0, 0, 1, 1, -1, -1))
-    d_c = np.array((0, 0, 1, -1, 1, -1, 1, -1))  # a diagonal n -> m passes the side cells n + d_c, m - d_c
+    off, d_r, d_c = _neighbours(wp)
     step_d = _SQRT2 * res
     delta = np.empty(6)
     for k in range(6):
@@ -143,8 +213,7 @@ def _astar_fifos(
     cap = sf.shape[0]
     gr, gc = goal // wp, goal % wp
     sr, sc = start // wp, start % wp
-    a0, b0 = _octile_ab(sr - gr, sc - gc)
-    sf[0], sg[0], sn[0], snext[0] = res * (a0 + b0 * _SQRT2), 0.0, start, -1
+    sf[0], sg[0], sn[0], snext[0] = _octile_len(res, sr - gr, sc - gc), 0.0, start, -1
     qhead[0] = qtail[0] = 0
     hf[0], hg[0] = sf[0], 0.0
     n_slots = 1
@@ -165,14 +234,11 @@ def _astar_fifos(
         else:
             hf[best], hg[best] = sf[nx], sg[nx]
         gn, n = sg[e], sn[e]
-        if gn != gs[n]:
-            continue  # stale or closed entry (lazy deletion)
-        expanded += 1
-        if n == goal:
-            return FOUND, gn, expanded
-        if max_expansions > 0 and expanded >= max_expansions:
-            return BUDGET, np.inf, expanded
-        gs[n] = CLOSED
+        state, expanded = _settle(gs, gn, n, goal, expanded, max_expansions)
+        if state == SKIP:
+            continue
+        if state != EXPAND:
+            return state, (gn if state == FOUND else np.inf), expanded
         r, c = n // wp, n % wp
         an, bn = _octile_ab(r - gr, c - gc)
         for k in range(8):  # Algorithm 2 line 14: each 8-connected neighbour
