@@ -23,14 +23,14 @@ from numpy.typing import NDArray
 
 from navgym.constants import MAX_WHEEL_ACCEL_RADPS2
 from navgym.robot.backend import SensorFrame, Twist
-from navgym.robot.sensing import SensingProfile, SensingTruth
-from navgym.robot.sensing_models import SimulatedSensors
+from navgym.robot.sensing import SensingProfile
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.sim.client import PhysicsConfig, Stepper, connect, reset_client, steps_per_period
 from navgym.sim.lidar import SCAN_ORIGIN_M, PyBulletLidar, correct_pillar_ranges
 from navgym.sim.reset_options import check_world, parse_reset_options, start_pose
 from navgym.sim.robot import TurtleBot3, ramp_toward, twist_to_wheel_speeds
 from navgym.sim.scene import Scene, SceneConfig, build_scene
+from navgym.sim.simulated import SimulatedSensing
 from navgym.worlds import World
 
 logger = logging.getLogger(__name__)
@@ -41,7 +41,7 @@ SETTLE_STEPS = 12  # physics steps with the wheels held after a reset (the robot
 CONTACT_DISTANCE_M = 1e-4  # a contact point this close (or penetrating) counts as a collision
 
 
-class PyBulletBackend:
+class PyBulletBackend(SimulatedSensing):
     """RobotBackend on PyBullet (one DIRECT or GUI physics server per instance).
 
     ``physics_hz`` physics rate; ``control_period_s`` the default step duration (both durations must
@@ -51,8 +51,6 @@ class PyBulletBackend:
     holds what it drew for the episode (ground truth, for evaluation only). Drawn pillar radii reach the
     lidar only: contacts use the nominal pillars.
     """
-
-    has_ground_truth: bool = True
 
     def __init__(
         self,
@@ -79,15 +77,12 @@ class PyBulletBackend:
         )
         steps_per_period(control_period_s, self.physics.physics_hz, name="control_period_s")
         self.control_period_s = float(control_period_s)
-        self.lidar_config = lidar or LidarConfig()
-        self.odometry = odometry or OdometryNoiseConfig()
-        self.sensors = SimulatedSensors(sensing, self.lidar_config, self.odometry)
+        self.lidar_config = self._init_sensing(lidar, odometry, sensing)
         self.scene_config = scene or SceneConfig()
         self.gui = bool(gui)
         self._merge = merge_fixed_links
         self._client = connect(gui)
         self._closed = False
-        self._ready = False
         self._scene: Scene | None = None
         self._robot: TurtleBot3 | None = None
         self._saved_state = -1
@@ -98,12 +93,7 @@ class PyBulletBackend:
         except BaseException:
             self.close()  # do not leave a physics server running behind a half-built backend
             raise
-        self._rng = np.random.default_rng()
-        self._gt_enabled = True
         self._target = np.zeros(2)
-        self._ticks = np.zeros(2, dtype=np.int64)
-        self._imu = 0.0
-        self._stamp_s = 0.0
 
     def _build(self, world: World) -> None:
         """(Re)build the scene for ``world`` and park a settled robot outside it; the engine state is
@@ -126,15 +116,6 @@ class PyBulletBackend:
         self._ready = False
 
     # -------------------------------------------------------------- protocol
-    def set_ground_truth_enabled(self, flag: bool) -> None:
-        """With False, frames carry ``pose_true=None`` (to prove nothing downstream needs it)."""
-        self._gt_enabled = bool(flag)
-
-    @property
-    def sensing_truth(self) -> SensingTruth:
-        """This episode's drawn sensor errors and pillar radii. GROUND TRUTH: for evaluation only."""
-        return self.sensors.truth
-
     @property
     def world_true(self) -> World:
         """The world as the lidar sees it this episode (drawn pillar radii). GROUND TRUTH: evaluation only."""

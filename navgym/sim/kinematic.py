@@ -43,11 +43,11 @@ from navgym.constants import (
 )
 from navgym.geometry import wrap_angle
 from navgym.robot.backend import SensorFrame, Twist
-from navgym.robot.sensing import SensingProfile, SensingTruth
-from navgym.robot.sensing_models import SimulatedSensors
+from navgym.robot.sensing import SensingProfile
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.sim.fast_raycast import FastRayCaster, clearance_kernel
 from navgym.sim.reset_options import check_world, parse_reset_options, start_pose
+from navgym.sim.simulated import SimulatedSensing
 from navgym.slam.motion import arc_pose
 from navgym.worlds import World
 
@@ -145,7 +145,7 @@ def _integrate_kernel(
 
 
 # ----------------------------------------------------------------------------- backend
-class KinematicBackend:
+class KinematicBackend(SimulatedSensing):
     """RobotBackend with exact diff-drive kinematics and an analytic lidar (no physics engine).
 
     ``substep_s`` is the integration step (acceleration limits and collisions are resolved at it);
@@ -154,8 +154,6 @@ class KinematicBackend:
     ``sensing_truth`` holds what it drew for the episode (ground truth, for evaluation only). Frames
     carry ``pose_true`` unless :meth:`set_ground_truth_enabled` turned it off.
     """
-
-    has_ground_truth: bool = True
 
     def __init__(
         self,
@@ -172,21 +170,13 @@ class KinematicBackend:
             raise ValueError(f"control_period_s must be a finite positive number, got {control_period_s}")
         if not (math.isfinite(substep_s) and 0 < substep_s <= control_period_s):
             raise ValueError(f"substep_s must be in (0, control_period_s={control_period_s}], got {substep_s}")
-        self.lidar = lidar or LidarConfig()
-        self.odometry = odometry or OdometryNoiseConfig()
-        self.sensors = SimulatedSensors(sensing, self.lidar, self.odometry)
+        self.lidar = self._init_sensing(lidar, odometry, sensing)
         self.control_period_s = float(control_period_s)
         self.substep_s = float(substep_s)
         self._set_world(world)
-        self._rng = np.random.default_rng()
-        self._gt_enabled = True
         self._pose = np.zeros(3)
         self._rates = np.zeros(2)  # true wheel rates (left, right) [rad/s]
         self._angles = np.zeros(2)  # true wheel angles [rad]
-        self._ticks = np.zeros(2, dtype=np.int64)
-        self._imu = 0.0
-        self._stamp_s = 0.0
-        self._ready = False
         ang = self.lidar.angles_rad
         self._beam_cos, self._beam_sin = np.cos(ang), np.sin(ang)
 
@@ -196,15 +186,6 @@ class KinematicBackend:
         self._true_caster = self.caster  # the world with this episode's pillar radii
 
     # -------------------------------------------------------------- protocol
-    def set_ground_truth_enabled(self, flag: bool) -> None:
-        """With False, frames carry ``pose_true=None`` (to prove nothing downstream needs it)."""
-        self._gt_enabled = bool(flag)
-
-    @property
-    def sensing_truth(self) -> SensingTruth:
-        """This episode's drawn sensor errors and pillar radii. GROUND TRUTH: for evaluation only."""
-        return self.sensors.truth
-
     @property
     def world_true(self) -> World:
         """The world as simulated this episode (pillar radii as drawn). GROUND TRUTH: for evaluation only."""
