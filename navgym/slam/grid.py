@@ -33,7 +33,11 @@ class GridConfig:
     l_free_logodds: float = -0.4
     l_min_logodds: float = -4.0
     l_max_logodds: float = 4.0
-    no_return_clear_m: float = 3.5  # a no-return beam clears free space up to this distance
+    # A no-return beam clears free space up to this distance. 0 by default (fail closed, as Nav2's obstacle
+    # layer with inf_is_valid: false): a real LDS-01 also reads no return on dark or glancing surfaces and on
+    # dropouts, and clearing 3.5 m along those erased walls (measured, datasheet sensing, 3-minute kinematic
+    # tours, seeds 0/1: occupied IoU 0.47/0.48 with 3.5 m, 0.69/0.78 with 0, same ATE).
+    no_return_clear_m: float = 0.0
     max_range_m: float = 3.5
     traversal: Literal["numba", "numpy"] = "numba"
 

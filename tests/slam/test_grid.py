@@ -303,3 +303,12 @@ def test_a_window_is_the_same_cells_at_the_same_place() -> None:
     assert edge.origin_xy == g.origin_xy and edge.shape == (6, 6)
     with pytest.raises(ValueError, match="misses the grid"):
         g.window((50.0, 50.0), 1.0)
+
+
+def test_by_default_a_no_return_beam_clears_nothing() -> None:
+    # a dropout in front of a wall must not erase the wall (fail closed: unknown, never free)
+    g = OccupancyGrid(4.0, 4.0, 0.05, (-2.0, -2.0))
+    ranges = np.zeros(360)
+    valid = np.zeros(360, dtype=bool)
+    g.update((0.0, 0.0, 0.0), ranges, valid)
+    assert not g.observed.any()
