@@ -104,7 +104,12 @@ class RRTPlanner:
             self._aux = (cm, np.flatnonzero(cm.free), labels)
         return self._aux[1], self._aux[2]
 
-    def _prepare(self, grid: OccupancyGrid | Costmap, start: Any, goal: Any) -> tuple:
+    def _prepare(
+        self, grid: OccupancyGrid | Costmap, start: Any, goal: Any, rng: np.random.Generator | None
+    ) -> tuple[Costmap, FloatArray, FloatArray, str, tuple]:
+        """(costmap, start xy, goal xy, "from ... to ..." for messages, the kernels' leading arguments (free,
+        free_idx, rng, (ox, oy, res), start, goal)); ``rng`` None: ``default_rng(config.seed)``. Raises as
+        ``check_endpoints``, and NoPathError when start and goal are in different free regions."""
         s_xy, g_xy = endpoint_xy(start, "start"), endpoint_xy(goal, "goal")
         cm = self.costmap(grid)
         (sr, sc), (gr, gc) = check_endpoints(cm, s_xy, g_xy)
@@ -113,7 +118,16 @@ class RRTPlanner:
         if labels[sr, sc] != labels[gr, gc]:
             raise NoPathError(f"{self.name}: no path {where}: start and goal are in different free regions")
         free = cm.free if cm.free.flags.c_contiguous else np.ascontiguousarray(cm.free)
-        return cm, free, free_idx, s_xy, g_xy, where
+        rng = rng if rng is not None else np.random.default_rng(self.config.seed)
+        args = (
+            free,
+            free_idx,
+            rng,
+            (cm.origin_xy[0], cm.origin_xy[1], cm.resolution_m),
+            (float(s_xy[0]), float(s_xy[1])),
+            (float(g_xy[0]), float(g_xy[1])),
+        )
+        return cm, s_xy, g_xy, where, args
 
     def _result(self, cm: Costmap, raw: FloatArray, expanded: int, t0: float) -> PlanResult:
         raw_cost = path_length(raw)
@@ -133,18 +147,12 @@ class RRTPlanner:
         """Plan with ``default_rng(seed)`` (same seed, same path) unless a Generator is passed."""
         t0 = time.perf_counter()
         cfg = self.config
-        cm, free, free_idx, s_xy, g_xy, where = self._prepare(grid, start, goal)
-        rng = rng if rng is not None else np.random.default_rng(cfg.seed)
+        cm, s_xy, g_xy, where, args = self._prepare(grid, start, goal, rng)
         cap = cfg.max_iterations + 1
         nodes, parent, cost = np.empty((cap, 2)), np.empty(cap, dtype=np.int64), np.empty(cap)
         links = np.empty(cap, dtype=np.int64)
         n, n_links, _ = rrt_grow(
-            free,
-            free_idx,
-            rng,
-            (cm.origin_xy[0], cm.origin_xy[1], cm.resolution_m),
-            (float(s_xy[0]), float(s_xy[1])),
-            (float(g_xy[0]), float(g_xy[1])),
+            *args,
             (
                 cfg.step_m,
                 cfg.goal_tolerance_m,
@@ -200,19 +208,13 @@ class RRTConnectPlanner(RRTPlanner):
         """Plan with ``default_rng(seed)`` (same seed, same path) unless a Generator is passed."""
         t0 = time.perf_counter()
         cfg = self.config
-        cm, free, free_idx, s_xy, g_xy, where = self._prepare(grid, start, goal)
-        rng = rng if rng is not None else np.random.default_rng(cfg.seed)
+        cm, s_xy, g_xy, where, args = self._prepare(grid, start, goal, rng)
         h, w = cm.shape
         cap = 2 * cfg.max_iterations + math.ceil(math.hypot(h, w) * cm.resolution_m / cfg.step_m) + 8
         na_, pa = np.empty((cap, 2)), np.empty(cap, dtype=np.int64)
         nb_, pb = np.empty((cap, 2)), np.empty(cap, dtype=np.int64)
         found, na, nb, ja, jb = rrt_connect_grow(
-            free,
-            free_idx,
-            rng,
-            (cm.origin_xy[0], cm.origin_xy[1], cm.resolution_m),
-            (float(s_xy[0]), float(s_xy[1])),
-            (float(g_xy[0]), float(g_xy[1])),
+            *args,
             cfg.step_m,
             cfg.max_iterations,
             max(cfg.step_m, cm.resolution_m),

@@ -64,6 +64,13 @@ def _bin_of(x: float, y: float, ox: float, oy: float, inv_bin: float, nbx: int, 
     return min(max(bx, 0), nbx - 1), min(max(by, 0), nby - 1)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _bin_counts(free: NDArray[np.bool_], res: float, bin_m: float) -> tuple[int, int]:
+    """(columns, rows) of the square bins of side ``bin_m`` covering the grid ``free`` of cell size ``res``."""
+    h, w = free.shape
+    return max(math.ceil(w * res / bin_m), 1), max(math.ceil(h * res / bin_m), 1)
+
+
 @numba.njit(cache=True, nogil=True)
 def _insert(
     nodes: NDArray[np.float64],
@@ -184,10 +191,10 @@ def rrt_grow(
     Returns (nodes, goal links, iterations)."""
     ox, oy, res = grid
     step, tol, max_it, goal_bias, refine, rewire_r = params
-    h, w = free.shape
+    w = free.shape[1]
     gx, gy = goal
-    nbx = max(math.ceil(w * res / bin_m), 1)
-    nby = max(math.ceil(h * res / bin_m), 1)
+    nbx, nby = _bin_counts(free, res, bin_m)
+    bins = (bin_m, nbx, nby)
     cap = nodes.shape[0]
     head = np.full(nbx * nby, -1, dtype=np.int32)
     nxt = np.empty(cap, dtype=np.int32)
@@ -212,13 +219,10 @@ def rrt_grow(
     while it < stop_at:
         it += 1
         qrx, qry = sample_free(rng, free_idx, w, ox, oy, res, goal_bias, gx, gy)
-        best, d2 = nearest(nodes, n, qrx, qry, head, nxt, ox, oy, bin_m, nbx, nby)
-        if d2 == 0.0:
-            continue
+        best, x, y = _steer_free(free, grid, nodes, n, head, nxt, bins, qrx, qry, step)
+        if best < 0:
+            continue  # q_rand is a node already, or is_collision (line 7)
         qnx, qny = nodes[best, 0], nodes[best, 1]
-        x, y = _steer(qnx, qny, qrx, qry, d2, step)
-        if not segment_free_cells(free, qnx, qny, x, y, ox, oy, res):
-            continue  # is_collision (line 7)
         nodes[n, 0], nodes[n, 1] = x, y
         parent[n] = best
         ex, ey = x - qnx, y - qny
@@ -288,6 +292,37 @@ def rrt_grow(
     return n, n_links, it
 
 
+_AT_NODE, _BLOCKED = -1, -2  # ``_steer_free`` without a new point: q is a node already / the edge is blocked
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _steer_free(
+    free: NDArray[np.bool_],
+    grid: tuple[float, float, float],
+    nodes: NDArray[np.float64],
+    n: int,
+    head: NDArray[np.int32],
+    nxt: NDArray[np.int32],
+    bins: tuple[float, int, int],
+    qx: float,
+    qy: float,
+    step: float,
+) -> tuple[int, float, float]:
+    """Lines 5-7 of Algorithm 3 toward q on a tree of ``n`` nodes: (q_near's index, q_new) with q_new by eq. 5.2
+    and a free edge from q_near; (_AT_NODE, q) when q is a node already, (_BLOCKED, q_new) when the edge is
+    not free (is_collision)."""
+    ox, oy, res = grid
+    bin_m, nbx, nby = bins
+    best, d2 = nearest(nodes, n, qx, qy, head, nxt, ox, oy, bin_m, nbx, nby)
+    if d2 == 0.0:
+        return _AT_NODE, qx, qy
+    qnx, qny = nodes[best, 0], nodes[best, 1]
+    x, y = _steer(qnx, qny, qx, qy, d2, step)
+    if not segment_free_cells(free, qnx, qny, x, y, ox, oy, res):
+        return _BLOCKED, x, y
+    return best, x, y
+
+
 @numba.njit(cache=True, nogil=True)
 def _extend(
     free: NDArray[np.bool_],
@@ -303,18 +338,13 @@ def _extend(
     step: float,
 ) -> tuple[int, int]:
     """One RRT-Connect extend of a tree of ``n`` nodes toward q: (outcome, new node count)."""
-    ox, oy, res = grid
+    best, x, y = _steer_free(free, grid, nodes, n, head, nxt, bins, qx, qy, step)
+    if best < 0:
+        return (REACHED if best == _AT_NODE else TRAPPED), n
     bin_m, nbx, nby = bins
-    best, d2 = nearest(nodes, n, qx, qy, head, nxt, ox, oy, bin_m, nbx, nby)
-    if d2 == 0.0:
-        return REACHED, n
-    qnx, qny = nodes[best, 0], nodes[best, 1]
-    x, y = _steer(qnx, qny, qx, qy, d2, step)
-    if not segment_free_cells(free, qnx, qny, x, y, ox, oy, res):
-        return TRAPPED, n
     nodes[n, 0], nodes[n, 1] = x, y
     parent[n] = best
-    _insert(nodes, n, head, nxt, ox, oy, 1.0 / bin_m, nbx, nby)
+    _insert(nodes, n, head, nxt, grid[0], grid[1], 1.0 / bin_m, nbx, nby)
     return (REACHED if x == qx and y == qy else ADVANCED), n + 1
 
 
@@ -337,9 +367,8 @@ def rrt_connect_grow(
     """RRT-Connect: tree a from ``start``, tree b from ``goal``. Returns (found, nodes in a, nodes in b, the
     meeting node's index in a, in b); the meeting nodes are at the same point."""
     ox, oy, res = grid
-    h, w = free.shape
-    nbx = max(math.ceil(w * res / bin_m), 1)
-    nby = max(math.ceil(h * res / bin_m), 1)
+    w = free.shape[1]
+    nbx, nby = _bin_counts(free, res, bin_m)
     bins = (bin_m, nbx, nby)
     cap = nodes_a.shape[0]
     head_a = np.full(nbx * nby, -1, dtype=np.int32)
