@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.constants import FIRMWARE_MAX_ANGULAR_RADPS, FIRMWARE_MAX_LINEAR_MPS
-from navgym.eval.tour_routes import office_tour, route_through
+from navgym.eval.tour_routes import farthest_free_point, office_tour, route_through
 from navgym.geometry import FloatArray, wrap_angle
 from navgym.worlds import World, make_world
 from navgym.worlds.catalog import NO_PILLARS_SUFFIX
@@ -73,13 +73,13 @@ def tour_waypoints(world_name: str) -> FloatArray:
 
 def tour_goal(world_name: str, world: World | None = None) -> tuple[float, float]:
     """The env's goal during a tour: one the tour never comes near (NavEnv ends an episode at its goal).
-    The fixed ones of ``TOUR_GOALS``; otherwise 1 m west of the world's bounds (unreachable)."""
+    The fixed ones of ``TOUR_GOALS``; otherwise the reachable free point farthest from the tour's legs
+    (NavEnv needs a goal inside the world and reachable from the start)."""
     base = _base_name(world_name)
     if base in TOUR_GOALS:
         return TOUR_GOALS[base]
     w = world if world is not None else make_world(world_name)
-    xmin, ymin, _, ymax = (float(v) for v in w.bounds)
-    return (xmin - 1.0, 0.5 * (ymin + ymax))
+    return farthest_free_point(w, tour_waypoints(world_name), w.default_start[:2])
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,11 +15,12 @@ import numpy as np
 from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
 
 from navgym.geometry import FloatArray
 from navgym.worlds import World
 
-__all__ = ["office_tour", "route_through"]
+__all__ = ["farthest_free_point", "office_tour", "route_through"]
 
 
 def office_tour() -> FloatArray:
@@ -165,3 +166,29 @@ def route_through(
     keep = np.ones(len(pts), dtype=bool)
     keep[1:] = np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9
     return pts[keep]
+
+
+def farthest_free_point(
+    world: World,
+    waypoints: FloatArray,
+    start_xy: FloatArray | tuple[float, ...],
+    *,
+    margin_m: float = 0.2,
+    resolution_m: float = 0.05,
+) -> tuple[float, float]:
+    """The point of the free space reachable from ``start_xy`` (centre ``margin_m`` from obstacles) that is
+    farthest from every leg of the closed cycle ``waypoints``: a goal the tour never drives to."""
+    wp = np.asarray(waypoints, dtype=np.float64)
+    legs = np.concatenate([np.linspace(a, b, 50) for a, b in zip(wp, np.roll(wp, -1, axis=0), strict=True)])
+    free, origin = _free_cells(world, margin_m, resolution_m)
+    labels, _ = ndimage.label(free, structure=np.ones((3, 3), dtype=bool))
+    s = np.asarray(start_xy, dtype=np.float64)[:2]
+    fr, fc = np.nonzero(free)
+    if len(fr) == 0:
+        raise ValueError(f"{world.name!r} has no free space with {margin_m} m clearance")
+    xy = np.column_stack([origin[0] + (fc + 0.5) * resolution_m, origin[1] + (fr + 0.5) * resolution_m])
+    k = int(np.argmin(np.hypot(xy[:, 0] - s[0], xy[:, 1] - s[1])))
+    mine = labels[fr, fc] == labels[fr[k], fc[k]]
+    d, _ = cKDTree(legs).query(xy[mine])
+    best = xy[mine][int(np.argmax(d))]
+    return float(best[0]), float(best[1])

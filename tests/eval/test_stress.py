@@ -21,6 +21,7 @@ from navgym.eval.stress import (
 from navgym.eval.stress_report import check_targets, markdown_table, read_csv, write_csv
 from navgym.eval.tour import TOUR_CLEARANCE_M, tour_goal, tour_waypoints
 from navgym.worlds import make_world
+from navgym.worlds.catalog import check_reachable
 
 
 def _ar1(rng: np.random.Generator, phi: float, n: int, size: int = 1) -> np.ndarray:
@@ -80,7 +81,9 @@ def test_tours_keep_clear_of_obstacles_and_goal(name: str) -> None:
     wp = tour_waypoints(name)
     legs = np.concatenate([np.linspace(a, b, 60) for a, b in zip(wp, np.roll(wp, -1, axis=0), strict=True)])
     assert world.clearance(legs).min() >= TOUR_CLEARANCE_M
-    assert np.linalg.norm(legs - np.asarray(tour_goal(name, world)), axis=1).min() > 0.3
+    goal = np.asarray(tour_goal(name, world))
+    assert np.linalg.norm(legs - goal, axis=1).min() > 0.3  # the tour never "reaches" the env's goal
+    check_reachable(world, np.asarray(world.default_start), goal, tolerance_m=0.2)  # NavEnv accepts it
     assert np.linalg.norm(wp - np.asarray(world.default_start[:2]), axis=1).min() < 0.4
 
 
