@@ -18,6 +18,9 @@ from numpy.typing import NDArray
 from navgym.worlds import World
 
 FloatArray = NDArray[np.float64]
+# (segments (S, 4) ax ay bx by of every polygon edge, CCW; each segment's polygon (S,); polygon count;
+# cylinders (C, 3) x y r): the arrays every kernel here reads
+Scene = tuple[FloatArray, NDArray[np.int64], int, FloatArray]
 
 
 # ----------------------------------------------------------------------------- numba kernels
@@ -41,10 +44,7 @@ def _cull(
     cy0: float,
     spread: float,
     max_range: float,
-    seg: FloatArray,
-    seg_poly: NDArray[np.int64],
-    n_poly: int,
-    cyl: FloatArray,
+    scene: Scene,
 ) -> tuple[NDArray[np.int64], int, NDArray[np.int64], int]:
     """(active segments, their count, active cylinders, their count) for rays from origins all within
     ``spread`` of (cx0, cy0) (spread 0: one origin). An edge is culled as back-facing only when (cx0, cy0)
@@ -52,6 +52,7 @@ def _cull(
     has (cx0, cy0) more than ``spread`` beyond its line; a polygon containing an origin keeps every edge:
     the ray exits), and an edge or cylinder as out of range only when it is more than max_range + spread
     from (cx0, cy0)."""
+    seg, seg_poly, n_poly, cyl = scene
     ns = seg.shape[0]
     outside = np.zeros(n_poly, dtype=np.bool_)
     sd = np.empty(ns)
@@ -142,17 +143,14 @@ def _cast_kernel(
     dx: FloatArray,
     dy: FloatArray,
     max_range: float,
-    seg: FloatArray,
-    seg_poly: NDArray[np.int64],
-    n_poly: int,
-    cyl: FloatArray,
+    scene: Scene,
 ) -> FloatArray:
     """Ray i from (ox, oy) along (dx[i], dy[i]), after culling for that one origin."""
-    active, na, cact, nca = _cull(ox, oy, 0.0, max_range, seg, seg_poly, n_poly, cyl)
+    active, na, cact, nca = _cull(ox, oy, 0.0, max_range, scene)
     nb = dx.shape[0]
     out = np.empty(nb)
     for i in range(nb):
-        out[i] = _first_hit(ox, oy, dx[i], dy[i], max_range, seg, active, na, cyl, cact, nca)
+        out[i] = _first_hit(ox, oy, dx[i], dy[i], max_range, scene[0], active, na, scene[3], cact, nca)
     return out
 
 
@@ -163,10 +161,7 @@ def _cast_multi_kernel(
     dx: FloatArray,
     dy: FloatArray,
     max_range: float,
-    seg: FloatArray,
-    seg_poly: NDArray[np.int64],
-    n_poly: int,
-    cyl: FloatArray,
+    scene: Scene,
 ) -> FloatArray:
     """Ray i from (ox[i], oy[i]) along (dx[i], dy[i]): the formulas of ``_cast_kernel``, with culling that
     holds for every origin: ``_cull`` around the origins' centroid with ``spread`` their largest distance
@@ -182,10 +177,10 @@ def _cast_multi_kernel(
     spread = 0.0
     for i in range(nb):
         spread = max(spread, math.sqrt((ox[i] - cx0) ** 2 + (oy[i] - cy0) ** 2))
-    active, na, cact, nca = _cull(cx0, cy0, spread, max_range, seg, seg_poly, n_poly, cyl)
+    active, na, cact, nca = _cull(cx0, cy0, spread, max_range, scene)
     out = np.empty(nb)
     for i in range(nb):
-        out[i] = _first_hit(ox[i], oy[i], dx[i], dy[i], max_range, seg, active, na, cyl, cact, nca)
+        out[i] = _first_hit(ox[i], oy[i], dx[i], dy[i], max_range, scene[0], active, na, scene[3], cact, nca)
     return out
 
 
@@ -196,10 +191,7 @@ def _cast_poses_kernel(
     beam_sin: FloatArray,
     offset_x: float,
     max_range: float,
-    seg: FloatArray,
-    seg_poly: NDArray[np.int64],
-    n_poly: int,
-    cyl: FloatArray,
+    scene: Scene,
 ) -> FloatArray:
     """Beam i cast from the sensor at ``poses[i] (+) (offset_x, 0)`` along theta_i + a_i, a_i given by its
     cosine and sine: direction = R(theta_i) (cos a_i, sin a_i)."""
@@ -215,14 +207,13 @@ def _cast_poses_kernel(
         oy[i] = poses[i, 1] + s * offset_x
         dx[i] = c * beam_cos[i] - s * beam_sin[i]
         dy[i] = s * beam_cos[i] + c * beam_sin[i]
-    return _cast_multi_kernel(ox, oy, dx, dy, max_range, seg, seg_poly, n_poly, cyl)
+    return _cast_multi_kernel(ox, oy, dx, dy, max_range, scene)
 
 
 @numba.njit(cache=True)
-def clearance_kernel(
-    px: float, py: float, seg: FloatArray, seg_poly: NDArray[np.int64], n_poly: int, cyl: FloatArray
-) -> float:
+def clearance_kernel(px: float, py: float, scene: Scene) -> float:
     """Signed distance to the nearest obstacle surface, as World.clearance (negative inside)."""
+    seg, seg_poly, n_poly, cyl = scene
     best = np.inf
     inside = np.ones(n_poly, dtype=np.bool_)
     for j in range(seg.shape[0]):
@@ -255,6 +246,7 @@ class FastRayCaster:
         )
         self._n_poly = len(world.polygons)
         self._cyl = np.ascontiguousarray(world.cylinders, dtype=np.float64).reshape(-1, 3)
+        self.scene: Scene = (self._seg, self._seg_poly, self._n_poly, self._cyl)
 
     def ray_cast(self, origin_xy: Any, angles_rad: FloatArray, max_range_m: float) -> FloatArray:
         """Distance along each ray to the first obstacle surface; inf beyond ``max_range_m``."""
@@ -263,9 +255,7 @@ class FastRayCaster:
 
     def ray_cast_dirs(self, origin_xy: Any, cos_a: FloatArray, sin_a: FloatArray, max_range_m: float) -> FloatArray:
         ox, oy = float(origin_xy[0]), float(origin_xy[1])
-        return _cast_kernel(
-            ox, oy, cos_a, sin_a, float(max_range_m), self._seg, self._seg_poly, self._n_poly, self._cyl
-        )
+        return _cast_kernel(ox, oy, cos_a, sin_a, float(max_range_m), self.scene)
 
     def ray_cast_multi(
         self, ox: FloatArray, oy: FloatArray, cos_a: FloatArray, sin_a: FloatArray, max_range_m: float
@@ -277,10 +267,7 @@ class FastRayCaster:
             np.ascontiguousarray(cos_a, dtype=np.float64),
             np.ascontiguousarray(sin_a, dtype=np.float64),
             float(max_range_m),
-            self._seg,
-            self._seg_poly,
-            self._n_poly,
-            self._cyl,
+            self.scene,
         )
 
     def ray_cast_poses(
@@ -294,10 +281,7 @@ class FastRayCaster:
             np.ascontiguousarray(beam_sin, dtype=np.float64),
             float(offset_x_m),
             float(max_range_m),
-            self._seg,
-            self._seg_poly,
-            self._n_poly,
-            self._cyl,
+            self.scene,
         )
 
     def with_cylinder_radii(self, radii_m: FloatArray) -> FastRayCaster:
@@ -311,8 +295,9 @@ class FastRayCaster:
         out.world = dataclasses.replace(self.world, cylinders=cyl)
         out._seg, out._seg_poly, out._n_poly = self._seg, self._seg_poly, self._n_poly
         out._cyl = np.ascontiguousarray(cyl)
+        out.scene = (out._seg, out._seg_poly, out._n_poly, out._cyl)
         return out
 
     def clearance(self, xy: Any) -> float:
         """Signed distance [m] from one point to the nearest obstacle surface (negative inside)."""
-        return float(clearance_kernel(float(xy[0]), float(xy[1]), self._seg, self._seg_poly, self._n_poly, self._cyl))
+        return float(clearance_kernel(float(xy[0]), float(xy[1]), self.scene))

@@ -45,7 +45,7 @@ from navgym.geometry import wrap_angle
 from navgym.robot.backend import SensorFrame, Twist
 from navgym.robot.sensing import SensingProfile
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
-from navgym.sim.fast_raycast import FastRayCaster, clearance_kernel
+from navgym.sim.fast_raycast import FastRayCaster, Scene, clearance_kernel
 from navgym.sim.reset_options import check_world, parse_reset_options, start_pose
 from navgym.sim.simulated import SimulatedSensing
 from navgym.slam.motion import arc_pose
@@ -99,10 +99,7 @@ def _integrate_kernel(
     tr: float,
     dt: float,
     n: int,
-    seg: FloatArray,
-    seg_poly: NDArray[np.int64],
-    n_poly: int,
-    cyl: FloatArray,
+    scene: Scene,
     track: FloatArray,
 ) -> tuple[float, float, float, float, float, float, float, bool, int]:
     """``n`` substeps of ``dt`` toward the wheel targets (tl, tr): pose, rates, angles, collided, and the
@@ -125,7 +122,7 @@ def _integrate_kernel(
                 dl, dr = dl + pl, dr + pr
                 track[m, 0], track[m, 1], track[m, 2], track[m, 3] = (k + (j + 1) / _RAMP_PIECES) * dt, nx, ny, nth
                 m += 1
-        if clearance_kernel(nx, ny, seg, seg_poly, n_poly, cyl) >= ROBOT_RADIUS_M:
+        if clearance_kernel(nx, ny, scene) >= ROBOT_RADIUS_M:
             x, y, th, rl, rr, al, ar = nx, ny, nth, nrl, nrr, al + dl, ar + dr
             continue
         m = m0  # the substep is cut at the contact: its pieces are replaced by the contact pose
@@ -134,7 +131,7 @@ def _integrate_kernel(
         for _ in range(_CONTACT_BISECTIONS):
             mid = 0.5 * (lo + hi)
             mx, my, _mth = arc_pose(x, y, th, mid * dl, mid * dr)
-            if clearance_kernel(mx, my, seg, seg_poly, n_poly, cyl) >= ROBOT_RADIUS_M:
+            if clearance_kernel(mx, my, scene) >= ROBOT_RADIUS_M:
                 lo = mid
             else:
                 hi = mid
@@ -243,7 +240,7 @@ class KinematicBackend(SimulatedSensing):
         c = self._true_caster
         track = np.empty((n * _RAMP_PIECES + 1, 4))
         x, y, th, rl, rr, al, ar, collided, m = _integrate_kernel(  # type: ignore[call-arg]
-            *self._pose, *self._rates, *self._angles, tl, tr, dt, n, c._seg, c._seg_poly, c._n_poly, c._cyl, track
+            *self._pose, *self._rates, *self._angles, tl, tr, dt, n, c.scene, track
         )
         dtheta = th - self._pose[2]  # theta is unwrapped inside the kernel
         if self.sensors.skewed:
