@@ -59,6 +59,7 @@ class TourLog:
     lost: NDArray[np.bool_] | None = None  # (N,) the pipeline's lost flag after each step
     relocalisations: int = 0  # steps whose pose sources include "relocalisation"
     scan_match_updates: int = 0  # steps whose pose sources include "scan_match"
+    ended: str = "time"  # "time" (ran its minutes), "collision", "goal" (drifted onto the env's goal), "truncated"
 
 
 def run_tour(
@@ -112,6 +113,7 @@ def _drive_tour(env: Any, seed: int, minutes: float, world: str, progress: Calla
 
     log_step(info)
     collided = False
+    ended = "time"
     for _ in range(n_steps):
         obs, _, terminated, truncated, info = env.step(follower.act(obs["pose"]))
         log_step(info)
@@ -119,6 +121,7 @@ def _drive_tour(env: Any, seed: int, minutes: float, world: str, progress: Calla
             progress(1)
         if terminated or truncated:
             collided = bool(info["collision"])
+            ended = "collision" if collided else ("goal" if info.get("is_success") else "truncated")
             log.warning("tour seed %d ended early at t=%.1f s (collision=%s)", seed, info["stamp_s"], collided)
             break
     gt = np.array(rec["gt"])
@@ -139,6 +142,7 @@ def _drive_tour(env: Any, seed: int, minutes: float, world: str, progress: Calla
         lost=np.array(rec["lost"], dtype=bool),
         relocalisations=sum("relocalisation" in s for s in rec["src"]),
         scan_match_updates=sum("scan_match" in s for s in rec["src"]),
+        ended=ended,
     )
 
 

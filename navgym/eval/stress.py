@@ -110,6 +110,7 @@ class StressRun:
     relocalisations: int
     scan_match_updates: int
     wall_s: float
+    ended: str = "time"  # how the tour ended: "time", "collision", "goal", "truncated"
 
     @classmethod
     def columns(cls) -> tuple[str, ...]:
@@ -245,6 +246,7 @@ def run_case(case: StressCase) -> StressRun:
         relocalisations=tour.relocalisations,
         scan_match_updates=tour.scan_match_updates,
         wall_s=time.perf_counter() - t0,
+        ended=tour.ended,
     )
 
 

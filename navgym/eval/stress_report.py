@@ -6,7 +6,7 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import MISSING, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -84,7 +84,7 @@ def runs_table(runs: Iterable[StressRun]) -> str:
     """One row per tour: what a failing cell's seeds did."""
     rows = [
         "| backend | sensing | world | seed | steps | ATE SLAM al. / unal. [m] | ATE odom al. [m] | NEES/3 (tau) "
-        "| conf. / dup / spur | IoU occ | collided | lost steps (events) | re-loc. | scan-match updates |",
+        "| conf. / dup / spur | IoU occ | ended | lost steps (events) | re-loc. | scan-match updates |",
         "|" + "---|" * 14,
     ]
     for (_, _, _), rs in _group(runs).items():
@@ -92,7 +92,7 @@ def runs_table(runs: Iterable[StressRun]) -> str:
             rows.append(
                 f"| {r.backend} | {r.sensing} | {r.world} | {r.seed} | {r.steps} | {r.ate_slam_m:.3f} / "
                 f"{r.ate_slam_unaligned_m:.3f} | {r.ate_odom_m:.3f} | {r.nees_ratio:.2f} ({r.nees_tau:.0f}) | "
-                f"{r.landmarks} / {r.duplicates} / {r.spurious} | {r.iou_occupied:.2f} | {r.collided} | "
+                f"{r.landmarks} / {r.duplicates} / {r.spurious} | {r.iou_occupied:.2f} | {r.ended} | "
                 f"{r.lost_steps} ({r.lost_events}) | {r.relocalisations} | {r.scan_match_updates} |"
             )
     return "\n".join(rows)
@@ -224,9 +224,11 @@ def _parse(value: str, kind: Any) -> Any:
 def read_csv(path: str | Path) -> list[StressRun]:
     """The runs of a CSV written by :func:`write_csv` / :class:`CsvSink`."""
     types = {f.name: f.type for f in fields(StressRun)}
+    optional = {f.name for f in fields(StressRun) if f.default is not MISSING}  # columns added later
     with Path(path).open(newline="", encoding="utf-8") as fh:
         reader = csv.DictReader(fh)
-        missing = sorted(set(types) - set(reader.fieldnames or ()))
+        have = set(reader.fieldnames or ())
+        missing = sorted(set(types) - have - optional)
         if missing:
             raise ValueError(f"{path}: not a stress-matrix CSV, missing columns {missing}")
-        return [StressRun(**{k: _parse(row[k], types[k]) for k in types}) for row in reader]
+        return [StressRun(**{k: _parse(row[k], types[k]) for k in types if k in have}) for row in reader]

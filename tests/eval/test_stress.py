@@ -182,6 +182,9 @@ def test_csv_round_trip(tmp_path) -> None:
     assert back[0] == runs[0]
     assert back[1].collided is True and back[1].nees_in_band is False and math.isnan(back[1].landmark_rmse_m)
     assert dataclasses.replace(back[1], landmark_rmse_m=0.0) == dataclasses.replace(runs[1], landmark_rmse_m=0.0)
+    old = (tmp_path / "s.csv").read_text().splitlines()  # a CSV from before the 'ended' column
+    (tmp_path / "old.csv").write_text("\n".join(",".join(line.split(",")[:-1]) for line in old) + "\n")
+    assert read_csv(tmp_path / "old.csv")[0] == runs[0]
     (tmp_path / "bad.csv").write_text("a,b\n1,2\n")
     with pytest.raises(ValueError, match="missing columns"):
         read_csv(tmp_path / "bad.csv")
@@ -198,7 +201,7 @@ def test_short_runs_end_to_end_are_scored_against_the_drawn_world() -> None:
     tb3, office = runs
     assert tb3.steps == 60 and office.steps == 30 and tb3.sensing == "harsh"
     assert tb3.true_landmarks == 9 and office.true_landmarks == 0 and office.landmarks == 0
-    assert not tb3.collided and tb3.ate_slam_m < 0.05 and tb3.distance_m > 1.0
+    assert not tb3.collided and tb3.ended == "time" and tb3.ate_slam_m < 0.05 and tb3.distance_m > 1.0
     assert tb3.noise_model == "nominal" and not tb3.scan_match
     assert office.scan_match is False
 
