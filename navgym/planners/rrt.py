@@ -22,7 +22,7 @@ from scipy import ndimage
 from navgym.planners.base import BudgetExhaustedError, NoPathError, PlanResult, check_endpoints, endpoint_xy
 from navgym.planners.costmap import Costmap, CostmapCache, as_costmap
 from navgym.planners.paths import path_length
-from navgym.planners.rrt_kernels import rrt_connect_grow, rrt_grow, shortcut_kernel
+from navgym.planners.rrt_kernels import Problem, rrt_connect_grow, rrt_grow, shortcut_kernel
 from navgym.slam.grid import OccupancyGrid
 
 FloatArray = NDArray[np.float64]
@@ -106,8 +106,8 @@ class RRTPlanner:
 
     def _prepare(
         self, grid: OccupancyGrid | Costmap, start: Any, goal: Any, rng: np.random.Generator | None
-    ) -> tuple[Costmap, FloatArray, FloatArray, str, tuple]:
-        """(costmap, start xy, goal xy, "from ... to ..." for messages, the kernels' leading arguments (free,
+    ) -> tuple[Costmap, FloatArray, FloatArray, str, Problem]:
+        """(costmap, start xy, goal xy, "from ... to ..." for messages, the kernels' leading argument (free,
         free_idx, rng, (ox, oy, res), start, goal)); ``rng`` None: ``default_rng(config.seed)``. Raises as
         ``check_endpoints``, and NoPathError when start and goal are in different free regions."""
         s_xy, g_xy = endpoint_xy(start, "start"), endpoint_xy(goal, "goal")
@@ -146,13 +146,20 @@ class RRTPlanner:
     ) -> PlanResult:
         """Plan with ``default_rng(seed)`` (same seed, same path) unless a Generator is passed."""
         t0 = time.perf_counter()
-        cfg = self.config
         cm, s_xy, g_xy, where, args = self._prepare(grid, start, goal, rng)
+        raw, expanded = self._grow(cm, s_xy, g_xy, where, args)
+        return self._result(cm, raw, expanded, t0)
+
+    def _grow(
+        self, cm: Costmap, s_xy: FloatArray, g_xy: FloatArray, where: str, args: Problem
+    ) -> tuple[FloatArray, int]:
+        """(raw path start..goal, nodes counted as expanded) from the kernel; ``_prepare``'s outputs in."""
+        cfg = self.config
         cap = cfg.max_iterations + 1
         nodes, parent, cost = np.empty((cap, 2)), np.empty(cap, dtype=np.int64), np.empty(cap)
         links = np.empty(cap, dtype=np.int64)
         n, n_links, _ = rrt_grow(
-            *args,
+            args,
             (
                 cfg.step_m,
                 cfg.goal_tolerance_m,
@@ -174,7 +181,7 @@ class RRTPlanner:
         last = int(ln[int(np.argmin(to_goal))])  # cheapest goal link (the first one for plain RRT)
         raw = np.vstack([nodes[chain_to_root(parent, last)[::-1]], g_xy])  # reconstruct path (line 10)
         raw[0] = s_xy
-        return self._result(cm, raw, n + 1, t0)
+        return raw, n + 1
 
 
 class RRTStarPlanner(RRTPlanner):
@@ -202,19 +209,16 @@ class RRTConnectPlanner(RRTPlanner):
 
     name = "RRT-Connect"
 
-    def plan(
-        self, grid: OccupancyGrid | Costmap, start: Any, goal: Any, rng: np.random.Generator | None = None
-    ) -> PlanResult:
-        """Plan with ``default_rng(seed)`` (same seed, same path) unless a Generator is passed."""
-        t0 = time.perf_counter()
+    def _grow(
+        self, cm: Costmap, s_xy: FloatArray, g_xy: FloatArray, where: str, args: Problem
+    ) -> tuple[FloatArray, int]:
         cfg = self.config
-        cm, s_xy, g_xy, where, args = self._prepare(grid, start, goal, rng)
         h, w = cm.shape
         cap = 2 * cfg.max_iterations + math.ceil(math.hypot(h, w) * cm.resolution_m / cfg.step_m) + 8
         na_, pa = np.empty((cap, 2)), np.empty(cap, dtype=np.int64)
         nb_, pb = np.empty((cap, 2)), np.empty(cap, dtype=np.int64)
         found, na, nb, ja, jb = rrt_connect_grow(
-            *args,
+            args,
             cfg.step_m,
             cfg.max_iterations,
             max(cfg.step_m, cm.resolution_m),
@@ -229,7 +233,7 @@ class RRTConnectPlanner(RRTPlanner):
             )
         raw = connect_path(na_, pa, ja, nb_, pb, jb)
         raw[0], raw[-1] = s_xy, g_xy
-        return self._result(cm, raw, na + nb, t0)
+        return raw, na + nb
 
 
 def connect_path(
