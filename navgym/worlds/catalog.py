@@ -269,6 +269,12 @@ def sample_start_goal(
     cells = np.argwhere(free)
     if len(cells) == 0:
         raise ValueError(f"world {world.name!r} has no free cell with margin {margin_m} m")
+    if start is None:  # sample in the world's arena: the free component of its default start (a bounding box
+        # corner outside turtlebot3_world's hexagon is free space too, but no part of the world)
+        d = world.default_start
+        r, c = int(np.floor((d[1] - origin[1]) / resolution_m)), int(np.floor((d[0] - origin[0]) / resolution_m))
+        if 0 <= r < labels.shape[0] and 0 <= c < labels.shape[1] and labels[r, c] != 0:
+            cells = np.argwhere(labels == labels[r, c])
 
     def centre(rc: np.ndarray) -> FloatArray:
         return np.array([origin[0] + (rc[1] + 0.5) * resolution_m, origin[1] + (rc[0] + 0.5) * resolution_m])

@@ -75,3 +75,22 @@ def test_make_world_rejects_unknown_names() -> None:
     with pytest.raises(ValueError, match="unknown world"):
         make_world("moon_base")
     assert make_world("random-5").name == "random-5"
+
+
+def test_sampled_episodes_stay_in_the_arena() -> None:
+    # turtlebot3_world's bounding-box corners outside the hexagon are free space, but not part of the world:
+    # from inside, a ray pointing away from the arena's centre always meets the outer wall; from a corner
+    # outside it meets nothing
+    import numpy as np
+
+    from navgym.worlds import make_world, sample_start_goal
+
+    world = make_world("turtlebot3_world")
+    xmin, ymin, xmax, ymax = world.bounds
+    centre = np.array([0.5 * (xmin + xmax), 0.5 * (ymin + ymax)])
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        s, g = sample_start_goal(world, rng)
+        for p in (s[:2], g):
+            away = np.arctan2(*(p - centre)[::-1])
+            assert np.isfinite(world.ray_cast(p, np.array([away]), 20.0)[0]), f"{p} is outside the arena"
