@@ -22,7 +22,7 @@ from scipy import ndimage
 from navgym.planners.base import BudgetExhaustedError, NoPathError, PlanResult, check_endpoints, endpoint_xy
 from navgym.planners.costmap import Costmap, CostmapCache, as_costmap
 from navgym.planners.paths import path_length
-from navgym.planners.rrt_kernels import Problem, rrt_connect_grow, rrt_grow, shortcut_kernel
+from navgym.planners.rrt_kernels import rrt_connect_grow, rrt_grow, shortcut_kernel
 from navgym.slam.grid import OccupancyGrid
 
 FloatArray = NDArray[np.float64]
@@ -106,8 +106,8 @@ class RRTPlanner:
 
     def _prepare(
         self, grid: OccupancyGrid | Costmap, start: Any, goal: Any, rng: np.random.Generator | None
-    ) -> tuple[Costmap, FloatArray, FloatArray, str, Problem]:
-        """(costmap, start xy, goal xy, "from ... to ..." for messages, the kernels' leading argument (free,
+    ) -> tuple[Costmap, FloatArray, FloatArray, str, tuple]:
+        """(costmap, start xy, goal xy, "from ... to ..." for messages, the kernels' leading arguments (free,
         free_idx, rng, (ox, oy, res), start, goal)); ``rng`` None: ``default_rng(config.seed)``. Raises as
         ``check_endpoints``, and NoPathError when start and goal are in different free regions."""
         s_xy, g_xy = endpoint_xy(start, "start"), endpoint_xy(goal, "goal")
@@ -150,16 +150,14 @@ class RRTPlanner:
         raw, expanded = self._grow(cm, s_xy, g_xy, where, args)
         return self._result(cm, raw, expanded, t0)
 
-    def _grow(
-        self, cm: Costmap, s_xy: FloatArray, g_xy: FloatArray, where: str, args: Problem
-    ) -> tuple[FloatArray, int]:
+    def _grow(self, cm: Costmap, s_xy: FloatArray, g_xy: FloatArray, where: str, args: tuple) -> tuple[FloatArray, int]:
         """(raw path start..goal, nodes counted as expanded) from the kernel; ``_prepare``'s outputs in."""
         cfg = self.config
         cap = cfg.max_iterations + 1
         nodes, parent, cost = np.empty((cap, 2)), np.empty(cap, dtype=np.int64), np.empty(cap)
         links = np.empty(cap, dtype=np.int64)
         n, n_links, _ = rrt_grow(
-            args,
+            *args,
             (
                 cfg.step_m,
                 cfg.goal_tolerance_m,
@@ -209,16 +207,14 @@ class RRTConnectPlanner(RRTPlanner):
 
     name = "RRT-Connect"
 
-    def _grow(
-        self, cm: Costmap, s_xy: FloatArray, g_xy: FloatArray, where: str, args: Problem
-    ) -> tuple[FloatArray, int]:
+    def _grow(self, cm: Costmap, s_xy: FloatArray, g_xy: FloatArray, where: str, args: tuple) -> tuple[FloatArray, int]:
         cfg = self.config
         h, w = cm.shape
         cap = 2 * cfg.max_iterations + math.ceil(math.hypot(h, w) * cm.resolution_m / cfg.step_m) + 8
         na_, pa = np.empty((cap, 2)), np.empty(cap, dtype=np.int64)
         nb_, pb = np.empty((cap, 2)), np.empty(cap, dtype=np.int64)
         found, na, nb, ja, jb = rrt_connect_grow(
-            args,
+            *args,
             cfg.step_m,
             cfg.max_iterations,
             max(cfg.step_m, cm.resolution_m),

@@ -29,16 +29,6 @@ from numpy.typing import NDArray
 from navgym.planners.paths import segment_free_cells
 
 TRAPPED, ADVANCED, REACHED = 0, 1, 2  # RRT-Connect extend outcomes
-# (free (H, W), flat indices of the free cells, rng, (origin x, origin y, resolution), start xy, goal xy):
-# the leading argument of both growers
-Problem = tuple[
-    NDArray[np.bool_],
-    NDArray[np.int64],
-    np.random.Generator,
-    tuple[float, float, float],
-    tuple[float, float],
-    tuple[float, float],
-]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -182,7 +172,12 @@ def _unlink_child(first: NDArray[np.int32], nsib: NDArray[np.int32], psib: NDArr
 
 @numba.njit(cache=True, nogil=True)
 def rrt_grow(
-    problem: Problem,
+    free: NDArray[np.bool_],
+    free_idx: NDArray[np.int64],
+    rng: np.random.Generator,
+    grid: tuple[float, float, float],
+    start: tuple[float, float],
+    goal: tuple[float, float],
     params: tuple[float, float, int, float, int, float],
     bin_m: float,
     nodes: NDArray[np.float64],
@@ -191,10 +186,9 @@ def rrt_grow(
     links: NDArray[np.int64],
 ) -> tuple[int, int, int]:
     """Grow an RRT (RRT* when ``rewire_r`` > 0) from ``start``. ``params`` = (step, goal tolerance,
-    max_iterations, goal_bias, refine_iterations, rewire_r); ``problem`` a :data:`Problem`. Fills ``nodes``,
+    max_iterations, goal_bias, refine_iterations, rewire_r); ``grid`` = (ox, oy, res). Fills ``nodes``,
     ``parent``, ``cost`` and the goal links (nodes within tolerance with a free edge to the goal, in order).
     Returns (nodes, goal links, iterations)."""
-    free, free_idx, rng, grid, start, goal = problem
     ox, oy, res = grid
     step, tol, max_it, goal_bias, refine, rewire_r = params
     w = free.shape[1]
@@ -356,7 +350,12 @@ def _extend(
 
 @numba.njit(cache=True, nogil=True)
 def rrt_connect_grow(
-    problem: Problem,
+    free: NDArray[np.bool_],
+    free_idx: NDArray[np.int64],
+    rng: np.random.Generator,
+    grid: tuple[float, float, float],
+    start: tuple[float, float],
+    goal: tuple[float, float],
     step: float,
     max_it: int,
     bin_m: float,
@@ -367,7 +366,6 @@ def rrt_connect_grow(
 ) -> tuple[int, int, int, int, int]:
     """RRT-Connect: tree a from ``start``, tree b from ``goal``. Returns (found, nodes in a, nodes in b, the
     meeting node's index in a, in b); the meeting nodes are at the same point."""
-    free, free_idx, rng, grid, start, goal = problem
     ox, oy, res = grid
     w = free.shape[1]
     nbx, nby = _bin_counts(free, res, bin_m)
