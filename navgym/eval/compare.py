@@ -24,6 +24,7 @@ import numpy as np
 
 from navgym.agents.base import Agent
 from navgym.eval.episode import EpisodeRecord, env_id_for, progress_bar, run_episode
+from navgym.eval.paired_stats import wilson_interval
 
 log = logging.getLogger(__name__)
 
@@ -182,16 +183,6 @@ def _mean_ci(x: np.ndarray) -> tuple[float, float, float]:
     return float(x.mean()), float(x.mean()) - h, float(x.mean()) + h
 
 
-def _wilson_ci(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float, float]:
-    """A proportion and its 95 % Wilson score interval (sensible at 0 % and 100 %, unlike mean +- t)."""
-    if n == 0:
-        return float("nan"), float("nan"), float("nan")
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return p, max(0.0, centre - half), min(1.0, centre + half)
-
-
 def summarize(results: Sequence[EpisodeRecord]) -> list[dict[str, Any]]:
     rows = []
     for agent in dict.fromkeys(r.agent for r in results):
@@ -199,7 +190,7 @@ def summarize(results: Sequence[EpisodeRecord]) -> list[dict[str, Any]]:
         row: dict[str, Any] = {"agent": agent, "episodes": len(rs)}
         for key in METRICS:
             if key in BINARY_METRICS:
-                row[key] = _wilson_ci(sum(bool(_value(r, key)) for r in rs), len(rs))
+                row[key] = wilson_interval(sum(bool(_value(r, key)) for r in rs), len(rs))
                 continue
             vals = np.array([float(_value(r, key)) for r in rs])
             if key in ("path_length_m", "time_s"):  # over successful episodes only

@@ -29,15 +29,19 @@ Z95 = 1.959963984540054
 
 
 def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float, float]:
-    """(k / n, low, high): the Wilson score interval, as ``navgym compare`` reports rates."""
-    from navgym.eval.compare import _wilson_ci  # the one implementation (imported late: compare may import us)
-
+    """(k / n, low, high): a proportion and its Wilson score interval (sensible at 0 % and 100 %, unlike
+    mean +- t); ``navgym compare`` reports rates with it. NaNs for n = 0."""
     if isinstance(k, bool) or isinstance(n, bool) or not (0 <= int(k) <= int(n)):
         raise ValueError(f"need integers 0 <= k <= n, got k={k!r}, n={n!r}")
-    rate, low, high = _wilson_ci(int(k), int(n), z)
-    # at k = 0 or k = n a bound equals the rate mathematically; compare's float arithmetic can land one ulp
-    # inside it (high = 0.9999999999999999 at k = n), so the interval is closed over the rate here
-    return rate, min(low, rate), max(high, rate)
+    k, n = int(k), int(n)
+    if n == 0:
+        return float("nan"), float("nan"), float("nan")
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    # at k = 0 or k = n a bound equals the rate mathematically; float arithmetic can land one ulp inside it
+    # (high = 0.9999999999999999 at k = n), so the interval is closed over the rate
+    return p, min(max(0.0, centre - half), p), max(min(1.0, centre + half), p)
 
 
 @dataclass(frozen=True, slots=True)
