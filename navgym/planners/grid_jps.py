@@ -29,9 +29,12 @@ from navgym.planners.grid_queues import (
     BLOCKED,
     EXHAUSTED,
     EXPAND,
+    F8,
     FOUND,
+    I4,
     OVERFLOW,
     SKIP,
+    Task,
     _heap_pop,
     _heap_push,
     _octile_len,
@@ -82,20 +85,10 @@ def _jump(gs: NDArray[np.float64], wp: int, n: int, dr: int, dc: int, goal: int)
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def jps_search(
-    gs: NDArray[np.float64],
-    parent: NDArray[np.int32],
-    qf: NDArray[np.float64],
-    qg: NDArray[np.float64],
-    qn: NDArray[np.int32],
-    wp: int,
-    start: int,
-    goal: int,
-    res: float,
-    max_expansions: int,
-) -> tuple[int, float, int]:
+def jps_search(gs: F8, parent: I4, qf: F8, qg: F8, qn: I4, task: Task) -> tuple[int, float, int]:
     """JPS on the padded g array (``grid_kernels`` layout); parents link jump points. Returns (status, cost,
     expanded)."""
+    wp, start, goal, res, max_expansions = task
     cap = qg.shape[0]
     gr, gc = goal // wp, goal % wp
     sr, sc = start // wp, start % wp

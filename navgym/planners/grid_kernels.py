@@ -214,14 +214,15 @@ def _search(
             gs[base + 1 + c] = np.inf if free[r, c] else BLOCKED
     start, goal = (sr + 1) * wp + sc + 1, (gr + 1) * wp + gc + 1
     gs[start] = 0.0
+    task = (wp, start, goal, res, max_expansions)
     if penalty is None and not use_heuristic:
-        status, cost, expanded = _two_fifo(gs, parent, qg, qn, sg, sn, wp, start, goal, res, max_expansions)
+        status, cost, expanded = _two_fifo(gs, parent, qg, qn, sg, sn, task)
     elif penalty is None and jump_points:
         qf = arrays.heap_f
-        status, cost, expanded = jps_search(gs, parent, qf, qg, qn, wp, start, goal, res, max_expansions)
+        status, cost, expanded = jps_search(gs, parent, qf, qg, qn, task)
     elif penalty is None:
         sf, snext = arrays.slot_f, arrays.slot_next
-        status, cost, expanded = _astar_fifos(gs, parent, sf, sg, sn, snext, wp, start, goal, res, max_expansions)
+        status, cost, expanded = _astar_fifos(gs, parent, sf, sg, sn, snext, task)
     else:
         pen, w, pmax = _pad_penalty(penalty, pp, wp, weight)
         status, cost, expanded = _best_first(arrays, pen, wp, start, goal, res, use_heuristic, w, pmax, max_expansions)

@@ -36,6 +36,9 @@ class SearchStatus(IntEnum):
 FOUND, EXHAUSTED, BUDGET, OVERFLOW = (int(s) for s in SearchStatus)  # plain ints inside the kernels
 CLOSED, BLOCKED = -1.0, -2.0  # g of closed / blocked cells: below every g, so `ng < g[m]` rejects both
 SKIP, EXPAND = -1, -2  # ``_settle`` outcomes besides FOUND / BUDGET
+F8, I4 = NDArray[np.float64], NDArray[np.int32]  # the kernels' flat arrays
+# (wp, start, goal, res, max_expansions): padded row width, start and goal node ids, cell size [m], budget (0: none)
+Task = tuple[int, int, int, float, int]
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
@@ -106,21 +109,10 @@ def _heap_pop(hf: NDArray, hg: NDArray, hn: NDArray, size: int) -> tuple[float, 
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _two_fifo(
-    gs: NDArray[np.float64],
-    parent: NDArray[np.int32],
-    qg: NDArray[np.float64],
-    qn: NDArray[np.int32],
-    sg: NDArray[np.float64],
-    sn: NDArray[np.int32],
-    wp: int,
-    start: int,
-    goal: int,
-    res: float,
-    max_expansions: int,
-) -> tuple[int, float, int]:
+def _two_fifo(gs: F8, parent: I4, qg: F8, qn: I4, sg: F8, sn: I4, task: Task) -> tuple[int, float, int]:
     """Dijkstra on two step lengths (h = 0, no gradient): FIFO (qg, qn) for orthogonal arrivals, (sg, sn)
     for diagonal ones; the smaller head is the exact minimum of g. Returns (status, cost, expanded)."""
+    wp, start, goal, res, max_expansions = task
     off, _, d_c = _neighbours(wp)
     step_d = _SQRT2 * res
     cap, scap = qg.shape[0], sg.shape[0]
@@ -183,24 +175,13 @@ _DELTA_AB = np.array(((0, 0), (2, -1), (-2, 2), (0, 1), (2, 0), (0, 2)), dtype=n
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _astar_fifos(
-    gs: NDArray[np.float64],
-    parent: NDArray[np.int32],
-    sf: NDArray[np.float64],
-    sg: NDArray[np.float64],
-    sn: NDArray[np.int32],
-    snext: NDArray[np.int32],
-    wp: int,
-    start: int,
-    goal: int,
-    res: float,
-    max_expansions: int,
-) -> tuple[int, float, int]:
+def _astar_fifos(gs: F8, parent: I4, sf: F8, sg: F8, sn: I4, snext: I4, task: Task) -> tuple[int, float, int]:
     """A* on the plain grid (two step lengths, octile h, eq. 5.1) with six FIFO queues instead of a heap: the
     increase f(m) - f(n) of a push takes one of six values, so a node popped in nondecreasing f sends each
     queue nondecreasing keys f(n) + delta_k, and the smallest head (ties: larger g) is the exact minimum of
     (f, -g) over the queues' heads. Queues are linked lists over the slot arrays. Returns (status, cost,
     expanded)."""
+    wp, start, goal, res, max_expansions = task
     off, d_r, d_c = _neighbours(wp)
     step_d = _SQRT2 * res
     delta = np.empty(6)
