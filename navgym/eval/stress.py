@@ -110,7 +110,7 @@ class StressRun:
     relocalisations: int
     scan_match_updates: int
     wall_s: float
-    ended: str = "time"  # how the tour ended: "time", "collision", "goal", "truncated"
+    ended: str = "unrecorded"  # how the tour ended: "time", "collision", "goal", "truncated" (older CSVs: unrecorded)
 
     @classmethod
     def columns(cls) -> tuple[str, ...]:
