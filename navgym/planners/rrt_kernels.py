@@ -194,7 +194,6 @@ def rrt_grow(
     w = free.shape[1]
     gx, gy = goal
     nbx, nby = _bin_counts(free, res, bin_m)
-    bins = (bin_m, nbx, nby)
     cap = nodes.shape[0]
     head = np.full(nbx * nby, -1, dtype=np.int32)
     nxt = np.empty(cap, dtype=np.int32)
@@ -219,10 +218,14 @@ def rrt_grow(
     while it < stop_at:
         it += 1
         qrx, qry = sample_free(rng, free_idx, w, ox, oy, res, goal_bias, gx, gy)
-        best, x, y = _steer_free(free, grid, nodes, n, head, nxt, bins, qrx, qry, step)
-        if best < 0:
-            continue  # q_rand is a node already, or is_collision (line 7)
+        # _steer_free written out: through it this loop ran ~5% slower (RRT, 384 S-maze, min of 41)
+        best, d2 = nearest(nodes, n, qrx, qry, head, nxt, ox, oy, bin_m, nbx, nby)
+        if d2 == 0.0:
+            continue
         qnx, qny = nodes[best, 0], nodes[best, 1]
+        x, y = _steer(qnx, qny, qrx, qry, d2, step)
+        if not segment_free_cells(free, qnx, qny, x, y, ox, oy, res):
+            continue  # is_collision (line 7)
         nodes[n, 0], nodes[n, 1] = x, y
         parent[n] = best
         ex, ey = x - qnx, y - qny
