@@ -38,8 +38,9 @@ SMALL_FLAGS: dict[str, list[str]] = {
     "compare": ["--episodes", "1", "--workers", "1"],
     "train": ["--timesteps", "64", "--n-envs", "1"],
     "evaluate": ["--episodes", "1"],
+    "replay": [],
 }
-OUT_FLAG = {"demo", "planners", "compare", "train"}  # commands that write a folder: into tmp_path
+OUT_FLAG = {"demo", "planners", "compare", "train", "replay"}  # commands that write a folder: into tmp_path
 NOT_RUN = {"real"}  # needs the robot: parsed only
 
 
@@ -73,13 +74,25 @@ def test_readme_cli_lines_parse_and_run_small(tmp_path: Path, capsys: pytest.Cap
     first: dict[str, list[str]] = {}
     for line in lines:
         argv = _argv(line, placeholders)
+        if argv == ["--version"]:  # prints the version and exits 0 by design
+            with pytest.raises(SystemExit) as done:
+                parser.parse_args(argv)
+            assert done.value.code == 0
+            continue
         parser.parse_args(argv)  # SystemExit(2) names the unknown option if the README drifted
         first.setdefault(argv[0], argv)
-    order = ["demo", "slam-eval", "navigate", "planners", "train", "evaluate", "compare"]  # demo's map, train's model
+    order = ["demo", "slam-eval", "navigate", "planners", "train", "evaluate", "compare", "replay"]
     for cmd in [c for c in order if c in first]:
         argv = first[cmd] + SMALL_FLAGS[cmd] + (["--out", str(tmp_path / cmd)] if cmd in OUT_FLAG else [])
         if cmd == "train":
             argv += ["--out", str(model)]
+        if cmd == "replay" and not (README.parent / argv[1]).exists():  # the real logs are not on every machine
+            from tests.eval.test_cli_replay import _carmen_corridor
+
+            _carmen_corridor(tmp_path / "corridor.log", 30)
+            argv[1] = str(tmp_path / "corridor.log")
+        elif cmd == "replay":
+            argv[1] = str(README.parent / argv[1])
         if cmd == "compare" and "--agents" in argv:  # sb3 model paths are relative to the repository root
             i = argv.index("--agents")
             agents = [f"sb3:{README.parent / a[4:]}" if a.startswith("sb3:") else a for a in argv[i + 1].split(",")]

@@ -71,8 +71,8 @@ def test_map_entropy_is_lower_for_a_crisp_map() -> None:
     from navgym.eval.consistency import mean_map_entropy
 
     true, _stamps = _loop()
-    crisp = mean_map_entropy(np.vstack(_points(true, true)))
-    smeared = mean_map_entropy(np.vstack(_points(true, _over_read(true, 0.10))))
+    crisp = mean_map_entropy(np.vstack(_points(true, true)[::4]), stride=8)  # a subsample: same contrast, fast
+    smeared = mean_map_entropy(np.vstack(_points(true, _over_read(true, 0.10))[::4]), stride=8)
     assert crisp < smeared - 0.3  # nats: drift smears the walls
     with pytest.raises(ValueError, match="radius_m > 0"):
         mean_map_entropy(np.zeros((10, 2)), radius_m=0.0)
