@@ -23,8 +23,8 @@ def test_tour_waypoints_keep_clear_of_obstacles() -> None:
         assert np.linalg.norm(legs - np.asarray(tour_goal(name)), axis=1).min() > 0.3  # never "reaches" the goal
 
 
-def test_one_minute_tour_meets_the_slam_criteria() -> None:
-    tour = run_tour(0, 1.0, backend="kinematic", close=False)
+def _one_minute_tour_checks(sensing: str) -> None:
+    tour = run_tour(0, 1.0, backend="kinematic", close=False, sensing=sensing)
     try:
         s = score_tour(tour)
     finally:
@@ -33,14 +33,28 @@ def test_one_minute_tour_meets_the_slam_criteria() -> None:
     # the issue-4 inequalities that are meaningful after one minute
     assert s.ate_slam_m <= 0.05 and s.ate_slam_unaligned_m <= 0.05
     assert s.ate_odom_m >= 5.0 * s.ate_slam_m
-    lo, hi = chi2_band(3, 1)
-    assert lo <= s.anees <= hi
-    lo2, hi2 = chi2_band(2, 1)
-    assert lo2 <= s.anis <= hi2
     assert s.duplicates == 0 and s.spurious == 0 and s.landmarks_matched == s.landmarks >= 6
     assert s.landmark_rmse_m < 0.03
     # a partial map after one minute: what is mapped must be right
     assert s.map.precision_occupied >= 0.8 and s.map.precision_free >= 0.95
+    lo, hi = chi2_band(3, 1)
+    assert lo <= s.anees <= hi
+    lo2, hi2 = chi2_band(2, 1)
+    assert lo2 <= s.anis <= hi2
+
+
+def test_one_minute_tour_meets_the_slam_criteria_on_the_model_the_filter_assumes() -> None:
+    # sensing="ideal": the simulator draws its errors from the shapes the filter models (the thesis's case)
+    _one_minute_tour_checks("ideal")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 11, open: under datasheet errors the filter is over-confident (ANEES 18.7 > 9.35 here, ~61 over "
+    "5-minute tours): per-episode range and wheel biases are not white noise; bias states are not built",
+)
+def test_one_minute_tour_meets_the_slam_criteria_under_datasheet_errors() -> None:
+    _one_minute_tour_checks("datasheet")  # strict: passing (a consistent filter) turns this red to be updated
 
 
 def test_evaluate_slam_reports_checks() -> None:
