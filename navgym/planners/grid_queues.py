@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from enum import IntEnum
+from typing import TypeAlias
 
 import numba
 import numpy as np
@@ -36,7 +37,8 @@ class SearchStatus(IntEnum):
 FOUND, EXHAUSTED, BUDGET, OVERFLOW = (int(s) for s in SearchStatus)  # plain ints inside the kernels
 CLOSED, BLOCKED = -1.0, -2.0  # g of closed / blocked cells: below every g, so `ng < g[m]` rejects both
 SKIP, EXPAND = -1, -2  # ``_settle`` outcomes besides FOUND / BUDGET
-F8, I4 = NDArray[np.float64], NDArray[np.int32]  # the kernels' flat arrays
+F8: TypeAlias = NDArray[np.float64]  # the kernels' flat arrays
+I4: TypeAlias = NDArray[np.int32]
 # (wp, start, goal, res, max_expansions): padded row width, start and goal node ids, cell size [m], budget (0: none)
 Task = tuple[int, int, int, float, int]
 

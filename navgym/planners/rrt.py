@@ -156,7 +156,7 @@ class RRTPlanner:
         cap = cfg.max_iterations + 1
         nodes, parent, cost = np.empty((cap, 2)), np.empty(cap, dtype=np.int64), np.empty(cap)
         links = np.empty(cap, dtype=np.int64)
-        n, n_links, _ = rrt_grow(
+        n, n_links, _ = rrt_grow(  # type: ignore[call-arg] # numba Dispatcher
             *args,
             (
                 cfg.step_m,
@@ -213,7 +213,7 @@ class RRTConnectPlanner(RRTPlanner):
         cap = 2 * cfg.max_iterations + math.ceil(math.hypot(h, w) * cm.resolution_m / cfg.step_m) + 8
         na_, pa = np.empty((cap, 2)), np.empty(cap, dtype=np.int64)
         nb_, pb = np.empty((cap, 2)), np.empty(cap, dtype=np.int64)
-        found, na, nb, ja, jb = rrt_connect_grow(
+        found, na, nb, ja, jb = rrt_connect_grow(  # type: ignore[call-arg] # numba Dispatcher
             *args,
             cfg.step_m,
             cfg.max_iterations,

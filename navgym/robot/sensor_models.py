@@ -123,7 +123,7 @@ class LidarConfig:
     @property
     def angles_rad(self) -> NDArray[np.float64]:
         """Beam i at i * 360/beams degrees counter-clockwise from the robot's +x."""
-        return np.arange(self.beams) * (2.0 * np.pi / self.beams)
+        return np.arange(self.beams, dtype=np.float64) * (2.0 * np.pi / self.beams)
 
     def noise_std(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
         """1-sigma range noise [m] at true range r."""

@@ -120,7 +120,9 @@ class SlamPipeline:
         self._frames_since_map = 0
         n = 360 if angles_rad is None else len(angles_rad)
         self.angles_rad: FloatArray = (
-            np.arange(n) * (2.0 * np.pi / n) if angles_rad is None else np.asarray(angles_rad, dtype=np.float64)
+            np.arange(n, dtype=np.float64) * (2.0 * np.pi / n)
+            if angles_rad is None
+            else np.asarray(angles_rad, dtype=np.float64)
         )
         self.ekf = EKFSLAM(np.zeros(3), self.ekf_config)
         self.grid = OccupancyGrid(1.0, 1.0, self.settings.grid_resolution_m)

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from navgym.geometry import FloatArray, wrap_angle
@@ -80,7 +81,7 @@ def anees(nees_values: FloatArray) -> float:
 
 
 # ---------------------------------------------------------------------------------------- NEES
-def is_rank_deficient(cov: FloatArray) -> FloatArray:
+def is_rank_deficient(cov: FloatArray) -> NDArray[np.bool_]:
     """True where a (..., d, d) covariance is numerically singular (the module's one convention)."""
     p = np.asarray(cov, dtype=np.float64)
     vals = np.linalg.eigvalsh(0.5 * (p + np.swapaxes(p, -1, -2)))
