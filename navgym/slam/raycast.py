@@ -118,7 +118,10 @@ def _dda_cells(sx: float, sy: float, ex: float, ey: float) -> Iterator[tuple[int
             t_max_y += t_delta_y
 
 
-_dda_cells_nb = numba.njit(cache=True)(_dda_cells)
+# Not cached on disk: numba cannot use a generator loaded from its cache in a function it then compiles
+# (KeyError in get_generator_impl). With two test workers on a cold cache one of them loaded the other's
+# cached generator and failed compiling the kernel below; the kernel itself stays cached.
+_dda_cells_nb = numba.njit(_dda_cells)
 
 
 def traverse_segment_reference(
