@@ -27,7 +27,7 @@ from navgym.real.clock import Clock, MonotonicClock
 from navgym.real.emulators.pty_link import PtyDevice
 from navgym.real.lds01 import INDEX_FIRST, PACKETS_PER_REV, READINGS_PER_PACKET, SYNC, packet_checksum
 
-SENT_KEPT = 1024  # revolutions the emulator remembers (~2 MB; a 200 s run at 5 Hz)
+SENT_KEPT = 128  # revolutions the emulator remembers for tests (~0.3 MB; 25 s at 5 Hz)
 
 ScanSource = Callable[[], tuple[NDArray[np.float32], NDArray[np.bool_]]]
 

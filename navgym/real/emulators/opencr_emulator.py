@@ -40,7 +40,7 @@ from navgym.real.emulators.plant import Plant
 from navgym.real.emulators.pty_link import PtyDevice
 from navgym.robot.backend import Twist
 
-LOG_KEPT = 8192  # heartbeat / command / torque records the emulator remembers for tests (bounded: soak-flat)
+LOG_KEPT = 2048  # heartbeat / command / torque records the emulator remembers for tests (bounded: soak-flat)
 
 log = logging.getLogger(__name__)
 
