@@ -70,17 +70,20 @@ def run_tour(
     world: str = "turtlebot3_world",
     progress: Callable[[int], None] | None = None,
     close: bool = True,
+    wrap: Callable[[Any], Any] | None = None,
     **env_kwargs: Any,
 ) -> TourLog:
     """Drive the waypoint tour of ``world`` for ``minutes`` of simulated time from the world's default
     start; the follower sees only ``obs["pose"]`` (the estimate). ``backend`` and ``env_kwargs`` go to
-    ``make_ekf_nav``. The env is closed on any error; on success only when ``close``."""
+    ``make_ekf_nav``; ``wrap(env)`` (e.g. a rosbag recorder) wraps the env before the tour resets it.
+    The env is closed on any error; on success only when ``close``."""
     from navgym.envs.slam_wrapper import make_ekf_nav  # the env stack is imported only when a tour runs
 
     if not (np.isfinite(minutes) and minutes > 0):
         raise ValueError(f"minutes must be finite and > 0, got {minutes}")
     env = make_ekf_nav(backend=backend, world=world, **env_kwargs)
     try:
+        env = env if wrap is None else wrap(env)
         out = _drive_tour(env, seed, minutes, world, progress)
     except BaseException:
         env.close()  # an error anywhere in the tour must not leak the env (and its PyBullet client)
