@@ -62,6 +62,7 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--minutes", type=float, default=5.0, help="simulated minutes of the SLAM tour")
     d.add_argument("--goals", type=int, default=None, help="how many of the demo goals to visit (default: all)")
     d.add_argument("--planner-pairs", type=int, default=50, help="start-goal pairs per map in the planner comparison")
+    d.add_argument("--mcap", default=None, metavar="BAG", help="also record the run as a rosbag2/MCAP folder")
 
     pl = cmd("planners", "compare A*, Dijkstra and RRT on SLAM and random maps", _planners)
     pl.add_argument("--out", default="reports/planners")
@@ -86,6 +87,7 @@ def _parser() -> argparse.ArgumentParser:
     nv.add_argument("--planners", default=PLANNERS, help="comma list (default: %(default)s)")
     _add_scene(nv, backend="pybullet")
     nv.add_argument("--out", default=None, help="also write navigate.md/json here")
+    nv.add_argument("--mcap", default=None, metavar="BAG", help="also record every episode as a rosbag2/MCAP folder")
 
     rp = cmd("replay", "SLAM over a recorded log (rosbag2/MCAP, ROS 1 bag, CARMEN, Mines, CMU Wean)", _replay)
     rp.add_argument("source", help="a bag folder or file, a CARMEN log (.gz too), a Mines .dat or a CMU Wean log")
@@ -119,18 +121,27 @@ def _parser() -> argparse.ArgumentParser:
 
     c = cmd("compare", "score every agent on the same seeded episode suite", _compare)
     c.add_argument("--out", default="reports/compare")
-    c.add_argument("--episodes", type=int, default=100)
+    c.add_argument("--episodes", type=int, default=None, help="episodes (default: 100; not with --suite)")
     c.add_argument("--agents", default=PLANNERS, help="comma list; 'gt-astar' uses true poses, 'sb3:PATH' a model")
     _add_scene(c, backend="kinematic", world=False)
     c.add_argument("--workers", type=int, default=2, help="worker processes")
     c.add_argument("--ray", default=None, metavar="ADDRESS", help="run the episodes as Ray tasks ('local': here)")
+    c.add_argument("--suite", action="store_true", help="the scenario suite's held-out episodes, a table per family")
+    c.add_argument("--families", default=None, help="with --suite: comma list (default: all; see navgym scenarios)")
+    c.add_argument("--episodes-per-family", type=int, default=None, help="with --suite (default: 10)")
+    c.add_argument("--reference", default=None, help="with --suite: agent the paired tests compare against (astar)")
+
+    sc = cmd("scenarios", "list the scenario suite's families; --family/--seed/--png: one episode", _scenarios)
+    sc.add_argument("--family", default=None, help="describe one episode of this family")
+    sc.add_argument("--seed", type=int, default=None, help="episode seed (default: the first held-out seed)")
+    sc.add_argument("--png", default=None, metavar="FILE", help="draw the episode (world, start, goal) into FILE")
     return p
 
 
 # ---------------------------------------------------------------------------------------------- checks
 # option -> the least value it takes, checked for every command that has the option (before anything runs)
 MINIMUM = {"episodes": 1, "seeds": 1, "pairs": 1, "goals": 1, "planner_pairs": 0, "workers": 1, "jobs": 1}
-MINIMUM |= {"timesteps": 1, "n_envs": 1, "scans": 1}
+MINIMUM |= {"timesteps": 1, "n_envs": 1, "scans": 1, "episodes_per_family": 1}
 POSITIVE = ("minutes",)  # finite and > 0
 
 
@@ -144,6 +155,12 @@ def _check(args: argparse.Namespace) -> None:
         v = getattr(args, name, None)
         if v is not None and not (math.isfinite(v) and v > 0):
             raise UsageError(f"--{name} must be a finite number > 0, got {v}")
+    mcap = getattr(args, "mcap", None)
+    if mcap is not None:
+        from pathlib import Path
+
+        if Path(mcap).exists():
+            raise UsageError(f"--mcap {mcap!r} exists; rosbag2 writes a new folder")
     if getattr(args, "world", None) is not None:
         from navgym.worlds import make_world  # pure data: cheap, and raises ValueError naming the choices
 
@@ -167,8 +184,8 @@ def _kw(args: argparse.Namespace, *names: str) -> dict[str, Any]:
 def _demo(args: argparse.Namespace) -> tuple[str, int]:
     from navgym.eval.demo import run_demo
 
-    report = run_demo(args.out, **_kw(args, "world", "backend", "seed", "minutes", "goals", "planner_pairs"))
-    return f"report: {report}", 0
+    report = run_demo(args.out, **_kw(args, "world", "backend", "seed", "minutes", "goals", "planner_pairs", "mcap"))
+    return f"report: {report}" + ("" if args.mcap is None else f"\nrosbag2/MCAP: {args.mcap}"), 0
 
 
 def _planners(args: argparse.Namespace) -> tuple[str, int]:
@@ -206,7 +223,7 @@ def _navigate(args: argparse.Namespace) -> tuple[str, int]:
 
     planners = _list(args.planners, "planners")
     env_id = env_id_for(args.backend)
-    return navigate_report(args.episodes, planners, env_id=env_id, **_kw(args, "world", "seed", "out")), 0
+    return navigate_report(args.episodes, planners, env_id=env_id, **_kw(args, "world", "seed", "out", "mcap")), 0
 
 
 def _train(args: argparse.Namespace) -> tuple[str, int]:
@@ -228,11 +245,43 @@ def _evaluate(args: argparse.Namespace) -> tuple[str, int]:
 
 
 def _compare(args: argparse.Namespace) -> tuple[str, int]:
-    from navgym.eval.compare import run_compare
-
     agents = _list(args.agents, "agents")
-    opts = _kw(args, "episodes", "seed", "backend", "workers") | {"ray_address": args.ray}
-    return run_compare(args.out, agents, **opts), 0
+    opts = _kw(args, "backend", "workers") | {"ray_address": args.ray}
+    suite_only = {"families": args.families, "episodes-per-family": args.episodes_per_family}
+    suite_only["reference"] = args.reference
+    if not args.suite:
+        given = [f"--{k}" for k, v in suite_only.items() if v is not None]
+        if given:
+            raise UsageError(f"{', '.join(given)} need --suite")
+        from navgym.eval.compare import run_compare
+
+        episodes = 100 if args.episodes is None else args.episodes
+        return run_compare(args.out, agents, episodes=episodes, seed=args.seed, **opts), 0
+    if args.episodes is not None:
+        raise UsageError("--suite takes --episodes-per-family, not --episodes")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0 (offset into the held-out seeds), got {args.seed}")
+    from navgym.eval.suite_report import run_suite_compare
+
+    families = None if args.families is None else _list(args.families, "families")
+    n = 10 if args.episodes_per_family is None else args.episodes_per_family
+    ref = "astar" if args.reference is None else args.reference
+    return run_suite_compare(
+        args.out, agents, families=families, per_family=n, first=args.seed, reference=ref, **opts
+    ), 0
+
+
+def _scenarios(args: argparse.Namespace) -> tuple[str, int]:
+    from navgym.eval.scenario_report import render_scenario, scenarios_table
+
+    if args.family is None:
+        if args.seed is not None or args.png is not None:
+            raise UsageError("--seed and --png need --family")
+        return scenarios_table(), 0
+    from navgym.scenarios import get_scenario
+
+    seed = get_scenario(args.family).test_seeds.start if args.seed is None else args.seed
+    return render_scenario(args.family, seed, args.png), 0
 
 
 def _replay(args: argparse.Namespace) -> tuple[str, int]:
@@ -246,8 +295,6 @@ def _replay(args: argparse.Namespace) -> tuple[str, int]:
         raise FileNotFoundError(f"{args.source!r}: no such log")
     if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
         raise UsageError(f"--rate must be a finite number > 0, got {args.rate}")
-    if args.mcap is not None and Path(args.mcap).exists():
-        raise UsageError(f"--mcap {args.mcap!r} exists; rosbag2 writes a new folder")
     out = writable_dir(args.out)
     log_ = read_log(args.source)
     bar = None

@@ -109,9 +109,11 @@ def navigate_report(
     seed: int = 0,
     out: str | Path | None = None,
     progress: bool = True,
+    mcap: str | Path | None = None,
 ) -> str:
     """PlannerAgent on ``episodes`` seeded episodes per planner (issue 5 acceptance): the table; also
-    ``navigate.md`` and ``navigate.json`` in ``out`` when given (checked before the episodes run)."""
+    ``navigate.md`` and ``navigate.json`` in ``out`` when given (checked before the episodes run). ``mcap``:
+    every episode of every planner, in order, also goes into one rosbag2/MCAP there (only if all finish)."""
     from navgym.eval.navigation import run_navigation_episodes, summarize_navigation
     from navgym.planners import make_planner
 
@@ -126,18 +128,26 @@ def navigate_report(
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     summaries: dict[str, dict[str, float]] = {}
-    for planner in planners:
-        recs = run_navigation_episodes(
-            episodes, env_id=env_id, planner=planner, seed=seed, world=world, progress=progress
-        )
-        s = summarize_navigation(recs)
-        summaries[planner] = s
+    bag = None
+    with ExitStack() as stack:
+        if mcap is not None:
+            from navgym.eval.ros_export import RosbagRecorder
+
+            bag = stack.enter_context(RosbagRecorder(mcap))  # finished on success, deleted on any error
+        for planner in planners:
+            recs = run_navigation_episodes(
+                episodes, env_id=env_id, planner=planner, seed=seed, world=world, progress=progress, recorder=bag
+            )
+            summaries[planner] = summarize_navigation(recs)
+    for planner, s in summaries.items():
         rows.append(
             f"| {planner} | {int(s['episodes'])} | {s['success_rate']:.0%} | {s['collision_rate']:.0%} | "
             f"{s['timeout_rate']:.0%} | {s['spl']:.3f} | {s['path_length_m']:.2f} | {s['time_s']:.1f} | "
             f"{s['plan_time_median_ms']:.1f} | {s['plan_time_p95_ms']:.1f} |"
         )
     text = f"{env_id}, world {world}, seeds {seed}..{seed + episodes - 1}\n\n" + "\n".join(rows)
+    if bag is not None:
+        text += f"\n\nrosbag2/MCAP: {bag.path} ({sum(bag.counts.values())} messages)"
     if out_dir is not None:
         (out_dir / "navigate.md").write_text(text + "\n", encoding="utf-8")
         (out_dir / "navigate.json").write_text(json.dumps(summaries, indent=2), encoding="utf-8")

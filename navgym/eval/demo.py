@@ -10,12 +10,18 @@
 
 ``report.md`` gathers the ATE table, the filter consistency, the counts, the map quality, the per-goal
 table and the planner table: the design document's chapter 7.1 / 7.3 material.
+
+``mcap``: the tour and the goal sequence are also recorded as one rosbag2/MCAP
+(:mod:`navgym.eval.ros_export`); it appears at that path only when both finished, and the report names it.
 """
 
 from __future__ import annotations
 
 import logging
+from contextlib import nullcontext
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -46,11 +52,13 @@ def run_demo(
     goals: int | None = None,
     planner_pairs: int = DEFAULT_PLANNER_PAIRS,
     progress: bool = True,
+    mcap: str | Path | None = None,
 ) -> Path:
     """``navgym demo``: the SLAM tour of ``minutes`` simulated minutes, ``goals`` of the world's demo goals
     (None: all) and the planner comparison with ``planner_pairs`` pairs per map (0 skips it); returns the
-    path of ``report.md`` (written even when a check fails; it says so). Every argument, and that ``out``
-    is a writable folder, is checked before the tour starts."""
+    path of ``report.md`` (written even when a check fails; it says so). ``mcap``: also record the tour and
+    the goals as a rosbag2/MCAP folder there (a new path; the bag appears only if both finish). Every
+    argument, and that ``out`` is a writable folder, is checked before the tour starts."""
     from tqdm import tqdm
 
     from navgym.eval.outputs import writable_dir
@@ -66,15 +74,33 @@ def run_demo(
     warm_up_kernels()  # every kernel a plan time includes is compiled before the first timed plan
     n_steps = round(minutes * 60.0 / LIDAR_SCAN_PERIOD_S)
     total = n_steps + len(goal_xy) * MAX_STEPS_PER_GOAL  # each goal fills its budget when it ends
-    with tqdm(total=total, unit="step", desc=f"SLAM tour ({backend}, {world})", disable=not progress) as bar:
+    bag = _open_bag(mcap)  # before the tour: an existing path fails here
+    with (
+        bag if bag is not None else nullcontext(),  # finished on success, deleted on any error
+        tqdm(total=total, unit="step", desc=f"SLAM tour ({backend}, {world})", disable=not progress) as bar,
+    ):
+        wrap = None if bag is None else partial(_record_wrapper(), recorder=bag)
         tour = run_tour(
-            seed, minutes, backend=backend, world=world, progress=bar.update, close=False, render_mode="rgb_array"
+            seed,
+            minutes,
+            backend=backend,
+            world=world,
+            progress=bar.update,
+            close=False,
+            render_mode="rgb_array",
+            wrap=wrap,
         )
         try:
             score = score_tour(tour)
             slam_md = write_report(out_dir, tour, score, backend=backend, seed=seed)  # at the tour's end
             bar.set_description(f"navigation: {len(goal_xy)} goals")
-            nav = run_goal_sequence(tour.env, goal_xy, max_steps_per_goal=MAX_STEPS_PER_GOAL, progress=bar.update)
+            nav = run_goal_sequence(
+                tour.env,
+                goal_xy,
+                max_steps_per_goal=MAX_STEPS_PER_GOAL,
+                progress=bar.update,
+                recorder=tour.env if bag is not None else None,
+            )
             grid = tour.env.get_wrapper_attr("occupancy_grid")
             navigation_figure(out_dir / "navigation.png", nav, goal_xy, world=tour.world, grid=grid)
         finally:
@@ -83,6 +109,8 @@ def run_demo(
     md = [slam_md, _navigation_md(nav, len(goal_xy))]
     if planners is not None:
         md.append(_planners_md(planners, planner_pairs))
+    if bag is not None:
+        md.append(bag_md(bag))
     report = out_dir / "report.md"
     report.write_text("\n".join([*md, _files_md(navigation=True, planners=planners is not None)]))
     log.info(
@@ -94,6 +122,35 @@ def run_demo(
         len(goal_xy),
     )
     return report
+
+
+def _open_bag(mcap: str | Path | None) -> Any:
+    """A new :class:`~navgym.eval.ros_export.RosbagRecorder` at ``mcap`` (None: no bag)."""
+    if mcap is None:
+        return None
+    from navgym.eval.ros_export import RosbagRecorder
+
+    return RosbagRecorder(mcap)
+
+
+def _record_wrapper() -> Any:
+    from navgym.eval.ros_record import RosbagRecordWrapper
+
+    return RosbagRecordWrapper
+
+
+def bag_md(bag: Any) -> str:
+    """The report's section naming a finished bag (path, storage, message counts per topic)."""
+    counts = ", ".join(f"`{k}` {v}" for k, v in bag.counts.items() if v)
+    return "\n".join(
+        [
+            "## ROS 2 bag",
+            "",
+            f"The run is recorded in `{bag.path}` (rosbag2, REP-105 frames; open it in Foxglove or RViz, or "
+            f"`ros2 bag info {bag.path}`): {counts} messages.",
+            "",
+        ]
+    )
 
 
 def _planner_comparison(out: Path, pairs: int, seed: int, progress: bool) -> str | None:

@@ -15,13 +15,16 @@ import math
 from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from navgym.eval.episode import EpisodeRecord, run_episode
 from navgym.eval.navigation import draw_world_outline, frame_world_axes
 from navgym.geometry import FloatArray
+
+if TYPE_CHECKING:
+    from navgym.eval.ros_record import RosbagRecordWrapper
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +58,7 @@ def run_goal_sequence(
     agent_config: Any = None,
     max_steps_per_goal: int = 600,
     progress: Callable[[int], None] | None = None,
+    recorder: RosbagRecordWrapper | None = None,
 ) -> list[EpisodeRecord]:
     """Drive ``env`` (an open, already reset ``EKFSLAMWrapper`` in sim) to each goal in turn, one
     ``keep_map`` episode per goal of at most ``max_steps_per_goal`` steps (timeout past that).
@@ -64,6 +68,8 @@ def run_goal_sequence(
     A collision ends the sequence: the robot touches an obstacle and cannot be re-placed there, so the
     remaining goals are not attempted (logged). ``progress(n)`` is called with every step and, at the end
     of a goal, with its unused step budget, so a bar of total ``len(goals) * max_steps_per_goal`` fills up.
+    ``recorder``: the :class:`~navgym.eval.ros_record.RosbagRecordWrapper` in ``env``'s stack, told to record
+    each leg's agent's plans (``/plan``).
     """
     from navgym.agents import PlannerAgent
     from navgym.eval.warmup import warm_up_kernels
@@ -77,9 +83,12 @@ def run_goal_sequence(
     records: list[EpisodeRecord] = []
     tick = None if progress is None else partial(progress, 1)
     for k, goal in enumerate(g_all):
+        agent = PlannerAgent(planner, agent_config)
+        if recorder is not None:
+            recorder.follow(agent)
         rec = run_episode(
             env,
-            PlannerAgent(planner, agent_config),
+            agent,
             options={"keep_map": True, "goal": (float(goal[0]), float(goal[1]))},
             episode=k + 1,
             max_steps=max_steps_per_goal,

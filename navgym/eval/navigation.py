@@ -14,12 +14,15 @@ import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from navgym.agents.base import Agent
+from navgym.agents.base import Agent, PlanningAgent
 from navgym.eval.episode import EpisodeRecord, NavTrace, run_episodes, shortest_path_length_m, spl
+
+if TYPE_CHECKING:
+    from navgym.eval.ros_export import RosbagRecorder
 
 log = logging.getLogger(__name__)
 
@@ -50,12 +53,15 @@ def run_navigation_episodes(
     max_steps: int | None = None,
     keep_traces: bool = False,
     progress: bool = False,
+    recorder: RosbagRecorder | None = None,
 ) -> list[EpisodeRecord]:
     """Run an agent on ``env_id`` for episodes seeded ``seed .. seed+n-1``: ``make_agent()`` (a fresh agent
     per episode), or else :class:`PlannerAgent` with ``planner`` and ``agent_config``.
 
     One env serves all episodes (``reset(seed=seed + i)`` draws each start/goal). ``keep_traces`` stores a
-    :class:`NavTrace` (paths and final map) in every record for :func:`navigation_plot`.
+    :class:`NavTrace` (paths and final map) in every record for :func:`navigation_plot`. ``recorder``: also
+    record every episode, one after another, into this open rosbag2 (:mod:`navgym.eval.ros_export`; the
+    caller finishes or aborts it), with each agent's plans on ``/plan``.
     """
     import gymnasium as gym
 
@@ -76,6 +82,17 @@ def run_navigation_episodes(
     if max_steps is not None:
         kw["max_episode_steps"] = int(max_steps)
     env = gym.make(env_id, **kw)
+    if recorder is not None:
+        from navgym.eval.ros_record import RosbagRecordWrapper
+
+        env = bag_env = RosbagRecordWrapper(env, recorder=recorder)
+        unrecorded = make_agent
+
+        def make_agent() -> Agent:
+            agent = unrecorded()
+            bag_env.follow(agent if isinstance(agent, PlanningAgent) else None)
+            return agent
+
     try:
         return run_episodes(
             env,

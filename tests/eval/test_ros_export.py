@@ -64,7 +64,7 @@ def test_the_bag_reads_back_with_counts_frames_and_the_slam_pose(tmp_path: Path,
             elif hasattr(msg, "header"):
                 frames[conn.topic] = msg.header.frame_id
     assert counts == {
-        "/tf_static": 1, "/scan": 25, "/odom": 25, "/tf": 25, "/ground_truth": 25,
+        "/tf_static": 1, "/scan": 25, "/odom": 25, "/tf": 25, "/slam_pose": 25, "/ground_truth": 25,
         "/landmarks": 25, "/map": 5, "/plan": 2,
     }  # fmt: skip
     assert frames["/scan"] == "base_scan" and frames["/odom"] == "odom" and frames["/map"] == "map"
@@ -123,7 +123,7 @@ def test_the_env_wrapper_records_a_slam_episode(tmp_path: Path) -> None:
     import gymnasium as gym
 
     import navgym  # noqa: F401
-    from navgym.eval.ros_export import RosbagRecordWrapper
+    from navgym.eval.ros_record import RosbagRecordWrapper
 
     env = RosbagRecordWrapper(gym.make("EKFNavFast-v0"), tmp_path / "ep")
     _obs, info = env.reset(seed=1)
