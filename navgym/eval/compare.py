@@ -98,24 +98,32 @@ def run_spec(spec: EpisodeSpec, agent_spec: str, backend: str = "kinematic", max
     return dataclasses.replace(rec, world=spec.world)  # the suite's name (a reseeded random world renames)
 
 
-def _run_star(job: tuple[EpisodeSpec, str, str]) -> EpisodeRecord:
-    return run_spec(*job)
+Runner = Callable[[Any, str, str], EpisodeRecord]  # (episode spec, agent spec, backend) -> record
+Job = tuple[Runner, Any, str, str]
+
+
+def _run_star(job: Job) -> EpisodeRecord:
+    runner, spec, agent_spec, backend = job
+    return runner(spec, agent_spec, backend)
 
 
 def run_suite(
-    specs: Sequence[EpisodeSpec],
+    specs: Sequence[Any],
     agents: Sequence[str],
     *,
     backend: str = "kinematic",
     workers: int = 2,
     ray_address: str | None = None,
     progress: bool = True,
+    runner: Runner = run_spec,
 ) -> list[EpisodeRecord]:
-    """Every agent on every spec; results sorted by (agent order, episode id) whatever ran where."""
+    """Every agent on every spec; results sorted by (agent order, episode id) whatever ran where.
+    ``runner(spec, agent_spec, backend)`` runs one episode (a module-level function, so it pickles for the
+    process pool and Ray): :func:`run_spec` for :class:`EpisodeSpec`, the scenario suite's own for its specs."""
     env_id_for(backend)  # fail here, not in every worker
     if not specs or not agents:
         raise ValueError(f"need at least one episode spec and one agent, got {len(specs)} and {len(agents)}")
-    jobs = [(s, a, backend) for a in agents for s in specs]
+    jobs: list[Job] = [(runner, s, a, backend) for a in agents for s in specs]
     results: list[EpisodeRecord]
     if ray_address is not None:
         results = _run_ray(jobs, ray_address, progress)
@@ -128,7 +136,7 @@ def run_suite(
     return sorted(results, key=lambda r: (order.get(r.agent, len(order)), r.episode))
 
 
-def _run_ray(jobs: list[tuple[EpisodeSpec, str, str]], address: str, progress: bool) -> list[EpisodeRecord]:
+def _run_ray(jobs: list[Job], address: str, progress: bool) -> list[EpisodeRecord]:
     try:
         import ray
     except ImportError as exc:  # pragma: no cover - depends on the optional extra
@@ -166,7 +174,8 @@ CSV_COLUMNS = ("agent", "episode_id", "world", "seed", "success", "collision", "
 CSV_COLUMNS += ("shortest_m", "time_s", "spl", "sct", "min_clearance_m", "ate_m", "steps")
 
 
-def _value(r: EpisodeRecord, key: str) -> Any:
+def record_value(r: EpisodeRecord, key: str) -> Any:
+    """The value of column or metric ``key`` (a name of :data:`CSV_COLUMNS` or :data:`METRICS`) of ``r``."""
     return getattr(r, _FIELD.get(key, key))
 
 
@@ -190,11 +199,11 @@ def summarize(results: Sequence[EpisodeRecord]) -> list[dict[str, Any]]:
         row: dict[str, Any] = {"agent": agent, "episodes": len(rs)}
         for key in METRICS:
             if key in BINARY_METRICS:
-                row[key] = wilson_interval(sum(bool(_value(r, key)) for r in rs), len(rs))
+                row[key] = wilson_interval(sum(bool(record_value(r, key)) for r in rs), len(rs))
                 continue
-            vals = np.array([float(_value(r, key)) for r in rs])
+            vals = np.array([float(record_value(r, key)) for r in rs])
             if key in ("path_length_m", "time_s"):  # over successful episodes only
-                vals = np.array([float(_value(r, key)) for r in rs if r.success])
+                vals = np.array([float(record_value(r, key)) for r in rs if r.success])
             row[key] = _mean_ci(vals)
         rows.append(row)
     return rows
@@ -241,7 +250,7 @@ def write_outputs(results: Sequence[EpisodeRecord], out: Path) -> dict[str, Path
         w = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
         w.writeheader()
         for r in results:
-            w.writerow({c: _value(r, c) for c in CSV_COLUMNS})
+            w.writerow({c: record_value(r, c) for c in CSV_COLUMNS})
     rows = summarize(results)
     md = out / "compare.md"
     md.write_text(

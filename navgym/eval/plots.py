@@ -21,7 +21,15 @@ from navgym.geometry import FloatArray
 from navgym.slam.grid import OccupancyGrid
 from navgym.worlds import World
 
-__all__ = ["covariance_ellipse", "plot_landmarks", "plot_map", "plot_nees", "plot_trajectories"]
+__all__ = [
+    "covariance_ellipse",
+    "plot_agent_comparison",
+    "plot_landmarks",
+    "plot_map",
+    "plot_nees",
+    "plot_scenario",
+    "plot_trajectories",
+]
 
 _GT, _ODOM, _SLAM = "#222222", "#d62728", "#1f77b4"
 
@@ -262,4 +270,82 @@ def plot_nees(
     ax.set_title(f"{title}: {100 * inside:.1f} % of steps inside the one-step band")
     ax.grid(True, which="both", lw=0.3, alpha=0.5)
     ax.legend(loc="upper right", fontsize=8, ncol=2)
+    return _save(fig, path)
+
+
+def plot_scenario(
+    path: str | Path,
+    world: World,
+    start: FloatArray,
+    goal_xy: FloatArray,
+    *,
+    goal_tolerance_m: float,
+    title: str,
+    pedestrian_xy: FloatArray | None = None,
+    pedestrian_radius_m: FloatArray | None = None,
+    pedestrian_loops: Sequence[FloatArray] = (),
+) -> Path:
+    """One scenario episode: the world, the start pose (disc of the robot's radius and a heading arrow), the
+    goal with its success circle, and optionally people at t = 0 (discs) on their walking loops (dashed)."""
+    from navgym.constants import ROBOT_RADIUS_M
+
+    xmin, ymin, xmax, ymax = world.bounds
+    aspect = (ymax - ymin) / max(xmax - xmin, 1e-9)
+    fig, ax = _figure((9.0, max(3.0, min(9.0, 9.0 * aspect + 1.0))))
+    _draw_world(ax, world)
+    for loop in pedestrian_loops:
+        lp = np.vstack([loop, loop[:1]])
+        ax.plot(lp[:, 0], lp[:, 1], ls="--", lw=0.8, color="#9467bd", zorder=1)
+    if pedestrian_xy is not None and len(pedestrian_xy):
+        radii = np.broadcast_to(
+            np.asarray(pedestrian_radius_m if pedestrian_radius_m is not None else 0.25), (len(pedestrian_xy),)
+        )
+        for (x, y), r in zip(np.asarray(pedestrian_xy), radii, strict=True):
+            ax.add_patch(Circle((x, y), float(r), facecolor="#c5b0d5", edgecolor="#9467bd", lw=0.8, zorder=2))
+        ax.plot([], [], "o", color="#c5b0d5", mec="#9467bd", label=f"people at t = 0 ({len(pedestrian_xy)})")
+    sx, sy, th = (float(v) for v in np.asarray(start, dtype=np.float64)[:3])
+    ax.add_patch(Circle((sx, sy), ROBOT_RADIUS_M, facecolor="#2ca02c", edgecolor="k", lw=0.8, zorder=3))
+    ax.arrow(sx, sy, 0.4 * np.cos(th), 0.4 * np.sin(th), width=0.03, color="k", zorder=4, length_includes_head=True)
+    gx, gy = (float(v) for v in np.asarray(goal_xy, dtype=np.float64)[:2])
+    ax.add_patch(Circle((gx, gy), goal_tolerance_m, facecolor="none", edgecolor="#d62728", lw=1.2, zorder=3))
+    ax.plot([sx], [sy], "o", color="#2ca02c", mec="k", label="start (robot footprint, heading)")
+    ax.plot([gx], [gy], "*", color="#d62728", ms=12, zorder=4, label=f"goal (success radius {goal_tolerance_m} m)")
+    _frame(ax, world, [])
+    return _finish(fig, ax, title, path)
+
+
+def plot_agent_comparison(
+    path: str | Path,
+    rows: Sequence[dict[str, Any]],
+    marks: dict[str, tuple[bool, bool]],
+    *,
+    title: str,
+) -> Path:
+    """Bars of success rate, SPL, SCT and collision rate per agent with their 95 % intervals (rows of
+    :func:`navgym.eval.compare.summarize`); ``marks[agent] = (success differs, SPL differs)`` from the
+    reference significantly puts a ``*`` above that agent's success / SPL bar."""
+    from matplotlib import colormaps
+
+    metrics = [("success", "success rate"), ("spl", "SPL"), ("sct", "SCT"), ("collision", "collision rate")]
+    fig = Figure(figsize=(3.6 * len(metrics), 3.8), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(metrics))
+    names = [str(r["agent"]) for r in rows]
+    colors = colormaps["tab10"](np.arange(len(names)) % 10)
+    for ax, (key, label) in zip(axes, metrics, strict=True):
+        m = np.array([r[key][0] for r in rows], dtype=np.float64)
+        lo = np.array([r[key][1] if np.isfinite(r[key][1]) else r[key][0] for r in rows], dtype=np.float64)
+        hi = np.array([r[key][2] if np.isfinite(r[key][2]) else r[key][0] for r in rows], dtype=np.float64)
+        m0 = np.nan_to_num(m)
+        err = np.clip(np.nan_to_num(np.vstack([m - lo, hi - m])), 0.0, None)
+        ax.bar(names, m0, yerr=err, capsize=4, color=colors)
+        which = {"success": 0, "spl": 1}.get(key)
+        for i, a in enumerate(names):
+            if which is not None and marks.get(a, (False, False))[which]:
+                ax.text(i, min(1.0, float(np.nan_to_num(hi[i]))) + 0.03, "*", ha="center", fontsize=14)
+        ax.set_ylim(0, 1.12)
+        ax.set_title(label)
+        ax.tick_params(axis="x", rotation=30)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(f"{title} (95 % CI; * differs from the reference at 5 %)")
     return _save(fig, path)

@@ -197,6 +197,22 @@ def crowd_episode(seed: int) -> Episode:
     raise _fail("crowd", seed)
 
 
+# interior size W x H [m] of each family's worlds (outer walls excluded), as the generators draw them; the
+# tests check every generated world against it
+WORLD_SIZE_M: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
+    "office": ((15.0, 20.0), (10.0, 13.0)),
+    "clutter": ((6.0, 9.0), (5.0, 7.0)),
+    "unknown": ((15.0, 20.0), (10.0, 13.0)),
+    "tb3": ((5.0, 7.7), (5.0, 5.5)),  # random-<seed>: 5 x 5 m; turtlebot3_world: its 7.7 x 5.4 m hexagon's box
+    "crowd": ((8.0, 12.0), (6.0, 9.0)),
+}
+
+
+def _size_text(name: str) -> str:
+    (w0, w1), (h0, h1) = WORLD_SIZE_M[name]
+    return f"{w0:g}-{w1:g} x {h0:g}-{h1:g} m"
+
+
 def _scenario(name: str, desc: str, settings: EpisodeSettings, gen: Callable[[int], Episode]) -> Scenario:
     return Scenario(name, 1, desc, settings, TEST_SEEDS, TRAIN_SEEDS, gen)
 
@@ -232,17 +248,20 @@ def get_scenario(name: str) -> Scenario:
 
 
 def describe() -> list[dict[str, object]]:
-    """One row per family (for ``navgym scenarios``): name, version, seed ranges, step budget, sensing, map."""
+    """One row per family (for ``navgym scenarios``): name, version, world size, seed ranges, step budget,
+    sensing, map, goal tolerance."""
     return [
         {
             "name": s.name,
             "version": s.version,
             "description": s.description,
+            "world_size": _size_text(s.name),
             "test_seeds": f"[{s.test_seeds.start}, {s.test_seeds.stop})",
             "train_seeds": f"[{s.train_seeds.start}, {s.train_seeds.stop})",
             "max_steps": s.settings.max_steps,
             "sensing": s.settings.sensing,
             "map_given": s.settings.map_given,
+            "goal_tolerance_m": s.settings.goal_tolerance_m,
         }
         for s in SCENARIOS.values()
     ]

@@ -1,0 +1,206 @@
+"""``navgym compare --suite``: every agent on the same held-out episodes of each scenario family (issue 15).
+
+An episode is (family, held-out seed): :meth:`navgym.scenarios.Scenario.episode` builds its world, start,
+goal and settings (step budget, sensing profile -- ``datasheet`` in every family -- and goal tolerance)
+from the seed alone, so a worker process or a Ray task rebuilds exactly the episode every other agent ran.
+Each record's ``world`` is the episode key ``<family>/v<version>/<seed>``, which pairs agents episode by
+episode.
+
+Per family and agent: success / collision / timeout rates with Wilson intervals and the means of SPL, SCT,
+path length, time, minimum clearance and SLAM ATE (:func:`navgym.eval.compare.summarize`). Every agent is
+tested against a reference agent (``astar`` by default) on the episodes they share: the exact McNemar test
+on success and a paired bootstrap interval on SPL (:mod:`navgym.eval.paired_stats`); a difference is marked
+significant at 5 % when McNemar's p < 0.05, or when the SPL interval excludes 0. The p-values are per pair
+and not corrected for the number of agents compared.
+
+SPL follows Anderson et al. 2018 and SCT ("success weighted by completion time", Yokoyama et al. 2021,
+"Success Weighted by Completion Time: A Dynamics-Aware Evaluation Criteria for Embodied Navigation") is
+S * t / max(T, t) with t the shortest path over the robot's top speed; both are computed per episode by
+:mod:`navgym.eval.episode`.
+
+Crowd episodes run their static hall only: the pedestrians of ``extras["pedestrians"]`` are not rendered
+by the simulators yet (see :mod:`navgym.scenarios.crowd`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from navgym.eval.compare import build_agent, run_suite, summarize
+from navgym.eval.episode import EpisodeRecord, env_id_for, run_episode
+from navgym.eval.paired_stats import PairedComparison, compare_pair
+from navgym.scenarios import get_scenario, list_scenarios
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "ALPHA",
+    "FamilyResult",
+    "SuiteEpisodeSpec",
+    "family_of",
+    "family_results",
+    "run_suite_episodes",
+    "run_suite_spec",
+    "suite_specs",
+]
+
+ALPHA = 0.05  # significance level of the paired tests
+DEFAULT_REFERENCE = "astar"
+
+
+@dataclass(frozen=True, slots=True)
+class SuiteEpisodeSpec:
+    """One held-out episode of a family: everything else is rebuilt from (family, seed)."""
+
+    episode_id: int
+    family: str
+    seed: int
+    max_steps: int | None = None  # None: the family's step budget (a smaller one only for smoke tests)
+
+
+def suite_specs(families: Sequence[str] | None, per_family: int, first: int = 0) -> list[SuiteEpisodeSpec]:
+    """``per_family`` held-out episodes of each family (default: all five), seeds ``test.start + first`` on.
+
+    ValueError for an unknown family (naming the known ones), a repeated family, ``per_family < 1``,
+    ``first < 0`` or a request past the held-out range."""
+    fams = list(list_scenarios() if families is None else families)
+    if not fams:
+        raise ValueError(f"families is empty; choose from {list(list_scenarios())}")
+    dup = sorted({f for f in fams if fams.count(f) > 1})
+    if dup:
+        raise ValueError(f"family listed twice: {dup}")
+    for name, v in (("per_family", per_family), ("first", first)):
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ValueError(f"{name} must be an integer, got {v!r}")
+    if per_family < 1 or first < 0:
+        raise ValueError(f"need per_family >= 1 and first >= 0, got per_family={per_family}, first={first}")
+    specs: list[SuiteEpisodeSpec] = []
+    for fam in fams:
+        r = get_scenario(fam).test_seeds  # ValueError naming the known families
+        if first + per_family > len(r):
+            raise ValueError(
+                f"{fam!r} has {len(r)} held-out seeds [{r.start}, {r.stop}); asked for first={first}, n={per_family}"
+            )
+        specs += [SuiteEpisodeSpec(len(specs), fam, s) for s in range(r.start + first, r.start + first + per_family)]
+    return specs
+
+
+def run_suite_spec(spec: SuiteEpisodeSpec, agent_spec: str, backend: str = "kinematic") -> EpisodeRecord:
+    """Run one agent on one suite episode (safe in any process): the episode's world, start, goal, step
+    budget, sensing profile and goal tolerance, on ``backend``'s EKF-SLAM env."""
+    import gymnasium as gym
+
+    import navgym  # noqa: F401
+
+    ep = get_scenario(spec.family).episode(spec.seed, "test")
+    st = ep.settings
+    agent, env_kwargs = build_agent(agent_spec)
+    env = gym.make(
+        env_id_for(backend),
+        world=ep.world,
+        max_episode_steps=st.max_steps if spec.max_steps is None else spec.max_steps,
+        sensing=st.sensing,
+        goal_tolerance_m=st.goal_tolerance_m,
+        **env_kwargs,
+    )
+    options = {"start": tuple(float(v) for v in ep.start), "goal": tuple(float(v) for v in ep.goal[:2])}
+    try:
+        rec = run_episode(env, agent, seed=spec.seed, options=options, episode=spec.episode_id)
+    finally:
+        env.close()
+    return dataclasses.replace(rec, world=ep.key)
+
+
+def run_suite_episodes(
+    specs: Sequence[SuiteEpisodeSpec],
+    agents: Sequence[str],
+    *,
+    backend: str = "kinematic",
+    workers: int = 2,
+    ray_address: str | None = None,
+    progress: bool = True,
+) -> list[EpisodeRecord]:
+    """Every agent on every suite spec (process pool or Ray), sorted by (agent order, episode id)."""
+    return run_suite(
+        specs,
+        agents,
+        backend=backend,
+        workers=workers,
+        ray_address=ray_address,
+        progress=progress,
+        runner=run_suite_spec,
+    )
+
+
+def family_of(r: EpisodeRecord) -> str:
+    """The family of a suite record (its ``world`` is ``<family>/v<version>/<seed>``)."""
+    fam, sep, _ = r.world.partition("/")
+    if not sep:
+        raise ValueError(f"record world {r.world!r} is not a suite episode key '<family>/v<version>/<seed>'")
+    return fam
+
+
+@dataclass(frozen=True)
+class FamilyResult:
+    """One family's table: per-agent summary rows and every agent's paired test against the reference."""
+
+    family: str
+    reference: str
+    rows: list[dict[str, Any]]  # :func:`navgym.eval.compare.summarize` rows, agents in order
+    pairs: dict[str, PairedComparison]  # agent -> agent vs reference (the reference itself absent)
+
+    def success_significant(self, agent: str) -> bool:
+        """McNemar's exact p < ALPHA for ``agent`` vs the reference."""
+        p = self.pairs.get(agent)
+        return p is not None and p.mcnemar.p_value < ALPHA
+
+    def spl_significant(self, agent: str) -> bool:
+        """The paired bootstrap 95 % interval of SPL(agent) - SPL(reference) excludes 0."""
+        p = self.pairs.get(agent)
+        return p is not None and p.spl.significant
+
+
+def _check_same_episodes(records: Sequence[EpisodeRecord], family: str) -> None:
+    """Every agent ran the same episodes from the same start to the same goal; ValueError otherwise."""
+    seen: dict[str, dict[str, tuple[Any, ...]]] = {}
+    for r in records:
+        seen.setdefault(r.agent, {})[r.world] = (r.start_xy, r.goal_xy)
+    agents = list(seen)
+    first = seen[agents[0]]
+    for a in agents[1:]:
+        if set(seen[a]) != set(first):
+            diff = sorted(set(seen[a]) ^ set(first))[:3]
+            raise ValueError(f"{family}: agents {agents[0]!r} and {a!r} ran different episodes (e.g. {diff})")
+        for k, v in seen[a].items():
+            if v != first[k]:
+                raise ValueError(f"{family} episode {k}: {a!r} started/aimed at {v}, {agents[0]!r} at {first[k]}")
+
+
+def family_results(
+    records: Sequence[EpisodeRecord],
+    reference: str = DEFAULT_REFERENCE,
+    *,
+    n_resamples: int = 10_000,
+    seed: int = 0,
+) -> list[FamilyResult]:
+    """Per family (in order of appearance): summary rows and paired tests of every agent vs ``reference``.
+    ValueError when ``reference`` is not among the agents or agents ran different episodes."""
+    out: list[FamilyResult] = []
+    for fam in dict.fromkeys(family_of(r) for r in records):
+        rs = [r for r in records if family_of(r) == fam]
+        agents = list(dict.fromkeys(r.agent for r in rs))
+        if reference not in agents:
+            raise ValueError(f"reference agent {reference!r} did not run in {fam!r}; agents: {agents}")
+        _check_same_episodes(rs, fam)
+        key = lambda r: r.world  # noqa: E731 - the episode key pairs the agents
+        pairs = {
+            a: compare_pair(rs, a, reference, key=key, n_resamples=n_resamples, seed=seed)
+            for a in agents
+            if a != reference
+        }
+        out.append(FamilyResult(fam, reference, summarize(rs), pairs))
+    return out
