@@ -179,12 +179,15 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     Start pose and goal are drawn with ``self.np_random`` among free cells of the world (clearance
     ``start_margin_m``), in one connected free component and at least ``min_start_goal_distance_m``
     apart; ``config.start`` / ``config.goal`` or the reset options ``start`` (x, y, theta), ``goal`` (x, y)
-    fix them, ``world`` (name or World) switches the world (it stays switched). The backend is reset with a
+    fix them, ``world`` (name or World) switches the world (it stays switched), ``pedestrians`` (a sequence of
+    :class:`~navgym.worlds.pedestrians.Pedestrian`; simulated backends only) sets the walkers the backend
+    moves with sim time (:mod:`navgym.sim.reset_options`). The backend is reset with a
     seed drawn from ``self.np_random``: the same ``reset(seed=...)`` gives the same rollout exactly.
     ``info["start_pose"]`` is the known start (the odometry origin).
 
     ## Episode End
-    1. Termination: collision (the backend's contact judgement, ``info["collision"]``).
+    1. Termination: collision (the backend's contact judgement, ``info["collision"]``; a simulated backend
+       says what was hit in ``info["collision_with"]``: "obstacle" or "pedestrian").
     2. Termination: the goal is within ``goal_tolerance_m`` (0.2 m) of the robot centre; then
        ``info["is_success"]`` is True. Judged on ground truth (``info["judge"] == "ground_truth"``) when the
        backend provides it, else on the estimate of a registered :class:`PoseEstimator`
@@ -341,11 +344,15 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
         options = dict(options or {})
-        bad = set(options) - {"start", "goal", "world"}
+        bad = set(options) - {"start", "goal", "world", "pedestrians"}
         if bad:
-            raise ValueError(f"unknown reset option(s) {sorted(bad)}; allowed: 'start', 'goal', 'world'")
+            raise ValueError(f"unknown reset option(s) {sorted(bad)}; allowed: 'start', 'goal', 'world', 'pedestrians'")
         backend = self.backend
         backend_opts: dict[str, Any] = {}
+        if options.get("pedestrians") is not None:
+            if self.world is None:
+                raise ValueError("this backend has no simulated world; options['pedestrians'] is not allowed")
+            backend_opts["pedestrians"] = options["pedestrians"]  # the backend checks them
         if options.get("world") is not None:
             if self.world is None:
                 raise ValueError("this backend has no simulated world; options['world'] is not allowed")
@@ -513,6 +520,8 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "action_clipped": False,
             "scan_beams_sanitised": self._sanitised_scan(frame)[2],  # NaN/inf/negative ranges a backend sent
         }
+        if "collision_with" in frame.extras:  # what a simulated backend's robot hit: "obstacle" or "pedestrian"
+            info["collision_with"] = str(frame.extras["collision_with"])
         for key in FAULT_EXTRAS:  # what a real robot's backend flags (reboots, glitches, battery): passed on
             if key in frame.extras:
                 info[key] = frame.extras[key]

@@ -253,9 +253,21 @@ class FastRayCaster:
         ang = np.asarray(angles_rad, dtype=np.float64).reshape(-1)
         return self.ray_cast_dirs(origin_xy, np.cos(ang), np.sin(ang), max_range_m)
 
-    def ray_cast_dirs(self, origin_xy: Any, cos_a: FloatArray, sin_a: FloatArray, max_range_m: float) -> FloatArray:
+    def ray_cast_dirs(
+        self, origin_xy: Any, cos_a: FloatArray, sin_a: FloatArray, max_range_m: float, scene: Scene | None = None
+    ) -> FloatArray:
+        """Ray i from ``origin_xy`` along (cos_a[i], sin_a[i]); ``scene`` (default this world's) may add
+        cylinders, see :meth:`scene_with_cylinders`."""
         ox, oy = float(origin_xy[0]), float(origin_xy[1])
-        return _cast_kernel(ox, oy, cos_a, sin_a, float(max_range_m), self.scene)
+        return _cast_kernel(ox, oy, cos_a, sin_a, float(max_range_m), self.scene if scene is None else scene)
+
+    def scene_with_cylinders(self, extra: FloatArray) -> Scene:
+        """This world's scene plus the cylinders ``extra`` (E, 3) x y r (the walkers at one instant);
+        the scene itself when there are none."""
+        if len(extra) == 0:
+            return self.scene
+        cyl = np.ascontiguousarray(np.vstack([self._cyl, np.asarray(extra, dtype=np.float64).reshape(-1, 3)]))
+        return (self._seg, self._seg_poly, self._n_poly, cyl)
 
     def ray_cast_multi(
         self, ox: FloatArray, oy: FloatArray, cos_a: FloatArray, sin_a: FloatArray, max_range_m: float
@@ -271,17 +283,24 @@ class FastRayCaster:
         )
 
     def ray_cast_poses(
-        self, poses: FloatArray, beam_cos: FloatArray, beam_sin: FloatArray, offset_x_m: float, max_range_m: float
+        self,
+        poses: FloatArray,
+        beam_cos: FloatArray,
+        beam_sin: FloatArray,
+        offset_x_m: float,
+        max_range_m: float,
+        scene: Scene | None = None,
     ) -> FloatArray:
         """Beam i from a sensor ``offset_x_m`` ahead of ``poses[i]`` (x, y, theta), at the angle whose cosine
-        and sine are ``beam_cos[i]``, ``beam_sin[i]`` from its heading; inf beyond ``max_range_m``."""
+        and sine are ``beam_cos[i]``, ``beam_sin[i]`` from its heading; inf beyond ``max_range_m``.
+        ``scene`` as in :meth:`ray_cast_dirs`."""
         return _cast_poses_kernel(
             np.ascontiguousarray(poses, dtype=np.float64),
             np.ascontiguousarray(beam_cos, dtype=np.float64),
             np.ascontiguousarray(beam_sin, dtype=np.float64),
             float(offset_x_m),
             float(max_range_m),
-            self.scene,
+            self.scene if scene is None else scene,
         )
 
     def with_cylinder_radii(self, radii_m: FloatArray) -> FastRayCaster:

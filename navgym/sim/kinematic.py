@@ -11,6 +11,13 @@ and moves the body along the exact arc of the mean body twist (eq. 3.19, 3.21). 
 ROBOT_RADIUS_M: a substep that would bring its centre closer than that to an obstacle is cut at the
 contact (bisection), the wheels stop and the frame reports ``collision=True``.
 
+Pedestrians (reset option ``pedestrians``, :mod:`navgym.worlds.pedestrians`) walk their loops with sim
+time: every substep checks the robot's disc against each walker at the substep's end (positions from
+:class:`~navgym.worlds.pedestrians.PedestrianTable`, linear between substeps for the bisection), so one
+walking into a robot at rest is a contact too, reported as ``extras["collision_with"] == "pedestrian"``.
+The lidar sees them as cylinders at the scan's stamp (all beams of one scan see them at that instant,
+as in the PyBullet backend).
+
 Lidar: :class:`FastRayCaster` gives the same distances as :meth:`World.ray_cast` (same formulas, float64)
 from precomputed segment/cylinder arrays in a numba kernel, after culling every segment and cylinder that
 is out of range or (for a convex polygon seen from outside) back-facing. Under a sensing profile with
@@ -46,16 +53,19 @@ from navgym.robot.backend import SensorFrame, Twist
 from navgym.robot.sensing import SensingProfile
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.sim.fast_raycast import FastRayCaster, Scene, clearance_kernel
-from navgym.sim.reset_options import check_world, parse_reset_options, start_pose
+from navgym.sim.reset_options import check_pedestrians_clear, check_world, parse_reset_options, start_pose
 from navgym.sim.simulated import SimulatedSensing
 from navgym.slam.motion import arc_pose
 from navgym.worlds import World
+from navgym.worlds.pedestrians import PedestrianTable
 
 log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 
 _RAMP_PIECES = 8  # integration pieces per substep while a wheel accelerates
 _CONTACT_BISECTIONS = 12  # substep fraction resolved to 2^-12: < 0.01 mm at full speed
+_NO_WALKERS = np.zeros((1, 0, 2))  # the integrator's walker track when there are none
+_NO_RADII = np.zeros(0)
 
 
 # ----------------------------------------------------------------------------- motion helpers
@@ -86,6 +96,20 @@ def ramp_wheel(rate_radps: float, target_radps: float, accel_radps2: float, dt_s
     return new, 0.5 * (rate_radps + new) * dt_s
 
 
+@numba.njit(cache=True, inline="always")
+def _walker_gap(px: float, py: float, walkers: FloatArray, radii: FloatArray, k: int, frac: float) -> float:
+    """Smallest distance from (px, py) to a walker's surface, walkers at ``frac`` of the way from their
+    positions ``walkers[k]`` to ``walkers[k + 1]`` (inf without walkers)."""
+    best = np.inf
+    for p in range(radii.shape[0]):
+        wx = walkers[k, p, 0] + frac * (walkers[k + 1, p, 0] - walkers[k, p, 0])
+        wy = walkers[k, p, 1] + frac * (walkers[k + 1, p, 1] - walkers[k, p, 1])
+        d = math.sqrt((px - wx) ** 2 + (py - wy) ** 2) - radii[p]
+        if d < best:
+            best = d
+    return best
+
+
 @numba.njit(cache=True)
 def _integrate_kernel(
     x: float,
@@ -101,11 +125,16 @@ def _integrate_kernel(
     n: int,
     scene: Scene,
     track: FloatArray,
-) -> tuple[float, float, float, float, float, float, float, bool, int]:
-    """``n`` substeps of ``dt`` toward the wheel targets (tl, tr): pose, rates, angles, collided, and the
+    walkers: FloatArray,
+    radii: FloatArray,
+) -> tuple[float, float, float, float, float, float, float, bool, int, bool]:
+    """``n`` substeps of ``dt`` toward the wheel targets (tl, tr): pose, rates, angles, collided, the
     number of rows written to ``track`` ((n * _RAMP_PIECES + 1, 4): time since the step began, x, y,
-    theta at the end of every constant-twist piece, so the pose between rows is the arc joining them)."""
+    theta at the end of every constant-twist piece, so the pose between rows is the arc joining them), and
+    whether the contact was with a walker. ``walkers`` (n + 1, P, 2) holds the P walkers' centres at the
+    start of the step and at the end of every substep, ``radii`` (P,) their radii (P = 0: none)."""
     m = 0
+    has_walkers = radii.shape[0] > 0
     for k in range(n):
         m0 = m
         if rl == tl and rr == tr:  # wheels at speed: one exact arc
@@ -122,7 +151,9 @@ def _integrate_kernel(
                 dl, dr = dl + pl, dr + pr
                 track[m, 0], track[m, 1], track[m, 2], track[m, 3] = (k + (j + 1) / _RAMP_PIECES) * dt, nx, ny, nth
                 m += 1
-        if clearance_kernel(nx, ny, scene) >= ROBOT_RADIUS_M:
+        static_ok = clearance_kernel(nx, ny, scene) >= ROBOT_RADIUS_M
+        walker_ok = not has_walkers or _walker_gap(nx, ny, walkers, radii, k, 1.0) >= ROBOT_RADIUS_M
+        if static_ok and walker_ok:
             x, y, th, rl, rr, al, ar = nx, ny, nth, nrl, nrr, al + dl, ar + dr
             continue
         m = m0  # the substep is cut at the contact: its pieces are replaced by the contact pose
@@ -131,14 +162,21 @@ def _integrate_kernel(
         for _ in range(_CONTACT_BISECTIONS):
             mid = 0.5 * (lo + hi)
             mx, my, _mth = arc_pose(x, y, th, mid * dl, mid * dr)
-            if clearance_kernel(mx, my, scene) >= ROBOT_RADIUS_M:
+            ok = clearance_kernel(mx, my, scene) >= ROBOT_RADIUS_M
+            if ok and has_walkers:
+                ok = _walker_gap(mx, my, walkers, radii, k, mid) >= ROBOT_RADIUS_M
+            if ok:
                 lo = mid
             else:
                 hi = mid
+        # who was touched: whichever is nearer at the first pose found in contact (fraction hi)
+        hx, hy, _hth = arc_pose(x, y, th, hi * dl, hi * dr)
+        by_walker = has_walkers and _walker_gap(hx, hy, walkers, radii, k, hi) < clearance_kernel(hx, hy, scene)
         x, y, th = arc_pose(x, y, th, lo * dl, lo * dr)
         track[m, 0], track[m, 1], track[m, 2], track[m, 3] = (k + lo) * dt, x, y, th
-        return x, y, th, 0.0, 0.0, al + lo * dl, ar + lo * dr, True, m + 1  # the robot stops at contact
-    return x, y, th, rl, rr, al, ar, False, m
+        # the robot stops at contact
+        return x, y, th, 0.0, 0.0, al + lo * dl, ar + lo * dr, True, m + 1, by_walker
+    return x, y, th, rl, rr, al, ar, False, m, False
 
 
 # ----------------------------------------------------------------------------- backend
@@ -171,6 +209,7 @@ class KinematicBackend(SimulatedSensing):
         self.control_period_s = float(control_period_s)
         self.substep_s = float(substep_s)
         self._set_world(world)
+        self.pedestrians = PedestrianTable.of(())
         self._pose = np.zeros(3)
         self._rates = np.zeros(2)  # true wheel rates (left, right) [rad/s]
         self._angles = np.zeros(2)  # true wheel angles [rad]
@@ -198,13 +237,22 @@ class KinematicBackend(SimulatedSensing):
         """True wheel angles (left, right) [rad] since reset (what the encoders measure, before errors)."""
         return self._angles.copy()
 
+    def pedestrian_positions(self) -> FloatArray:
+        """(P, 2) centres of this episode's walkers now. GROUND TRUTH: for evaluation only."""
+        return self.pedestrians.at(self._stamp_s)
+
     def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None) -> SensorFrame:
-        new_world, start = parse_reset_options(options)
+        new_world, start, peds = parse_reset_options(options)
         if new_world is not None:
+            if new_world is not self.world and peds is None:
+                peds = PedestrianTable.of(())  # another world's walkers do not walk here
             self._set_world(new_world)
         if seed is not None or not self._ready:
             self._rng = np.random.default_rng(seed)
         pose = start_pose(self.world, start, self.caster.clearance)
+        check_pedestrians_clear(pose, self.pedestrians if peds is None else peds, self.world)
+        if peds is not None:
+            self.pedestrians = peds
         self._pose = np.array([pose[0], pose[1], wrap_angle(pose[2])])
         self._rates = np.zeros(2)
         self._angles = np.zeros(2)
@@ -239,8 +287,12 @@ class KinematicBackend(SimulatedSensing):
         dt = duration / n
         c = self._true_caster
         track = np.empty((n * _RAMP_PIECES + 1, 4))
-        x, y, th, rl, rr, al, ar, collided, m = _integrate_kernel(  # type: ignore[call-arg]
-            *self._pose, *self._rates, *self._angles, tl, tr, dt, n, c.scene, track
+        walkers, radii = _NO_WALKERS, _NO_RADII
+        if len(self.pedestrians):
+            walkers = self.pedestrians.at_times(self._stamp_s + dt * np.arange(n + 1))
+            radii = self.pedestrians.radii_m
+        x, y, th, rl, rr, al, ar, collided, m, by_walker = _integrate_kernel(  # type: ignore[call-arg]
+            *self._pose, *self._rates, *self._angles, tl, tr, dt, n, c.scene, track, walkers, radii
         )
         dtheta = th - self._pose[2]  # theta is unwrapped inside the kernel
         if self.sensors.skewed:
@@ -253,7 +305,7 @@ class KinematicBackend(SimulatedSensing):
         self._angles = np.array([al, ar])
         self._stamp_s += duration
         self._ticks, self._imu = self.sensors.step_odometry(self._angles, dtheta, duration, self._rng)
-        return self._frame(collision=collided)
+        return self._frame(collision=collided, with_walker=by_walker)
 
     def stop(self) -> None:
         """Nothing to do: the simulated robot moves only inside :meth:`step`, by the command it is given."""
@@ -274,17 +326,34 @@ class KinematicBackend(SimulatedSensing):
         # beam direction = R(theta) (cos a_i, sin a_i)
         dx = c * self._beam_cos - s * self._beam_sin
         dy = s * self._beam_cos + c * self._beam_sin
-        return self._true_caster.ray_cast_dirs(self.scan_origin(), dx, dy, self.lidar.max_range_m)
+        return self._true_caster.ray_cast_dirs(self.scan_origin(), dx, dy, self.lidar.max_range_m, self._scan_scene())
 
     def skewed_true_ranges(self, beam_poses: FloatArray) -> FloatArray:
         """Exact distance of beam i from base_scan at ``beam_poses[i]`` (x, y, theta of base_footprint)."""
         c = self._true_caster
-        return c.ray_cast_poses(beam_poses, self._beam_cos, self._beam_sin, SCAN_OFFSET_X_M, self.lidar.max_range_m)
+        return c.ray_cast_poses(
+            beam_poses, self._beam_cos, self._beam_sin, SCAN_OFFSET_X_M, self.lidar.max_range_m, self._scan_scene()
+        )
 
-    def _frame(self, *, collision: bool) -> SensorFrame:
+    def _scan_scene(self) -> Scene:
+        """The scene the lidar sees now: this episode's world plus every walker at the current stamp."""
+        if not len(self.pedestrians):
+            return self._true_caster.scene
+        return self._true_caster.scene_with_cylinders(self.pedestrians.cylinders_at(self._stamp_s))
+
+    def _frame(self, *, collision: bool, with_walker: bool = False) -> SensorFrame:
         poses = self.sensors.beam_poses(self._stamp_s)
         ranges = self.true_ranges() if poses is None else self.skewed_true_ranges(poses)
         scan, valid = self.sensors.scan(ranges, self._rng)
+        extras: dict[str, Any] = {
+            "scan_stamp_s": self._stamp_s,
+            "scan_period_s": self.sensors.scan_period_s,
+            "ground_truth_sensing": self.sensors.truth,
+        }
+        if collision:
+            extras["collision_with"] = "pedestrian" if with_walker else "obstacle"
+        if len(self.pedestrians):
+            extras["pedestrians_xy"] = self.pedestrian_positions()  # ground truth, for scoring
         return SensorFrame(
             ticks=self._ticks.copy(),
             scan=scan,
@@ -293,9 +362,5 @@ class KinematicBackend(SimulatedSensing):
             collision=collision,
             pose_true=self._pose.copy() if self._gt_enabled else None,
             imu_yaw_rate_radps=self._imu,
-            extras={
-                "scan_stamp_s": self._stamp_s,
-                "scan_period_s": self.sensors.scan_period_s,
-                "ground_truth_sensing": self.sensors.truth,
-            },
+            extras=extras,
         )

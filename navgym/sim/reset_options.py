@@ -1,22 +1,44 @@
 """Checks the simulated backends share (PyBullet and the kinematic fake): the world argument, the reset
-options (``start``, ``world``) and the start pose's clearance. Pure numpy: no physics engine here."""
+options (``start``, ``world``, ``pedestrians``) and the start pose's clearance. Pure numpy: no physics
+engine here.
+
+``pedestrians`` (a sequence of :class:`~navgym.worlds.pedestrians.Pedestrian`, e.g. a crowd episode's
+``extras["pedestrians"]``) replaces the walkers; ``()`` removes them. Without the key a backend keeps its
+current walkers, unless ``world`` changes the world (walkers of another world are dropped). Every reset
+restarts them from their t = 0 positions."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-from typing import Any
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from navgym.constants import ROBOT_RADIUS_M
 from navgym.worlds import World
+from navgym.worlds.pedestrians import PedestrianTable
 
-__all__ = ["RESET_OPTIONS", "check_world", "parse_reset_options", "start_pose"]
+__all__ = [
+    "RESET_OPTIONS",
+    "ResetOptions",
+    "check_pedestrians_clear",
+    "check_world",
+    "parse_reset_options",
+    "start_pose",
+]
 
 FloatArray = NDArray[np.float64]
 
-RESET_OPTIONS = ("start", "world")  # the reset options a simulated backend accepts
+RESET_OPTIONS = ("start", "world", "pedestrians")  # the reset options a simulated backend accepts
+
+
+class ResetOptions(NamedTuple):
+    """A simulated backend's reset options, checked: each None when not given."""
+
+    world: World | None
+    start: Any
+    pedestrians: PedestrianTable | None
 
 
 def check_world(world: object, name: str = "world") -> World:
@@ -26,15 +48,43 @@ def check_world(world: object, name: str = "world") -> World:
     return world
 
 
-def parse_reset_options(options: Mapping[str, Any] | None) -> tuple[World | None, Any]:
-    """(``options["world"]`` checked, or None; ``options["start"]`` as given, or None). ValueError on a key
-    other than ``start`` and ``world`` or on a ``world`` that is not a World."""
+def parse_reset_options(options: Mapping[str, Any] | None) -> ResetOptions:
+    """(``options["world"]`` checked, or None; ``options["start"]`` as given, or None;
+    ``options["pedestrians"]`` packed into a :class:`PedestrianTable`, or None). ValueError on another key,
+    on a ``world`` that is not a World, or on ``pedestrians`` that is not a sequence of Pedestrian."""
     opts = dict(options or {})
     unknown = set(opts) - set(RESET_OPTIONS)
     if unknown:
-        raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: 'start', 'world'")
+        raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: {', '.join(map(repr, RESET_OPTIONS))}")
     world = opts.get("world")
-    return (None if world is None else check_world(world, "options['world']")), opts.get("start")
+    peds = opts.get("pedestrians")
+    table = None
+    if peds is not None:
+        if isinstance(peds, str | bytes | Mapping) or not isinstance(peds, Sequence):
+            raise ValueError(
+                f"options['pedestrians'] must be a sequence of navgym Pedestrian (or ()), got {type(peds).__name__}"
+            )
+        table = PedestrianTable.of(peds)
+    return ResetOptions(None if world is None else check_world(world, "options['world']"), opts.get("start"), table)
+
+
+def check_pedestrians_clear(pose: FloatArray, table: PedestrianTable, world: World) -> None:
+    """ValueError when a pedestrian at t = 0 is closer than ROBOT_RADIUS_M (+ its radius) to the start
+    ``pose``, or stands inside a static obstacle of ``world`` (fail closed: no episode starts in contact)."""
+    if not len(table):
+        return
+    xy = table.at(0.0)
+    gap = np.hypot(xy[:, 0] - pose[0], xy[:, 1] - pose[1]) - table.radii_m - ROBOT_RADIUS_M
+    if np.any(gap < 0):
+        i = int(np.argmin(gap))
+        raise ValueError(
+            f"pedestrian {i} starts at {tuple(float(v) for v in xy[i])}, {gap[i] + ROBOT_RADIUS_M:.3f} m from the "
+            f"start {tuple(float(v) for v in pose[:2])}; need >= ROBOT_RADIUS_M = {ROBOT_RADIUS_M}"
+        )
+    inside = world.contains(xy)
+    if np.any(inside):
+        i = int(np.argmax(inside))
+        raise ValueError(f"pedestrian {i} starts inside an obstacle of {world.name!r} at {tuple(xy[i])}")
 
 
 def start_pose(world: World, start: Any, clearance_m: Callable[[FloatArray], float] | None = None) -> FloatArray:

@@ -229,6 +229,37 @@ def _build_primitive(client: BulletClient, tmp_dir: str, world: World, visual: b
     return body
 
 
+WALKER_HEIGHT_M = 1.7  # a standing person: above the lidar plane and the robot
+WALKER_PARK_Z_M = -10.0  # an unused walker body waits this far under the floor (no ray or contact reaches it)
+
+
+def build_walkers(
+    client: BulletClient, radii_m: list[float], config: SceneConfig | None = None, *, visual: bool = False
+) -> tuple[int, ...]:
+    """One static body per radius in ``radii_m``, parked under the floor, to be moved to the walkers'
+    positions with ``resetBasePositionAndOrientation`` (no body is created while stepping).
+
+    Each is the N-gon prism of ``config.cylinder_segments`` sides around its own origin as a triangle mesh,
+    so rays hit it as exactly as the world's pillars (a Bullet ``GEOM_CYLINDER`` reads short by the
+    collision margin, see the module docstring); walkers of one radius share one collision shape, loaded
+    from an OBJ file like the world mesh (the issue-16 workaround)."""
+    cfg = config or SceneConfig()
+    shapes: dict[float, tuple[int, int]] = {}
+    bodies: list[int] = []
+    with tempfile.TemporaryDirectory(prefix="navgym-walkers-") as tmp:
+        for r in radii_m:
+            if r not in shapes:
+                verts, idx = prism_mesh(
+                    [cylinder_polygon(0.0, 0.0, float(r), cfg.cylinder_segments)], [WALKER_HEIGHT_M]
+                )
+                shapes[r] = _mesh_shapes(client, tmp, verts, idx, concave=True, visual=visual, rgba=(0.9, 0.5, 0.2, 1))
+            shape, vis = shapes[r]
+            body = client.createMultiBody(0, shape, vis, basePosition=[0.0, 0.0, WALKER_PARK_Z_M])
+            _set_group(client, body, -1, SCENE_GROUP)
+            bodies.append(body)
+    return tuple(bodies)
+
+
 def remove_scene(client: BulletClient, scene: Scene) -> None:
     """Remove every body ``build_scene`` created."""
     for body in (*scene.obstacle_ids, scene.ground_id):

@@ -1,4 +1,4 @@
-"""Pedestrian loops and the pure position function (the simulators do not render them yet)."""
+"""Pedestrian loops and the pure position function (both simulators move them: tests/sim/test_pedestrians.py)."""
 
 from __future__ import annotations
 
