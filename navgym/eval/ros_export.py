@@ -112,8 +112,8 @@ class RosbagRecorder:
                 lidar_x_m=robot.lidar_x_m if lidar_x_m is None else float(lidar_x_m),
             )
         self.robot = robot
-        self._map_period_s = float(map_period_s)
-        self._last_map_s = -math.inf
+        self._map_period_ns = round(float(map_period_s) * 1e9)
+        self._last_map_ns: int | None = None
         self._last_plan: FloatArray | None = None
         self._last_goal: FloatArray | None = None
         self._conns: dict[str, Any] = {}
@@ -193,9 +193,10 @@ class RosbagRecorder:
         if landmarks is not None:
             lm = np.asarray(landmarks, dtype=np.float64).reshape(-1, 2)
             self._write("/landmarks", "visualization_msgs/msg/MarkerArray", t, m.landmark_markers(t, lm, landmark_covs))
-        if grid is not None and t - self._last_map_s >= self._map_period_s:
+        t_ns = round(t * 1e9)  # the rate rule in the bag's integer nanoseconds: 0.2 s x 5 is 1 s, not 0.99...
+        if grid is not None and (self._last_map_ns is None or t_ns - self._last_map_ns >= self._map_period_ns):
             self._write("/map", "nav_msgs/msg/OccupancyGrid", t, m.occupancy_grid(t, grid))
-            self._last_map_s = t
+            self._last_map_ns = t_ns
         if goal is not None:
             g = np.asarray(goal, dtype=np.float64).reshape(-1)
             if g.shape not in ((2,), (3,)) or not np.all(np.isfinite(g)):
