@@ -13,6 +13,12 @@ Per step (:meth:`PlannerAgent.act`):
    blocked cell of the updated map, or when the cross-track error exceeds ``max_cross_track_m``.
    A plan first tries the known map; when that fails it plans through unknown space (optimistic
    exploration toward the goal) instead of giving up.
+   Local obstacle layer (``local_check``, as Nav2's local costmap; :mod:`navgym.agents.local_obstacles`):
+   the current scan's returns within ``local_horizon_m`` are marked and inflated into every costmap the
+   agent plans on, and the next ``local_check_ahead_m`` of the path is checked against the returns ahead
+   of the robot: one within reach of the robot's disc (``ROBOT_RADIUS_M + local_contact_margin_m``)
+   triggers a replan ("scan_blocked"); if the path is still blocked after it, the robot stops (fails
+   closed) instead of driving the path, and replans on the next step.
 3. Follow the path with :class:`~navgym.control.PurePursuit`, slowing by the clearance the scan shows.
 4. Recover when stuck (no progress toward the goal for ``stuck_window_steps``, or an obstacle too close
    ahead): back off if the rear is clear, rotate, replan.
@@ -31,10 +37,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from navgym.constants import ROBOT_RADIUS_M, SCAN_OFFSET_X_M
+from navgym.agents.local_obstacles import (
+    local_points,
+    mark_points,
+    nearest_free_cell,
+    path_ahead,
+    path_blocked,
+    path_gap_m,
+    scan_points,
+)
+from navgym.constants import ROBOT_RADIUS_M
 from navgym.control import PurePursuit, PurePursuitConfig, project_onto_path
-from navgym.planners import Planner, PlanningError, make_planner, path_collides, path_length
+from navgym.planners import Planner, PlanningError, make_planner, path_length
 from navgym.planners.costmap import Costmap, CostmapCache, CostmapConfig
+
+__all__ = ["PlanRecord", "PlannerAgent", "PlannerAgentConfig", "nearest_free_cell", "path_blocked", "scan_points"]
 
 logger = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
@@ -63,6 +80,10 @@ class PlannerAgentConfig:
     backoff_speed_mps: float = 0.08
     rotate_steps: int = 6
     rotate_speed_radps: float = 1.0
+    local_check: bool = True  # the scan layer (module docstring); False: plan on the map alone
+    local_horizon_m: float = 1.5  # scan returns this close to the robot are marked into the costmaps
+    local_check_ahead_m: float = 1.0  # path stretch checked against the scan each step
+    local_contact_margin_m: float = 0.03  # a return this close to the robot's disc on the path blocks it
     follower: PurePursuitConfig = field(default_factory=PurePursuitConfig)
 
     def __post_init__(self) -> None:
@@ -77,6 +98,7 @@ class PlannerAgentConfig:
             "goal_search_radius_m",
             "explore_shortcut_ratio",
             "too_close_ahead_m",
+            "local_contact_margin_m",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
@@ -87,10 +109,14 @@ class PlannerAgentConfig:
             "stuck_progress_m",
             "backoff_speed_mps",
             "rotate_speed_radps",
+            "local_horizon_m",
+            "local_check_ahead_m",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
+        if not isinstance(self.local_check, bool):
+            raise ValueError(f"local_check must be a bool, got {self.local_check!r}")
         for name in ("replan_period_steps", "stuck_window_steps"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -116,46 +142,6 @@ class PlanRecord:
     through_unknown: bool
     path: FloatArray | None
     time_s: float
-
-
-def scan_points(scan: FloatArray, valid: NDArray[np.bool_]) -> FloatArray:
-    """Valid returns as (K, 2) points in the robot (base_footprint) frame; beam i at i * 360 / B degrees."""
-    r = np.asarray(scan, dtype=np.float64).reshape(-1)
-    ok = np.asarray(valid).reshape(-1).astype(bool) & np.isfinite(r) & (r > 0)
-    a = np.arange(len(r)) * (2.0 * np.pi / len(r))
-    return np.stack([r[ok] * np.cos(a[ok]) + SCAN_OFFSET_X_M, r[ok] * np.sin(a[ok])], axis=1)
-
-
-def nearest_free_cell(cm: Costmap, xy: FloatArray, radius_m: float) -> FloatArray | None:
-    """World centre of the free costmap cell nearest to ``xy`` within ``radius_m`` (None if none)."""
-    rc = cm.world_to_cell(np.asarray(xy, dtype=np.float64)[:2])
-    k = math.ceil(radius_m / cm.resolution_m)
-    h, w = cm.shape
-    r0, r1 = max(int(rc[0]) - k, 0), min(int(rc[0]) + k + 1, h)
-    c0, c1 = max(int(rc[1]) - k, 0), min(int(rc[1]) + k + 1, w)
-    if r0 >= r1 or c0 >= c1:
-        return None
-    rows, cols = np.nonzero(cm.free[r0:r1, c0:c1])
-    if len(rows) == 0:
-        return None
-    centres = cm.cell_to_world(np.stack([rows + r0, cols + c0], axis=1))
-    d = np.linalg.norm(centres - np.asarray(xy, dtype=np.float64)[:2], axis=1)
-    i = int(np.argmin(d))
-    return centres[i] if d[i] <= radius_m else None
-
-
-def path_blocked(cm: Costmap, path: FloatArray, skip_m: float = 0.0) -> bool:
-    """True when the path after its first ``skip_m`` metres crosses a cell that is not free on ``cm``."""
-    p = np.asarray(path, dtype=np.float64)
-    if len(p) < 2:
-        return False
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
-    if s[-1] <= skip_m:
-        return False
-    k = int(np.searchsorted(s, skip_m, side="right"))  # first vertex beyond skip_m
-    cut = np.array([np.interp(skip_m, s, p[:, 0]), np.interp(skip_m, s, p[:, 1])])
-    rest = np.vstack([cut, p[k:]])
-    return path_collides(cm, rest) if len(rest) >= 2 else False
 
 
 class PlannerAgent:
@@ -201,6 +187,8 @@ class PlannerAgent:
         self._rotate_sign = 1.0
         self.last_mode = "idle"
         self.through_unknown = False
+        self._local = np.zeros((0, 2))  # this step's scan returns within local_horizon_m, world frame
+        self._local_ahead = np.zeros((0, 2))  # those of them ahead of the robot
 
     def reset(self, env: Any, obs: dict[str, Any], info: dict[str, Any] | None = None) -> None:
         """Start an episode on ``env`` (anything with ``get_wrapper_attr``); ``info`` is not used."""
@@ -218,11 +206,18 @@ class PlannerAgent:
         return np.asarray(g, dtype=np.float64).reshape(-1)[:2]
 
     # ------------------------------------------------------------------------------ costmaps + planning
-    def _costmap(self, pose: FloatArray, unknown_traversable: bool) -> Costmap:
+    def _costmap(self, pose: FloatArray, unknown_traversable: bool, *, scan_layer: bool = False) -> Costmap:
         """The costmap of the current SLAM map: one inflation per map revision (``CostmapCache``), shared by
         both variants, since unknown cells are never inflated: through unknown space it is the cached costmap
         itself (clearing unknown cells around the robot changes nothing there), on the known map its free
-        cells minus the unknown ones outside the footprint disc."""
+        cells minus the unknown ones outside the footprint disc. ``scan_layer``: with this step's nearby scan
+        returns marked and inflated by ``inflation_radius_m`` (when ``local_check`` is on)."""
+        cm = self._map_costmap(pose, unknown_traversable)
+        if scan_layer and self.config.local_check and len(self._local):
+            return mark_points(cm, self._local, self.config.inflation_radius_m)
+        return cm
+
+    def _map_costmap(self, pose: FloatArray, unknown_traversable: bool) -> Costmap:
         cfg = self.config
         grid = self._env.get_wrapper_attr("occupancy_grid")
         base = self._costmaps.get(grid, self._cm_config)
@@ -269,12 +264,12 @@ class PlannerAgent:
         path: FloatArray | None = None
         through_unknown = False
         try:
-            path = self._plan_on(self._costmap(pose, False), pose, goal)
+            path = self._plan_on(self._costmap(pose, False, scan_layer=True), pose, goal)
         except PlanningError as e:
             logger.debug("plan on the known map failed: %s", e)
         if path is None or self.config.explore_shortcut_ratio > 0:
             try:
-                explore = self._plan_on(self._costmap(pose, True), pose, goal)
+                explore = self._plan_on(self._costmap(pose, True, scan_layer=True), pose, goal)
                 if path is None or self.config.explore_shortcut_ratio * path_length(explore) < path_length(path):
                     path, through_unknown = explore, True
             except PlanningError as e:
@@ -297,6 +292,8 @@ class PlannerAgent:
             return "no_path"
         if np.hypot(*(self.path[-1] - goal)) > 0.3:
             return "goal_changed"
+        if self._scan_blocks_path(pose):
+            return "scan_blocked"
         if self.step_count - self._last_plan_step >= cfg.replan_period_steps:
             return "period"
         seg = self.follower.segment_index  # progress index along the current path
@@ -317,6 +314,9 @@ class PlannerAgent:
         goal = self._goal(obs)
         self.step_count += 1
         pts = scan_points(obs["scan"], obs["valid"])
+        if cfg.local_check:
+            self._local = local_points(pose, pts, cfg.local_horizon_m)
+            self._local_ahead = local_points(pose, pts[pts[:, 0] > 0], cfg.local_horizon_m)
         goal_dist = float(np.hypot(*(goal - pose[:2])))
         if goal_dist <= cfg.goal_tolerance_m:
             self.last_mode = "arrived"
@@ -335,6 +335,10 @@ class PlannerAgent:
         if self.path is None:  # nothing to follow yet: turn in place to see more, replan next step
             self.last_mode = "search"
             return np.array([0.0, cfg.rotate_speed_radps], dtype=np.float32)
+        if reason == "scan_blocked" and self._scan_blocks_path(pose):  # no way around yet: fail closed
+            self.last_mode = "blocked"
+            self._note_progress(goal_dist)
+            return np.zeros(2, dtype=np.float32)
 
         clearance = math.inf
         if len(pts):
@@ -343,10 +347,7 @@ class PlannerAgent:
         v, w = cmd.v_mps, cmd.omega_radps
         self.last_mode = cmd.mode
 
-        # progress monitor: best goal distance over the last window
-        self._progress.append(goal_dist)
-        if len(self._progress) > cfg.stuck_window_steps:
-            self._progress.pop(0)
+        self._note_progress(goal_dist)
         stuck = (
             len(self._progress) == cfg.stuck_window_steps
             and self._progress[0] - min(self._progress) < cfg.stuck_progress_m
@@ -358,6 +359,22 @@ class PlannerAgent:
             v, w = self._recovery.pop(0) if self._recovery else (0.0, 0.0)
             self.last_mode = "recovery"
         return np.array([v, w], dtype=np.float32)
+
+    def _note_progress(self, goal_dist: float) -> None:
+        """Progress monitor: the goal distances of the last ``stuck_window_steps`` steps."""
+        self._progress.append(goal_dist)
+        if len(self._progress) > self.config.stuck_window_steps:
+            self._progress.pop(0)
+
+    def _scan_blocks_path(self, pose: FloatArray) -> bool:
+        """True when a scan return ahead of the robot lies within reach of its disc somewhere on the next
+        ``local_check_ahead_m`` of the path (False without a path or with ``local_check`` off)."""
+        cfg = self.config
+        if not cfg.local_check or self.path is None or len(self._local_ahead) == 0:
+            return False
+        seg = self.follower.segment_index
+        ahead = path_ahead(pose[:2], self.path[seg + 1 :], cfg.local_check_ahead_m)
+        return path_gap_m(ahead, self._local_ahead) < ROBOT_RADIUS_M + cfg.local_contact_margin_m
 
     def _gap_ahead(self, pts: FloatArray) -> float:
         """Free distance in front of the robot's disc within its width (inf when nothing is there)."""
