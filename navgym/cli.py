@@ -252,7 +252,7 @@ def _compare(args: argparse.Namespace) -> tuple[str, int]:
     if not args.suite:
         given = [f"--{k}" for k, v in suite_only.items() if v is not None]
         if given:
-            raise UsageError(f"{', '.join(given)} need --suite")
+            raise UsageError(f"{', '.join(given)}: only with --suite")
         from navgym.eval.compare import run_compare
 
         episodes = 100 if args.episodes is None else args.episodes

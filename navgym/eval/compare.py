@@ -51,8 +51,8 @@ def make_suite(n_episodes: int = 100, seed: int = 0, held_out_fraction: float = 
     return specs
 
 
-PLANNER_AGENTS = ("astar", "dijkstra", "rrt")
-AGENT_SPECS = "astar, dijkstra, rrt, gt-<planner> (pose_source='gt' upper bound) or sb3:PATH"
+PLANNER_AGENTS = ("astar", "dijkstra", "rrt", "rrtstar", "rrtconnect")
+AGENT_SPECS = "astar, dijkstra, rrt, rrtstar, rrtconnect, gt-<planner> (pose_source='gt' upper bound) or sb3:PATH"
 
 
 def check_agent_spec(agent_spec: str) -> None:

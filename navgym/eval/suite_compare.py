@@ -18,8 +18,9 @@ SPL follows Anderson et al. 2018 and SCT ("success weighted by completion time",
 S * t / max(T, t) with t the shortest path over the robot's top speed; both are computed per episode by
 :mod:`navgym.eval.episode`.
 
-Crowd episodes run their static hall only: the pedestrians of ``extras["pedestrians"]`` are not rendered
-by the simulators yet (see :mod:`navgym.scenarios.crowd`).
+Crowd episodes pass their ``extras["pedestrians"]`` to the env's reset: the simulator walks them with sim
+time, the lidar sees them and touching one is a collision. The minimum clearance is measured to the static
+world only (walls, furniture, pillars), not to the people.
 """
 
 from __future__ import annotations
@@ -85,13 +86,14 @@ def suite_specs(families: Sequence[str] | None, per_family: int, first: int = 0)
             raise ValueError(
                 f"{fam!r} has {len(r)} held-out seeds [{r.start}, {r.stop}); asked for first={first}, n={per_family}"
             )
-        specs += [SuiteEpisodeSpec(len(specs), fam, s) for s in range(r.start + first, r.start + first + per_family)]
+        n0 = len(specs)
+        specs += [SuiteEpisodeSpec(n0 + i, fam, r.start + first + i) for i in range(per_family)]
     return specs
 
 
 def run_suite_spec(spec: SuiteEpisodeSpec, agent_spec: str, backend: str = "kinematic") -> EpisodeRecord:
     """Run one agent on one suite episode (safe in any process): the episode's world, start, goal, step
-    budget, sensing profile and goal tolerance, on ``backend``'s EKF-SLAM env."""
+    budget, sensing profile, goal tolerance and pedestrians (crowd), on ``backend``'s EKF-SLAM env."""
     import gymnasium as gym
 
     import navgym  # noqa: F401
@@ -107,7 +109,9 @@ def run_suite_spec(spec: SuiteEpisodeSpec, agent_spec: str, backend: str = "kine
         goal_tolerance_m=st.goal_tolerance_m,
         **env_kwargs,
     )
-    options = {"start": tuple(float(v) for v in ep.start), "goal": tuple(float(v) for v in ep.goal[:2])}
+    options: dict[str, Any] = {"start": tuple(float(v) for v in ep.start), "goal": tuple(float(v) for v in ep.goal[:2])}
+    if "pedestrians" in ep.extras:  # the crowd: the simulator walks them, the lidar sees them, contact = collision
+        options["pedestrians"] = tuple(ep.extras["pedestrians"])
     try:
         rec = run_episode(env, agent, seed=spec.seed, options=options, episode=spec.episode_id)
     finally:

@@ -6,7 +6,7 @@
 | ``clutter`` | 6-9 x 5-7 m rooms, boxes, tables on 2.2-3.0 cm legs, 0-2 pillars | path 3-15 m | 1500 | yes |
 | ``unknown`` | office floors | room -> another room, path 8-25 m, goal occluded from the start | 3000 | no |
 | ``tb3`` | even seeds turtlebot3_world, odd seeds ``random-<seed>`` | inside the arena, >= 1 m apart | 600 | yes |
-| ``crowd`` | 8-12 x 6-9 m halls, 4-8 walking pedestrians (not rendered yet) | path 5-15 m | 1500 | yes |
+| ``crowd`` | 8-12 x 6-9 m halls, 4-8 walking pedestrians (the simulators walk them) | path 5-15 m | 1500 | yes |
 
 Held-out (``test``) seeds are [9000, 10000) in every family and training seeds [0, 9000); for ``tb3`` this
 keeps ``navgym compare``'s held-out ``random-9000`` on out of training. The path length is the shortest
@@ -228,9 +228,7 @@ SCENARIOS: dict[str, Scenario] = {
             "unknown", "office floors, no map given, goal occluded at the start", UNKNOWN_SETTINGS, unknown_episode
         ),
         _scenario("tb3", "turtlebot3_world and 5 m random rooms (continuity)", TB3_SETTINGS, tb3_episode),
-        _scenario(
-            "crowd", "halls with walking pedestrians (simulators do not render them yet)", CROWD_SETTINGS, crowd_episode
-        ),
+        _scenario("crowd", "halls with walking pedestrians (reset option pedestrians)", CROWD_SETTINGS, crowd_episode),
     )
 }
 
