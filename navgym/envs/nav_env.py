@@ -2,121 +2,45 @@
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import os
-from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from navgym.constants import LIDAR_SCAN_PERIOD_S, MAX_ANGULAR_RADPS, MAX_LINEAR_MPS, ROBOT_RADIUS_M, SCAN_OFFSET_X_M
+from navgym.constants import LIDAR_SCAN_PERIOD_S, SCAN_OFFSET_X_M
+from navgym.envs.judge import EpisodeJudge, PoseEstimator
+from navgym.envs.nav_inputs import (
+    ACTION_HIGH,
+    ACTION_LOW,
+    GOAL_BOUND_M,
+    NavConfig,
+    as_goal,
+    clipped_action,
+    nav_config,
+    reset_options,
+)
 from navgym.envs.render import TopDownRenderer
-from navgym.envs.reward import RewardWeights, dead_reckon, goal_distance, reward_terms
+from navgym.envs.reward import goal_distance, reward_terms
 from navgym.geometry import as_pose
 from navgym.robot.backend import RobotBackend, SensorFrame, Twist
-from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.sim.factory import make_backend
 from navgym.worlds import World, check_reachable, make_world, sample_start_goal
 
+# NavConfig and the bounds live in nav_inputs, PoseEstimator in judge; importable from here as before
+__all__ = ["ACTION_HIGH", "ACTION_LOW", "FAULT_EXTRAS", "GOAL_BOUND_M", "NavConfig", "NavEnv", "PoseEstimator"]
+
 log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
-
-ACTION_LOW = np.array([-MAX_LINEAR_MPS, -MAX_ANGULAR_RADPS])
-ACTION_HIGH = np.array([MAX_LINEAR_MPS, MAX_ANGULAR_RADPS])
-GOAL_BOUND_M = 100.0  # |goal x|, |goal y| bound of the observation space (any indoor world fits)
-
-
-@dataclass(frozen=True)
-class NavConfig:
-    """Everything NavEnv does that is not the backend or the world (see the env docstring)."""
-
-    goal_tolerance_m: float = 0.2
-    reward: RewardWeights = field(default_factory=RewardWeights)
-    start: tuple[float, float, float] | None = None  # fixed start pose; None: sampled per reset
-    goal: tuple[float, float] | None = None  # fixed goal; None: sampled per reset
-    min_start_goal_distance_m: float = 1.0
-    start_margin_m: float = ROBOT_RADIUS_M + 0.1  # sampled starts/goals keep this clearance
-    control_period_s: float = LIDAR_SCAN_PERIOD_S
-    lidar: LidarConfig = field(default_factory=LidarConfig)
-    odometry: OdometryNoiseConfig = field(default_factory=OdometryNoiseConfig)
-    sensing: str = "datasheet"  # simulated sensor/odometry error profile (navgym.robot.sensing)
-    world_seed: int = 0  # for world="random"
-    render_resolution_m: float = 0.02
-    backend_kwargs: Mapping[str, Any] = field(default_factory=dict)  # e.g. {"physics_hz": 240}
-
-    def __post_init__(self) -> None:
-        for name in ("goal_tolerance_m", "control_period_s", "render_resolution_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        for name in ("min_start_goal_distance_m", "start_margin_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-        if self.start is not None:
-            object.__setattr__(self, "start", tuple(float(v) for v in as_pose(self.start)))
-        if self.goal is not None:
-            g = np.asarray(self.goal, dtype=np.float64).reshape(-1)
-            if g.shape != (2,) or not np.all(np.isfinite(g)):
-                raise ValueError(f"goal must be a finite (x, y), got {self.goal!r}")
-            object.__setattr__(self, "goal", (float(g[0]), float(g[1])))
-        # plain mappings (JSON from an EnvSpec) become the config objects
-        for name, cls in (("reward", RewardWeights), ("lidar", LidarConfig), ("odometry", OdometryNoiseConfig)):
-            v = getattr(self, name)
-            if isinstance(v, Mapping):
-                object.__setattr__(self, name, cls(**v))
-        if not isinstance(self.reward, RewardWeights):
-            raise ValueError(f"reward must be a RewardWeights, got {type(self.reward).__name__}")
-
-
-@runtime_checkable
-class PoseEstimator(Protocol):
-    """Localises the robot from the frames NavEnv receives (e.g. the SLAM wrapper's pipeline).
-
-    NavEnv calls ``on_reset`` with the first frame of an episode and ``on_step`` with every later frame,
-    before it judges the step; each returns the estimated pose (x, y, theta) in the world frame. Without
-    ground truth (real robot) that estimate judges the goal and the progress reward
-    (``info["judge"] == judge_name``).
-    """
-
-    judge_name: str
-
-    def on_reset(self, frame: SensorFrame, start_pose: FloatArray, world: World | None) -> FloatArray: ...
-
-    def on_step(self, frame: SensorFrame) -> FloatArray: ...
-
 
 # SensorFrame.extras a real backend sets that a caller must see in info (navgym.real.backend)
 FAULT_EXTRAS = (
     "opencr_reboot", "opencr_reboots", "opencr_retries", "opencr_data_glitches", "battery_low", "battery_v",
 )  # fmt: skip
-
-
-def _as_action(action: Any) -> FloatArray:
-    """The action as float64, refusing what only looks numeric: strings, mappings, booleans, complex."""
-    what = "action must be (v [m/s], omega [rad/s]) as 2 real numbers"
-    if isinstance(action, (str, bytes, Mapping, bool, complex, np.bool_)):
-        raise ValueError(f"{what}, got a {type(action).__name__}: {action!r}")
-    try:
-        a = np.asarray(action)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{what}, got {type(action).__name__}: {exc}") from None
-    if a.dtype.kind not in "iuf":  # b (bool), c (complex), U/S (strings), O (objects, e.g. dicts in a list)
-        raise ValueError(f"{what}, got an array of dtype {a.dtype} ({type(action).__name__})")
-    return a.astype(np.float64)
-
-
-def _as_goal(g: Any) -> FloatArray:
-    a = np.asarray(g, dtype=np.float64).reshape(-1)
-    if a.shape != (2,) or not np.all(np.isfinite(a)) or np.any(np.abs(a) > GOAL_BOUND_M):
-        raise ValueError(f"goal must be a finite (x, y) with |x|, |y| <= {GOAL_BOUND_M} m, got {g!r}")
-    return a
 
 
 class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
@@ -239,14 +163,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         config: NavConfig | None = None,
         **config_overrides: Any,
     ) -> None:
-        base = config or NavConfig()
-        if not isinstance(base, NavConfig):
-            raise ValueError(f"config must be a NavConfig, got {type(base).__name__}")
-        allowed = {f.name for f in dataclasses.fields(NavConfig)}
-        bad = set(config_overrides) - allowed
-        if bad:
-            raise ValueError(f"unknown NavEnv option(s) {sorted(bad)}; allowed: {sorted(allowed)}")
-        self.config = dataclasses.replace(base, **config_overrides) if config_overrides else base
+        self.config = nav_config(config, config_overrides)
         # "human" is the PyBullet GUI: only on that backend, and only where a display exists (without one
         # PyBullet's GUI exits the interpreter); other backends draw rgb_array frames only
         headless = not bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
@@ -284,9 +201,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.goal = np.zeros(2)
         self.start_pose = np.zeros(3)
         self.last_frame: SensorFrame | None = None
-        self._odom_pose = np.zeros(3)
-        self._estimator: PoseEstimator | None = None
-        self._est_pose: FloatArray | None = None
+        self._judge = EpisodeJudge()
         self._distance = 0.0
         self._path: list[FloatArray] = []
         self._renderer: TopDownRenderer | None = None
@@ -330,12 +245,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def set_pose_estimator(self, estimator: PoseEstimator | None) -> None:
         """Register the estimator that sees every frame and judges episodes without ground truth (None
         removes it). Takes effect at the next reset."""
-        if estimator is not None and not isinstance(estimator, PoseEstimator):
-            raise ValueError(
-                f"estimator must implement PoseEstimator (judge_name, on_reset, on_step), got {estimator!r}"
-            )
-        self._estimator = estimator
-        self._est_pose = None
+        self._judge.set_estimator(estimator)
         self._needs_reset = True
 
     # ------------------------------------------------------------------ gymnasium API
@@ -343,10 +253,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
-        options = dict(options or {})
-        bad = set(options) - {"start", "goal", "world", "pedestrians"}
-        if bad:
-            raise ValueError(f"unknown reset option(s) {sorted(bad)}; allowed: 'start', 'goal', 'world', 'pedestrians'")
+        options = reset_options(options)
         backend = self.backend
         backend_opts: dict[str, Any] = {}
         if options.get("pedestrians") is not None:
@@ -375,15 +282,13 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             backend_opts["start"] = tuple(start_pose)
         frame = backend.reset(seed=int(self.np_random.integers(2**63 - 1)), options=backend_opts)
         self.start_pose, self.goal = start_pose, goal_xy
-        self._odom_pose = start_pose.copy()
         self.last_frame = frame
-        if self._estimator is not None:
-            self._est_pose = as_pose(self._estimator.on_reset(frame, start_pose.copy(), self.world))
-        pose = self._judge_pose(frame)
+        self._judge.reset(frame, start_pose, self.world)
+        pose = self._judge.pose(frame)
         self._distance = goal_distance(pose, self.goal)
         self._path = [pose[:2].copy()]
         self._needs_reset = False
-        info = self._info(frame, judge=self._judge_name(frame))
+        info = self._info(frame, judge=self._judge.name(frame))
         info["is_success"] = False
         if frame.pose_true is not None and self.world is not None:
             info["world_name"] = self.world.name
@@ -392,29 +297,21 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise RuntimeError("NavEnv.step() called before reset()")
-        a = _as_action(action)
-        if a.shape != (2,):
-            raise ValueError(f"action must have shape (2,) = (v [m/s], omega [rad/s]), got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {a.tolist()}")
-        clipped = np.clip(a, ACTION_LOW, ACTION_HIGH)
-        was_clipped = bool(np.any(clipped != a))
+        clipped, was_clipped = clipped_action(action)
         prev = self.last_frame
         if prev is None:
             raise RuntimeError("NavEnv.step() called before reset()")
         frame = self.backend.step(Twist(float(clipped[0]), float(clipped[1])), self.config.control_period_s)
-        self._odom_pose = dead_reckon(self._odom_pose, frame.ticks - prev.ticks)
+        self._judge.step(frame, prev)
         self.last_frame = frame
-        if self._estimator is not None:
-            self._est_pose = as_pose(self._estimator.on_step(frame))
-        pose = self._judge_pose(frame)
+        pose = self._judge.pose(frame)
         dist = goal_distance(pose, self.goal)
         reached = dist <= self.config.goal_tolerance_m
         collision = bool(frame.collision)
         terms = reward_terms(self._distance, dist, reached, collision, self.config.reward)
         self._distance = dist
         self._path.append(pose[:2].copy())
-        info = self._info(frame, judge=self._judge_name(frame))
+        info = self._info(frame, judge=self._judge.name(frame))
         info["reward_terms"] = terms
         info["is_success"] = bool(reached and not collision)
         info["action_clipped"] = was_clipped
@@ -432,7 +329,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 self.world, self.config.render_resolution_m, centre_xy=centre, half_extent_m=half
             )
         frame = self.last_frame
-        pose = self._judge_pose(frame) if frame is not None else None
+        pose = self._judge.pose(frame) if frame is not None else None
         pts = None
         if frame is not None and pose is not None:
             c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -459,7 +356,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def _pick_start_goal(self, start: Any, goal: Any) -> tuple[FloatArray, FloatArray]:
         c = self.config
         s = None if start is None else as_pose(start)
-        g = None if goal is None else _as_goal(goal)
+        g = None if goal is None else as_goal(goal)
         if s is not None and g is not None:
             if self.world is not None:
                 check_reachable(self.world, s, g, tolerance_m=c.goal_tolerance_m)
@@ -477,16 +374,6 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             _, s_xy = sample_start_goal(self.world, self.np_random, start=(g[0], g[1], 0.0), **kw)
             return np.array([s_xy[0], s_xy[1], self.np_random.uniform(-np.pi, np.pi)]), g
         return sample_start_goal(self.world, self.np_random, **kw)  # type: ignore[arg-type]
-
-    def _judge_pose(self, frame: SensorFrame) -> FloatArray:
-        if frame.pose_true is not None:
-            return np.asarray(frame.pose_true, dtype=np.float64)
-        return self._est_pose if self._est_pose is not None else self._odom_pose
-
-    def _judge_name(self, frame: SensorFrame) -> str:
-        if frame.pose_true is not None:
-            return "ground_truth"
-        return self._estimator.judge_name if self._estimator is not None else "odometry"
 
     def _sanitised_scan(self, frame: SensorFrame) -> tuple[NDArray[np.float32], NDArray[np.bool_], int]:
         """The frame's scan inside the observation space: a NaN, infinite, negative or beyond-max range (a

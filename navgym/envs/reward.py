@@ -1,4 +1,5 @@
-"""NavEnv's reward terms, episode-end judgement and the env's own dead reckoning (pure numpy)."""
+"""NavEnv's reward terms, the goal distance and the env's own dead reckoning (pure numpy); which pose judges an
+episode is decided in ``navgym.envs.judge``."""
 
 from __future__ import annotations
 

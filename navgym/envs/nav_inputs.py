@@ -1,0 +1,124 @@
+"""What ``NavEnv`` accepts, checked before it touches the backend: its config (``NavConfig`` and keyword
+overrides), actions, goals and reset options. Every refusal is a ValueError naming the bad value and what is
+allowed (inputs fail closed)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from navgym.constants import LIDAR_SCAN_PERIOD_S, MAX_ANGULAR_RADPS, MAX_LINEAR_MPS, ROBOT_RADIUS_M
+from navgym.envs.reward import RewardWeights
+from navgym.geometry import as_pose
+from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
+
+FloatArray = NDArray[np.float64]
+
+ACTION_LOW = np.array([-MAX_LINEAR_MPS, -MAX_ANGULAR_RADPS])
+ACTION_HIGH = np.array([MAX_LINEAR_MPS, MAX_ANGULAR_RADPS])
+GOAL_BOUND_M = 100.0  # |goal x|, |goal y| bound of the observation space (any indoor world fits)
+RESET_OPTIONS = ("start", "goal", "world", "pedestrians")
+
+
+@dataclass(frozen=True)
+class NavConfig:
+    """Everything NavEnv does that is not the backend or the world (see the env docstring)."""
+
+    goal_tolerance_m: float = 0.2
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    start: tuple[float, float, float] | None = None  # fixed start pose; None: sampled per reset
+    goal: tuple[float, float] | None = None  # fixed goal; None: sampled per reset
+    min_start_goal_distance_m: float = 1.0
+    start_margin_m: float = ROBOT_RADIUS_M + 0.1  # sampled starts/goals keep this clearance
+    control_period_s: float = LIDAR_SCAN_PERIOD_S
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    odometry: OdometryNoiseConfig = field(default_factory=OdometryNoiseConfig)
+    sensing: str = "datasheet"  # simulated sensor/odometry error profile (navgym.robot.sensing)
+    world_seed: int = 0  # for world="random"
+    render_resolution_m: float = 0.02
+    backend_kwargs: Mapping[str, Any] = field(default_factory=dict)  # e.g. {"physics_hz": 240}
+
+    def __post_init__(self) -> None:
+        for name in ("goal_tolerance_m", "control_period_s", "render_resolution_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        for name in ("min_start_goal_distance_m", "start_margin_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        if self.start is not None:
+            object.__setattr__(self, "start", tuple(float(v) for v in as_pose(self.start)))
+        if self.goal is not None:
+            g = np.asarray(self.goal, dtype=np.float64).reshape(-1)
+            if g.shape != (2,) or not np.all(np.isfinite(g)):
+                raise ValueError(f"goal must be a finite (x, y), got {self.goal!r}")
+            object.__setattr__(self, "goal", (float(g[0]), float(g[1])))
+        # plain mappings (JSON from an EnvSpec) become the config objects
+        for name, cls in (("reward", RewardWeights), ("lidar", LidarConfig), ("odometry", OdometryNoiseConfig)):
+            v = getattr(self, name)
+            if isinstance(v, Mapping):
+                object.__setattr__(self, name, cls(**v))
+        if not isinstance(self.reward, RewardWeights):
+            raise ValueError(f"reward must be a RewardWeights, got {type(self.reward).__name__}")
+
+
+def nav_config(config: NavConfig | None, overrides: Mapping[str, Any]) -> NavConfig:
+    """``config`` (default ``NavConfig()``) with the keyword ``overrides`` of its fields applied."""
+    base = config or NavConfig()
+    if not isinstance(base, NavConfig):
+        raise ValueError(f"config must be a NavConfig, got {type(base).__name__}")
+    allowed = {f.name for f in dataclasses.fields(NavConfig)}
+    bad = set(overrides) - allowed
+    if bad:
+        raise ValueError(f"unknown NavEnv option(s) {sorted(bad)}; allowed: {sorted(allowed)}")
+    return dataclasses.replace(base, **overrides) if overrides else base
+
+
+def reset_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
+    """A copy of the reset ``options``, refusing any key not in RESET_OPTIONS."""
+    opts = dict(options or {})
+    bad = set(opts) - set(RESET_OPTIONS)
+    if bad:
+        raise ValueError(f"unknown reset option(s) {sorted(bad)}; allowed: {', '.join(map(repr, RESET_OPTIONS))}")
+    return opts
+
+
+def _as_action(action: Any) -> FloatArray:
+    """The action as float64, refusing what only looks numeric: strings, mappings, booleans, complex."""
+    what = "action must be (v [m/s], omega [rad/s]) as 2 real numbers"
+    if isinstance(action, (str, bytes, Mapping, bool, complex, np.bool_)):
+        raise ValueError(f"{what}, got a {type(action).__name__}: {action!r}")
+    try:
+        a = np.asarray(action)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what}, got {type(action).__name__}: {exc}") from None
+    if a.dtype.kind not in "iuf":  # b (bool), c (complex), U/S (strings), O (objects, e.g. dicts in a list)
+        raise ValueError(f"{what}, got an array of dtype {a.dtype} ({type(action).__name__})")
+    return a.astype(np.float64)
+
+
+def clipped_action(action: Any) -> tuple[FloatArray, bool]:
+    """(the action clipped to [ACTION_LOW, ACTION_HIGH], whether clipping changed it); a wrong shape, a
+    non-finite or a non-numeric value raises."""
+    a = _as_action(action)
+    if a.shape != (2,):
+        raise ValueError(f"action must have shape (2,) = (v [m/s], omega [rad/s]), got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be finite, got {a.tolist()}")
+    clipped = np.clip(a, ACTION_LOW, ACTION_HIGH)
+    return clipped, bool(np.any(clipped != a))
+
+
+def as_goal(g: Any) -> FloatArray:
+    """A goal (x, y) [m] inside the observation space's bound."""
+    a = np.asarray(g, dtype=np.float64).reshape(-1)
+    if a.shape != (2,) or not np.all(np.isfinite(a)) or np.any(np.abs(a) > GOAL_BOUND_M):
+        raise ValueError(f"goal must be a finite (x, y) with |x|, |y| <= {GOAL_BOUND_M} m, got {g!r}")
+    return a
