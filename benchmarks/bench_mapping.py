@@ -10,38 +10,17 @@ Baseline measured in the same run: a per-beam Python loop over the scalar Amanat
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-
 import numpy as np
 
+from benchmarks._setup import random_free_scans
+from benchmarks._timing import time_per_call
 from navgym.constants import SCAN_OFFSET_X_M
 from navgym.geometry import se2_compose
 from navgym.robot.sensor_models import LidarConfig, lidar_measure
 from navgym.slam.grid import GridConfig, OccupancyGrid
 from navgym.slam.landmarks import extract_landmarks
 from navgym.slam.raycast import traverse_segment_reference
-from navgym.worlds import World, make_world
-
-
-def _time_per_call(fn: Callable[[], object], min_time_s: float = 0.5, repeats: int = 5) -> float:
-    """Best-of-``repeats`` mean time per call [s] (the best run is least disturbed by other load)."""
-    fn()
-    n = 1
-    while True:
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        if time.perf_counter() - t0 > min_time_s / repeats:
-            break
-        n *= 2
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / n)
-    return best
+from navgym.worlds import make_world
 
 
 def _loop_update(grid: OccupancyGrid, pose: np.ndarray, scan: np.ndarray, valid: np.ndarray) -> None:
@@ -70,21 +49,6 @@ def _loop_update(grid: OccupancyGrid, pose: np.ndarray, scan: np.ndarray, valid:
         grid.observed[r, cc] = True
 
 
-def _random_pose_scans(
-    world: World, lc: LidarConfig, n: int, rng: np.random.Generator
-) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``n`` LDS-01 scans from random free poses (0.2 m clearance) in ``world``."""
-    xmin, ymin, xmax, ymax = world.bounds
-    out = []
-    while len(out) < n:
-        xy = rng.uniform([xmin, ymin], [xmax, ymax])
-        if not world.is_free(xy, 0.2):
-            continue
-        sp = se2_compose(np.array([*xy, rng.uniform(-np.pi, np.pi)]), np.array([SCAN_OFFSET_X_M, 0.0, 0.0]))
-        out.append(lidar_measure(world.ray_cast(sp[:2], sp[2] + lc.angles_rad, lc.max_range_m), rng, lc))
-    return out
-
-
 def main() -> None:
     world = make_world("turtlebot3_world")
     lc = LidarConfig()
@@ -94,17 +58,17 @@ def main() -> None:
     scan, valid = lidar_measure(world.ray_cast(sp[:2], sp[2] + lc.angles_rad, lc.max_range_m), rng, lc)
     all_valid = np.full(360, 3.5), np.ones(360, bool)  # worst case: every beam traced to max range
 
-    t_lm = _time_per_call(lambda: extract_landmarks(scan, valid))
+    t_lm = time_per_call(lambda: extract_landmarks(scan, valid), min_time_s=0.5)
     n_det = len(extract_landmarks(scan, valid))
-    many = _random_pose_scans(world, lc, 100, rng)
-    t_many = _time_per_call(lambda: [extract_landmarks(s, v) for s, v in many], repeats=3) / len(many)
+    many = [(r, v) for _, r, v in random_free_scans(world, lc, 100, rng)]
+    t_many = time_per_call(lambda: [extract_landmarks(s, v) for s, v in many], min_time_s=0.5, repeats=3) / len(many)
     det_many = sum(len(extract_landmarks(s, v)) for s, v in many) / len(many)
     size = 384 * 0.05  # the TurtleBot3 map: 384 x 384 cells at 0.05 m
     grids = {t: OccupancyGrid(size, size, 0.05, (-9.6, -9.6), GridConfig(traversal=t)) for t in ("numba", "numpy")}
-    t_grid = {t: _time_per_call(lambda g=g: g.update(pose, scan, valid)) for t, g in grids.items()}
-    t_grid_max = {t: _time_per_call(lambda g=g: g.update(pose, *all_valid)) for t, g in grids.items()}
+    t_grid = {t: time_per_call(lambda g=g: g.update(pose, scan, valid), 0.5) for t, g in grids.items()}
+    t_grid_max = {t: time_per_call(lambda g=g: g.update(pose, *all_valid), 0.5) for t, g in grids.items()}
     grid = grids["numpy"]
-    t_loop = _time_per_call(lambda: _loop_update(grid, pose, scan, valid), min_time_s=0.5, repeats=3)
+    t_loop = time_per_call(lambda: _loop_update(grid, pose, scan, valid), min_time_s=0.5, repeats=3)
 
     print("| operation | time per scan [ms] | target [ms] | ratio to loop baseline |")
     print("|---|---:|---:|---:|")

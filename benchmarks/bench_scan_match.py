@@ -14,15 +14,13 @@ Run: ``.venv/bin/python -m benchmarks scan_match``.
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Callable
 
 import numpy as np
 
-from navgym.constants import SCAN_OFFSET_X_M
-from navgym.geometry import se2_compose
+from benchmarks._setup import random_free_scans
+from benchmarks._timing import time_per_call
 from navgym.robot.backend import Twist
-from navgym.robot.sensor_models import LidarConfig, lidar_measure
+from navgym.robot.sensor_models import LidarConfig
 from navgym.slam.deskew import beam_times, deskew_scan
 from navgym.slam.grid import OccupancyGrid
 from navgym.slam.pose_update import heading_anchor, pose_update_inplace, relative_heading_update_inplace
@@ -32,41 +30,6 @@ from navgym.slam.stats import chi2_band, pose_error, pose_nees
 from navgym.worlds import World, make_world
 
 N_MATCHES = 200
-
-
-def _time_per_call(fn: Callable[[], object], min_time_s: float = 0.3, repeats: int = 5) -> float:
-    """Best-of-``repeats`` mean time per call [s] (the machine is shared: the best run is least disturbed)."""
-    fn()
-    n = 1
-    while True:
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        if time.perf_counter() - t0 > min_time_s / repeats:
-            break
-        n *= 2
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / n)
-    return best
-
-
-def _scans(world: World, lc: LidarConfig, n: int, rng: np.random.Generator) -> list[tuple[np.ndarray, ...]]:
-    """(pose, ranges, valid) of ``n`` LDS-01 scans from random free poses (0.2 m clearance)."""
-    xmin, ymin, xmax, ymax = world.bounds
-    out = []
-    while len(out) < n:
-        xy = rng.uniform([xmin, ymin], [xmax, ymax])
-        if not world.is_free(xy, 0.2):
-            continue
-        pose = np.array([*xy, rng.uniform(-np.pi, np.pi)])
-        sp = se2_compose(pose, np.array([SCAN_OFFSET_X_M, 0.0, 0.0]))
-        r, v = lidar_measure(world.ray_cast(sp[:2], sp[2] + lc.angles_rad, lc.max_range_m), rng, lc)
-        out.append((pose, r, v))
-    return out
 
 
 def _numpy_lattice(mmap: MatchMap, pts: np.ndarray, prior: np.ndarray, shifts: np.ndarray, dths: np.ndarray) -> float:
@@ -99,19 +62,24 @@ def _pybullet_step_s(world: World) -> float | None:
             if f.collision:
                 b.reset()
 
-        return _time_per_call(one, min_time_s=1.0, repeats=3)
+        return time_per_call(one, min_time_s=1.0, repeats=3)
     finally:
         b.close()
 
 
+def _true_pose_grid(world: World, lc: LidarConfig, rng: np.random.Generator) -> OccupancyGrid:
+    """A 384 x 384 grid at 0.05 m (the TurtleBot3 map size) of ``world`` from 200 scans at true poses."""
+    grid = OccupancyGrid(384 * 0.05, 384 * 0.05, 0.05, (-9.6, -9.6))
+    for pose, r, v in random_free_scans(world, lc, 200, rng):
+        grid.update(pose, r, v)
+    return grid
+
+
 def _matches(world: World, lc: LidarConfig, rng: np.random.Generator) -> tuple[MatchMap, list, list]:
     """The map of ``world`` from 200 scans at true poses, and N_MATCHES (truth, points, prior) with results."""
-    grid = OccupancyGrid(384 * 0.05, 384 * 0.05, 0.05, (-9.6, -9.6))
-    for pose, r, v in _scans(world, lc, 200, rng):
-        grid.update(pose, r, v)
-    mmap = MatchMap(grid)
+    mmap = MatchMap(_true_pose_grid(world, lc, rng))
     cases = []
-    for pose, r, v in _scans(world, lc, N_MATCHES, rng):
+    for pose, r, v in random_free_scans(world, lc, N_MATCHES, rng):
         off = np.array([rng.uniform(-0.08, 0.08), rng.uniform(-0.08, 0.08), math.radians(rng.uniform(-3, 3))])
         cases.append((pose, scan_points(r, v), pose + off))
     return mmap, cases, [match_scan(mmap, p, q) for _, p, q in cases]
@@ -136,13 +104,11 @@ def main() -> None:
     mmap, cases, results = _matches(world, lc, rng)
     bare = make_world("turtlebot3_world-nopillars")
     _, bare_cases, bare_results = _matches(bare, lc, rng)
-    grid = OccupancyGrid(384 * 0.05, 384 * 0.05, 0.05, (-9.6, -9.6))
-    for pose, r, v in _scans(world, lc, 200, rng):
-        grid.update(pose, r, v)
-    t_build = _time_per_call(lambda: MatchMap(grid), min_time_s=0.5, repeats=3)
+    grid = _true_pose_grid(world, lc, rng)
+    t_build = time_per_call(lambda: MatchMap(grid), min_time_s=0.5, repeats=3)
     cfg = mmap.config
     n_pts = np.mean([len(p) for _, p, _ in cases])
-    t_match = _time_per_call(lambda: [match_scan(mmap, p, q) for _, p, q in cases[:50]], repeats=3) / 50
+    t_match = time_per_call(lambda: [match_scan(mmap, p, q) for _, p, q in cases[:50]], repeats=3) / 50
     # the lattice alone, compiled and numpy, on the first case with the matcher's own lattice
     _, pts0, prior0 = cases[0]
     k = math.ceil(cfg.window_xy_m / mmap.resolution_m - 1e-9)
@@ -156,14 +122,14 @@ def main() -> None:
     def lattice() -> object:
         return coarse_scores_nb(mmap.coarse, mmap.log_unknown, ox, oy, mmap.resolution_m, sub, prior0, shifts, dths)
 
-    t_lat = _time_per_call(lattice)
-    t_lat_np = _time_per_call(lambda: _numpy_lattice(mmap, sub, prior0, shifts, dths), repeats=3)
+    t_lat = time_per_call(lattice)
+    t_lat_np = time_per_call(lambda: _numpy_lattice(mmap, sub, prior0, shifts, dths), repeats=3)
     # de-skew of one revolution turning at 1.5 rad/s, 5 odometry samples over it
-    _, r0, v0 = _scans(world, lc, 1, rng)[0]
+    _, r0, v0 = random_free_scans(world, lc, 1, rng)[0]
     stamps = np.linspace(0.0, 0.3, 5)
     hist = np.stack([0.1 * stamps, 0.02 * stamps, 1.5 * stamps], axis=1)
     tb = beam_times(0.25)
-    t_deskew = _time_per_call(lambda: deskew_scan(r0, v0, tb, stamps, hist, 0.25))
+    t_deskew = time_per_call(lambda: deskew_scan(r0, v0, tb, stamps, hist, 0.25))
     # pose updates on a joint state with 20 landmarks
     n = 3 + 2 * 20
     a = rng.normal(0.0, 0.05, (n, n))
@@ -179,9 +145,9 @@ def main() -> None:
         x, P = x0.copy(), p0.copy()
         relative_heading_update_inplace(x, P, heading_anchor(x, P), 0.01, 1e-5, work)
 
-    t_copy = _time_per_call(lambda: (x0.copy(), p0.copy()))
-    t_upd = max(_time_per_call(upd) - t_copy, 0.0)
-    t_rel = max(_time_per_call(rel) - t_copy, 0.0)
+    t_copy = time_per_call(lambda: (x0.copy(), p0.copy()))
+    t_upd = max(time_per_call(upd) - t_copy, 0.0)
+    t_rel = max(time_per_call(rel) - t_copy, 0.0)
     t_pyb = _pybullet_step_s(world)
 
     def ratio(t: float) -> str:

@@ -19,6 +19,7 @@ from navgym.planners import (
     StartOccupiedError,
     path_length,
 )
+from navgym.slam.grid import OccupancyGrid
 from tests.planners.test_paths import polyline_free_reference
 
 
@@ -27,6 +28,28 @@ def problem(seed: int, density: float):
     grid = random_obstacle_grid(rng, density)  # the comparison's 100 x 100 maps at 0.05 m
     ((s, g),) = sample_pairs(grid, rng, 1, min_distance_m=1.0)
     return grid, s, g
+
+
+def solved_on_random_maps(planner_cls: type, first_seed: int) -> tuple[int, int]:
+    """(solved, tried): ``planner_cls(seed=k)`` on the maps ``problem(first_seed + k, density)``, 20 per density."""
+    ok = total = 0
+    for density in DENSITIES:
+        for k in range(20):
+            grid, s, g = problem(first_seed + k, density)
+            total += 1
+            try:
+                planner_cls(seed=k).plan(grid, s, g)
+                ok += 1
+            except BudgetExhaustedError:
+                pass
+    return ok, total
+
+
+def walled_box() -> OccupancyGrid:
+    """30 x 30 cells at 0.05 m, free but for a closed square wall (rows/cols 10..20) enclosing cells 11..19."""
+    v = np.zeros((30, 30), dtype=int)
+    v[10:21, 10] = v[10:21, 20] = v[10, 10:21] = v[20, 10:21] = 100
+    return OccupancyGrid.from_array(v, 0.05)
 
 
 @settings(max_examples=25, deadline=None)
@@ -73,25 +96,12 @@ def test_different_seeds_differ() -> None:
 
 
 def test_success_rate_on_random_maps() -> None:
-    ok = total = 0
-    for density in DENSITIES:
-        for k in range(20):
-            grid, s, g = problem(1000 + k, density)
-            total += 1
-            try:
-                RRTPlanner(seed=k).plan(grid, s, g)
-                ok += 1
-            except BudgetExhaustedError:
-                pass
+    ok, total = solved_on_random_maps(RRTPlanner, 1000)
     assert ok / total >= 0.95, f"RRT solved {ok}/{total}"
 
 
 def test_typed_failures() -> None:
-    v = np.zeros((30, 30), dtype=int)
-    v[10:21, 10] = v[10:21, 20] = v[10, 10:21] = v[20, 10:21] = 100
-    from navgym.slam.grid import OccupancyGrid
-
-    grid = OccupancyGrid.from_array(v, 0.05)
+    grid = walled_box()
     with pytest.raises(NoPathError, match="different free regions"):
         RRTPlanner().plan(grid, (0.1, 0.1), (0.775, 0.775))
     with pytest.raises(StartOccupiedError, match=r"\(0\.525, 0\.525\)"):
@@ -106,8 +116,6 @@ def test_typed_failures() -> None:
 
 
 def test_close_goal_connects_directly() -> None:
-    from navgym.slam.grid import OccupancyGrid
-
     grid = OccupancyGrid.from_array(np.zeros((20, 20), dtype=int), 0.05)
     res = RRTPlanner().plan(grid, (0.3, 0.3), (0.4, 0.35, 1.0))
     assert res.expanded == 2 and len(res.path) == 2
@@ -212,22 +220,10 @@ def test_rrt_connect_matches_reference_free_and_reproducible(seed: int, density:
 
 def test_rrt_connect_success_rate_and_typed_failures() -> None:
     from navgym.planners import RRTConnectPlanner
-    from navgym.slam.grid import OccupancyGrid
 
-    ok = total = 0
-    for density in DENSITIES:
-        for k in range(20):
-            grid, s, g = problem(2000 + k, density)
-            total += 1
-            try:
-                RRTConnectPlanner(seed=k).plan(grid, s, g)
-                ok += 1
-            except BudgetExhaustedError:
-                pass
+    ok, total = solved_on_random_maps(RRTConnectPlanner, 2000)
     assert ok == total, f"RRT-Connect solved {ok}/{total}"
-    v = np.zeros((30, 30), dtype=int)
-    v[10:21, 10] = v[10:21, 20] = v[10, 10:21] = v[20, 10:21] = 100
-    grid = OccupancyGrid.from_array(v, 0.05)
+    grid = walled_box()
     with pytest.raises(NoPathError, match="different free regions"):
         RRTConnectPlanner().plan(grid, (0.1, 0.1), (0.775, 0.775))
     with pytest.raises(BudgetExhaustedError, match="max_iterations=1"):
