@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.constants import LIDAR_BEAMS
+from navgym.robot.description import LidarGeometry
 from navgym.slam.types import FloatArray
 
 __all__ = [
@@ -19,6 +20,7 @@ __all__ = [
     "is_closed",
     "is_closed_nb",
     "is_silhouette_nb",
+    "scan_is_closed",
     "scan_points",
     "silhouette_clusters_nb",
     "validate_scan",
@@ -31,12 +33,17 @@ def validate_scan(
     ranges: NDArray[np.floating] | list[float],
     valid: NDArray[np.bool_] | NDArray[np.integer] | list[bool],
     angles_rad: NDArray[np.floating] | list[float] | None,
+    *,
+    lidar: LidarGeometry | None = None,
 ) -> tuple[FloatArray, NDArray[np.bool_], FloatArray]:
     """Shape checks shared by landmark extraction and the grid update.
 
     Returns (ranges float64, returned mask, angles) where ``returned = valid & finite & range > 0``.
-    Raises ValueError for non-1-D or mismatched shapes, an empty scan, non-finite angles, and a
-    scan whose length is not ``LIDAR_BEAMS`` (360) when ``angles_rad`` is None.
+    With ``lidar`` (instead of ``angles_rad``) the angles are the scanner's (``angle_min_rad + i *
+    angle_increment_rad``) and a reading outside [range_min_m, range_max_m] is no return, as
+    ``sensor_msgs/LaserScan`` defines it. Raises ValueError for non-1-D or mismatched shapes, an empty
+    scan, non-finite angles, a scan whose length is not ``lidar.beams``, both ``angles_rad`` and
+    ``lidar``, and a scan whose length is not ``LIDAR_BEAMS`` (360) when neither is given.
     """
     r = np.asarray(ranges, dtype=np.float64)
     v = np.asarray(valid)
@@ -48,18 +55,27 @@ def validate_scan(
         if not (np.issubdtype(v.dtype, np.integer) or np.issubdtype(v.dtype, np.floating)):
             raise ValueError(f"valid must be bool or 0/1 integers, got dtype {v.dtype}")
         v = v != 0
-    if angles_rad is None:
+    if lidar is not None:
+        if angles_rad is not None:
+            raise ValueError("give angles_rad or lidar (whose angles they are), not both")
+        if r.size != lidar.beams:
+            raise ValueError(f"the lidar has {lidar.beams} beams, got a scan of {r.size}")
+        a: FloatArray = lidar.angles_rad
+    elif angles_rad is None:
         if r.size != LIDAR_BEAMS:
             raise ValueError(
-                f"a scan of {r.size} beams needs angles_rad (the default is {LIDAR_BEAMS} beams at i degrees)"
+                f"a scan of {r.size} beams needs angles_rad or a lidar geometry (the default is {LIDAR_BEAMS} beams "
+                "at i degrees)"
             )
-        a: FloatArray = np.arange(r.size, dtype=np.float64) * (2.0 * np.pi / r.size)
+        a = np.arange(r.size, dtype=np.float64) * (2.0 * np.pi / r.size)
     else:
         a = np.asarray(angles_rad, dtype=np.float64)
         if a.shape != r.shape or not np.all(np.isfinite(a)):
             raise ValueError(f"angles_rad must be finite with the shape of ranges {r.shape}, got {a.shape}")
     with np.errstate(invalid="ignore"):
         returned = v & np.isfinite(r) & (r > 0)
+        if lidar is not None:
+            returned &= (r >= lidar.range_min_m) & (r <= lidar.range_max_m)
     return r, returned, a
 
 
@@ -83,6 +99,13 @@ def is_closed_nb(angles: FloatArray) -> bool:
 def is_closed(angles: FloatArray) -> bool:
     """True if beam 0 follows beam B-1 by about one beam spacing (a full 360-degree scan)."""
     return bool(is_closed_nb(np.ascontiguousarray(angles, dtype=np.float64)))
+
+
+def scan_is_closed(angles: FloatArray, lidar: LidarGeometry | None) -> bool:
+    """Whether beam 0 neighbours beam B-1: the scanner's own geometry when known (``full_circle``: B beams
+    spaced 2 pi / B), else inferred from the angles (:func:`is_closed`). Only a closed scan merges clusters
+    across its ends or looks past an end for a silhouette; a 240-degree scan never wraps."""
+    return lidar.full_circle if lidar is not None else is_closed(angles)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -176,7 +199,7 @@ def silhouette_clusters_nb(
     idx: IntArray,
     r: FloatArray,
     returned: NDArray[np.bool_],
-    angles: FloatArray,
+    closed: bool,
     threshold_m: float,
     threshold_per_m: float,
     max_gap_beams: int,
@@ -187,10 +210,9 @@ def silhouette_clusters_nb(
     """(order, starts, ends) as :func:`cluster_bounds_nb` for the clusters that are silhouettes.
 
     ``pts`` (N, 2) / ``rng`` (N,) the points and ranges of the beams ``idx`` of the scan ``r`` (B,),
-    ``returned`` (B,) which beams have a point, ``angles`` (B,) the beam angles, ``sigma_r`` (B,) each beam's
-    1-sigma range noise.
+    ``returned`` (B,) which beams have a point, ``closed`` whether beam 0 follows beam B-1
+    (:func:`scan_is_closed`), ``sigma_r`` (B,) each beam's 1-sigma range noise.
     """
-    closed = is_closed_nb(angles)
     order, starts, ends = cluster_bounds_nb(
         pts, rng, idx, r.size, closed, threshold_m, threshold_per_m, max_gap_beams, min_points
     )

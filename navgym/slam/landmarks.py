@@ -1,9 +1,10 @@
 """Cylinder landmarks from a 2D scan (design document section 4.2, "Feature Extraction").
 
 Pipeline: scan (ranges + validity) -> Cartesian points in the scan frame -> clusters of consecutive
-points (with the 360-degree wrap-around merge) -> circle fit per cluster (eq. 4.2, centroid-shifted
-algebraic least squares solved with SVD) -> filters -> :class:`~navgym.slam.types.Detection` in the
-robot frame with a covariance from the fit. A cluster is kept only if (in order): both its ends are
+points (with the wrap-around merge when the scan covers the full circle) -> circle fit per cluster
+(eq. 4.2, centroid-shifted algebraic least squares solved with SVD) -> filters ->
+:class:`~navgym.slam.types.Detection` in the robot frame with a covariance from the fit. A cluster is
+kept only if (in order): both its ends are
 depth discontinuities (silhouette: a wall piece split off by noise is not), it is no wider than a
 pillar, the free fit's radius is within ``radius_tolerance_m`` of ``expected_radius_m`` with RMS
 residual <= ``max_residual_m`` (corners fit badly; a straight cluster fits a huge circle), the centre
@@ -14,15 +15,22 @@ pass a chi-square test against the range noise, and that circle beats the best s
 
 Conventions (decided here, tested in ``tests/slam/test_landmarks.py``):
 
-- A point exists for beam i iff ``valid[i]`` and its range is in (0, max_range_m]. NaN, inf, 0,
-  negative and too-long ranges are simply not points (never an error): garbage yields no detection.
+- A point exists for beam i iff ``valid[i]`` and its range is in (0, max_range_m] -- with a
+  :class:`~navgym.robot.description.LidarGeometry`, in [range_min_m, min(range_max_m, max_range_m)]
+  (``max_range_m`` None: the scanner's range_max_m, 3.5 m for the LDS-01 without a geometry). NaN, inf, 0,
+  negative and out-of-window ranges are simply not points (never an error): garbage yields no detection.
 - Clustering runs over the valid points in beam order. Two consecutive points join one cluster if
   their Euclidean distance is below ``cluster_threshold_m + cluster_threshold_per_m * r`` (r the
   nearer range: beam spacing and noise grow with range) AND at most ``max_gap_beams`` invalid
   beams lie between them (default 1: a single dropped beam inside a pillar does not split it; two
   do). ``max_gap_beams=0`` makes every invalid beam a break.
-- The scan is treated as closed (beam 0 follows beam B-1) when the angles span the full circle; the
-  last and first clusters are then merged under the same rule.
+- The scan is treated as closed (beam 0 follows beam B-1) when it spans the full circle: for a
+  geometry, ``LidarGeometry.full_circle`` (B x increment = 2 pi); for bare angles, when the step from
+  the last beam to the first is about one beam spacing. The last and first clusters are then merged under
+  the same rule, and a cluster ending at beam B-1 looks at beam 0 for its silhouette. An open scan (e.g.
+  683 beams over 240 degrees) never wraps: a cluster touching either end of it is clipped (no silhouette)
+  and gives no detection. Nothing else depends on the beam count or spacing: gaps are counted in beams,
+  distances in metres.
 
 Implementation: validation and the polar -> Cartesian points are numpy; clustering
 with the silhouette test (:mod:`navgym.slam.clustering`) and the fits with the other acceptance tests
@@ -42,9 +50,10 @@ from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from navgym.constants import LANDMARK_RADIUS_M, LIDAR_MAX_RANGE_M, SCAN_OFFSET_X_M
+from navgym.robot.description import LidarGeometry
 from navgym.robot.sensor_models import lds01_range_std_m
 from navgym.slam.circle_fit import CircleFit, accept_circles_nb, fit_circle, fit_circle_known_radius
-from navgym.slam.clustering import scan_points, silhouette_clusters_nb, validate_scan
+from navgym.slam.clustering import scan_is_closed, scan_points, silhouette_clusters_nb, validate_scan
 from navgym.slam.types import Detection, FloatArray
 
 logger = logging.getLogger(__name__)
@@ -82,7 +91,7 @@ class LandmarkConfig:
     (much better conditioned on short arcs; the free fit still decides acceptance).
     """
 
-    max_range_m: float = LIDAR_MAX_RANGE_M
+    max_range_m: float | None = None
     cluster_threshold_m: float = 0.10
     cluster_threshold_per_m: float = 0.03
     max_gap_beams: int = 1
@@ -106,13 +115,14 @@ class LandmarkConfig:
 
     def __post_init__(self) -> None:
         positive = (
-            "max_range_m",
             "cluster_threshold_m",
             "expected_radius_m",
             "radius_tolerance_m",
             "max_residual_m",
             "range_band_sigmas",
         )
+        if self.max_range_m is not None and not (np.isfinite(self.max_range_m) and self.max_range_m > 0):
+            raise ValueError(f"max_range_m must be finite and > 0 or None (the lidar's), got {self.max_range_m}")
         for name in positive:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -168,17 +178,23 @@ def extract_landmarks(
     valid: NDArray[np.bool_] | NDArray[np.integer] | list[bool],
     config: LandmarkConfig | None = None,
     angles_rad: NDArray[np.floating] | list[float] | None = None,
+    *,
+    lidar: LidarGeometry | None = None,
 ) -> list[Detection]:
     """Detect cylinders in one scan; returns detections in the ROBOT frame (section 4.2).
 
-    ``ranges`` (B,) [m] with 0.0 = no return; beam i at ``angles_rad[i]`` (default i degrees CCW for
-    B = 360). Each detection's z = (range, bearing) of the fitted centre shifted by
+    ``ranges`` (B,) [m] with 0.0 = no return; beam i at ``angles_rad[i]``, or as the scanner ``lidar``
+    places it (its angles, range window and whether it wraps around), or by default i degrees CCW for
+    B = 360 (the LDS-01). Each detection's z = (range, bearing) of the fitted centre shifted by
     ``config.sensor_offset_xy`` (scan frame -> base_footprint); R = G Sigma_c G^T + floors, with
     Sigma_c from the linearised fit and G the Cartesian -> polar Jacobian; floors per :class:`LandmarkConfig`.
     """
     cfg = config or LandmarkConfig()
-    r, returned, angles = validate_scan(ranges, valid, angles_rad)
-    returned &= r <= cfg.max_range_m  # farther readings are not points (and cannot overflow)
+    r, returned, angles = validate_scan(ranges, valid, angles_rad, lidar=lidar)
+    max_range = cfg.max_range_m
+    if max_range is None:
+        max_range = LIDAR_MAX_RANGE_M if lidar is None else lidar.range_max_m
+    returned &= r <= max_range  # farther readings are not points (and cannot overflow)
     idx = np.flatnonzero(returned)
     sigma_beam = np.ascontiguousarray(cfg.range_std_m(r), dtype=np.float64)  # the sensor model, per beam
     pts = scan_points(r[idx], angles[idx])
@@ -189,7 +205,7 @@ def extract_landmarks(
         idx,
         np.ascontiguousarray(r),
         returned,
-        np.ascontiguousarray(angles),
+        scan_is_closed(angles, lidar),
         float(cfg.cluster_threshold_m),
         float(cfg.cluster_threshold_per_m),
         int(cfg.max_gap_beams),
