@@ -106,13 +106,15 @@ def _parser() -> argparse.ArgumentParser:
     rc.set_defaults(run=_real_check)
 
     t = cmd("train", "train the SB3 baseline (extra: rl)", _train)
-    t.add_argument("--algo", default="ppo", choices=["ppo", "sac"])
+    t.add_argument("--algo", default="ppo", choices=["ppo", "sac", "ppo-map"], help="ppo-map: the CNN map policy")
     t.add_argument("--env", default="EKFNavFast-v0", help="env id (its entry in the hyperparameter YAML)")
     t.add_argument("--timesteps", type=int, default=200_000)
     t.add_argument("--n-envs", type=int, default=2)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--hyperparams", default=None, help="RL Zoo-style YAML (default: the packaged one)")
     t.add_argument("--out", default="runs/ppo")
+    t.add_argument("--train-seeds", default=None, metavar="START:STOP", help="ppo-map: suite training seed range")
+    t.add_argument("--time-limit-min", type=float, default=None, help="ppo-map: stop (and save) after this long")
 
     e = cmd("evaluate", "evaluate a saved SB3 model (extra: rl)", _evaluate)
     e.add_argument("model", help="a `navgym train` output folder")
@@ -230,10 +232,37 @@ def _train(args: argparse.Namespace) -> tuple[str, int]:
     from navgym.agents.train import train_baseline
 
     opts = _kw(args, "timesteps", "n_envs", "seed", "out", "hyperparams")
+    if args.algo == "ppo-map":
+        return _train_map(args, opts)
+    if args.train_seeds is not None or args.time_limit_min is not None:
+        raise UsageError("--train-seeds and --time-limit-min: only with --algo ppo-map")
     res = train_baseline(args.env, args.algo, **opts)
     curve = "" if res.learning_curve is None else f" (learning curve {res.learning_curve}, "
     curve += "" if res.learning_curve is None else f"final success rate {res.final_success_rate:.2f})"
     return f"model saved to {res.model_path}{curve}", 0
+
+
+def _train_map(args: argparse.Namespace, opts: dict[str, Any]) -> tuple[str, int]:
+    seeds = None
+    if args.train_seeds is not None:
+        parts = args.train_seeds.split(":")
+        if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+            raise UsageError(f"--train-seeds must be START:STOP (integers), got {args.train_seeds!r}")
+        seeds = (int(parts[0]), int(parts[1]))
+        from navgym.agents.map_policy import check_train_seeds  # before any env or model is built
+        from navgym.scenarios import get_scenario, list_scenarios
+
+        check_train_seeds(seeds, [get_scenario(f) for f in list_scenarios()])
+    if args.time_limit_min is not None and not (math.isfinite(args.time_limit_min) and args.time_limit_min > 0):
+        raise UsageError(f"--time-limit-min must be a finite number > 0, got {args.time_limit_min}")
+    from navgym.agents.train import train_map_policy
+
+    limit = None if args.time_limit_min is None else 60.0 * args.time_limit_min
+    res = train_map_policy(args.env, train_seeds=seeds, time_limit_s=limit, **opts)
+    return (
+        f"model saved to {res.model_path} after {res.timesteps} steps ({res.steps_per_s:.1f} steps/s, "
+        f"{res.episodes} episodes; curve {res.curve_csv}, {res.curve_png})"
+    ), 0
 
 
 def _evaluate(args: argparse.Namespace) -> tuple[str, int]:

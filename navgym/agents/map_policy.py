@@ -159,6 +159,8 @@ class ScenarioCurriculum(gym.Wrapper):
         p_mix_max: float = 0.6,
         ramp_episodes: int = 200,
         pool_seeds: int = 200,
+        seeds: Sequence[int] | None = None,
+        weights: Mapping[str, float] | None = None,
     ) -> None:
         super().__init__(env)
         fams = tuple(families)
@@ -172,11 +174,32 @@ class ScenarioCurriculum(gym.Wrapper):
                 f"{p_mix_max}, {ramp_episodes}, {pool_seeds}, map-not-given {bad}"
             )
         self.base, self.p_mix_max, self.ramp_episodes = base, float(p_mix_max), int(ramp_episodes)
-        self.pool_seeds = min(int(pool_seeds), min(len(s.train_seeds) for s in self.scenarios.values()))
+        if seeds is None:
+            first = max(s.train_seeds.start for s in self.scenarios.values())
+            stop = first + min(int(pool_seeds), min(len(s.train_seeds) for s in self.scenarios.values()))
+        else:
+            first, stop = check_train_seeds(seeds, self.scenarios.values())
+        self.seed_range = (int(first), int(stop))
+        self.pool_seeds = stop - first
+        self.weights: dict[str, float] | None = None
+        if weights is not None:
+            self.set_weights(weights)
         self.episodes = 0
         self.last_key = ""
+        self._max_steps, self._steps, self._return = 0, 0, 0.0
         self._cache: dict[tuple[str, int], Any] = {}
         self._rng = np.random.default_rng()
+
+    def set_weights(self, weights: Mapping[str, float]) -> None:
+        """Draw families with these relative weights from now on (a curriculum stage), instead of the ramp."""
+        w = {str(k): float(v) for k, v in weights.items()}
+        unknown = sorted(set(w) - set(self.scenarios))
+        if unknown or not w or any(not (np.isfinite(v) and v >= 0) for v in w.values()) or sum(w.values()) <= 0:
+            raise ValueError(
+                f"weights must map families of {sorted(self.scenarios)} to finite values >= 0 with a positive "
+                f"sum, got {weights} (unknown {unknown})"
+            )
+        self.weights = w
 
     @property
     def p_mix(self) -> float:
@@ -187,19 +210,66 @@ class ScenarioCurriculum(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        others = [f for f in self.scenarios if f != self.base]
         fam = self.base
-        if others and self._rng.random() < self.p_mix:
-            fam = others[int(self._rng.integers(len(others)))]
+        if self.weights is not None:
+            names = list(self.weights)
+            p = np.array([self.weights[k] for k in names])
+            fam = names[int(self._rng.choice(len(names), p=p / p.sum()))]
+        else:
+            others = [f for f in self.scenarios if f != self.base]
+            if others and self._rng.random() < self.p_mix:
+                fam = others[int(self._rng.integers(len(others)))]
         sc = self.scenarios[fam]
-        s = sc.train_seeds.start + int(self._rng.integers(self.pool_seeds))
+        s = self.seed_range[0] + int(self._rng.integers(self.pool_seeds))
         if (fam, s) not in self._cache:
             self._cache[(fam, s)] = sc.episode(s, split="train")
         ep = self._cache[(fam, s)]
         self.episodes += 1
         self.last_key = ep.key
+        self._max_steps, self._steps, self._return = int(ep.settings.max_steps), 0, 0.0
         opts = {"world": ep.world, "start": tuple(ep.start), "goal": tuple(ep.goal), **(options or {})}
         return self.env.reset(seed=seed, options=opts)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """The env's step, truncated at the episode's own budget (``settings.max_steps``: 600 in tb3, 2500 in
+        office); the env's TimeLimit must be at least the longest budget (``max_episode_steps``)."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._steps += 1
+        self._return += float(reward)
+        if self._max_steps and self._steps >= self._max_steps:
+            truncated = True
+        if terminated or truncated:  # the episode as the learner saw it (the Monitor inside misses this cut)
+            info = {**info, "curriculum_episode": self._episode_record(info)}
+        return obs, float(reward), bool(terminated), bool(truncated), info
+
+    def _episode_record(self, info: Mapping[str, Any]) -> dict[str, Any]:
+        return {
+            "key": self.last_key,
+            "family": self.last_key.split("/", 1)[0],
+            "return": self._return,
+            "length": self._steps,
+            "is_success": bool(info.get("is_success", False)),
+        }
+
+
+def check_train_seeds(seeds: Sequence[int], scenarios: Any) -> tuple[int, int]:
+    """``(start, stop)`` of a training seed range, checked to lie inside every scenario's training seeds;
+    ValueError naming the range and the held-out seeds it must avoid otherwise."""
+    if len(seeds) != 2 or any(isinstance(v, bool) or not isinstance(v, int | np.integer) for v in seeds):
+        raise ValueError(f"seeds must be two integers (start, stop), got {seeds!r}")
+    first, stop = int(seeds[0]), int(seeds[1])
+    if stop <= first or first < 0:
+        raise ValueError(f"seeds must satisfy 0 <= start < stop, got [{first}, {stop})")
+    for sc in scenarios:
+        tr, te = sc.train_seeds, sc.test_seeds
+        if first < te.stop and te.start < stop:
+            raise ValueError(
+                f"training seeds [{first}, {stop}) overlap the held-out seeds [{te.start}, {te.stop}) of "
+                f"{sc.name!r}; allowed: inside [{tr.start}, {tr.stop})"
+            )
+        if first < tr.start or stop > tr.stop:
+            raise ValueError(f"training seeds [{first}, {stop}) of {sc.name!r} must lie inside [{tr.start}, {tr.stop})")
+    return first, stop
 
 
 def wrap_map_env(env: gym.Env, n_sectors: int = 36, curriculum: Mapping[str, Any] | None = None) -> gym.Env:
@@ -267,13 +337,14 @@ def build_map_ppo(
     hyperparams: str | Path | None = None,
     subproc: bool = True,
     monitor_dir: str | Path | None = None,
-    curriculum: bool = True,
+    curriculum: bool | Mapping[str, Any] = True,
     device: str = "cpu",
     torch_threads: int | None = 1,
 ) -> tuple[PPO, VecEnv]:
     """The PPO model and its vectorised env from ``ppo_map.yml`` (``features_extractor_class`` added here,
     since the YAML's python-literal strings cannot name a class). ``curriculum=False`` drops the YAML's
-    ScenarioCurriculum (train in the env's own world). Returns (model, env); the caller closes the env.
+    ScenarioCurriculum (train in the env's own world); a mapping updates its keyword arguments (``seeds``,
+    ``weights``). Returns (model, env); the caller closes the env.
 
     ``torch_threads`` sets torch's intra-op threads for the process (None: leave them). One is the default:
     on the shared 2-core machine (load average ~7-9) two threads made a one-observation ``predict`` 15x
@@ -287,6 +358,7 @@ def build_map_ppo(
     n = int(n_envs or hp.pop("n_envs", 1))
     hp.pop("n_envs", None)
     hp.pop("n_timesteps", None)
+    hp.pop("curriculum_stages", None)  # the stage schedule belongs to the trainer (navgym.agents.train)
     n_sectors, cur = _curriculum_kwargs(hp)
     hp.pop("env_wrapper", None)
     env_kwargs = dict(hp.pop("env_kwargs", {}) or {})
@@ -300,7 +372,9 @@ def build_map_ppo(
         seed,
         env_kwargs=env_kwargs,
         n_sectors=n_sectors,
-        curriculum=cur if curriculum else None,
+        curriculum=None
+        if (curriculum is False or cur is None)
+        else {**cur, **(curriculum if isinstance(curriculum, Mapping) else {})},
         subproc=subproc,
         monitor_dir=monitor_dir,
     )

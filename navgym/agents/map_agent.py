@@ -1,0 +1,129 @@
+"""The trained map policy (``navgym train --algo ppo-map``) as an agent, and its score on held-out episodes of
+the scenario suite (issue 15). Extra: rl.
+
+:class:`MapSB3Agent` acts on raw ``EKFNav`` observations (with ``local_map``) through the same API as
+``SB3Agent``; :func:`run_suite_episodes` plays the held-out (``test``) episodes of one family with the
+model's env settings and the family's own step budget, one record per episode.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import pickle
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+from stable_baselines3 import PPO
+
+import navgym  # noqa: F401  (registers the env ids)
+from navgym.agents.map_policy import map_observation
+from navgym.agents.rl_obs import unit_to_action
+from navgym.agents.sb3 import SB3Agent
+from navgym.scenarios import get_scenario
+
+log = logging.getLogger(__name__)
+
+
+class MapSB3Agent(SB3Agent):
+    """A saved map policy: the observation gains ``local_map`` and only the vector keys are normalised
+    (VecNormalize's ``norm_obs_keys``; the image is scaled by SB3 itself)."""
+
+    @classmethod
+    def load(cls, model_dir: str | Path, name: str | None = None) -> MapSB3Agent:
+        d = Path(model_dir)
+        if d.suffix == ".zip":
+            d = d.parent
+        meta_path = d / "meta.json"
+        if not meta_path.exists():
+            raise FileNotFoundError(f"{meta_path} not found: {d} is not a `navgym train --algo ppo-map` output")
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        if meta.get("policy") != "map":
+            raise ValueError(f"{d} holds a {meta.get('policy', 'vector')!r} policy, not 'map' (use SB3Agent)")
+        model = PPO.load(d / "model.zip", device="cpu")
+        obs_rms, clip = None, 10.0
+        if (d / "vecnormalize.pkl").exists():
+            with open(d / "vecnormalize.pkl", "rb") as f:
+                vn = pickle.load(f)  # written by our own trainer
+            obs_rms, clip = vn.obs_rms, vn.clip_obs
+        agent = cls(
+            model,
+            n_sectors=int(meta["wrapper"].get("n_sectors", 36)),
+            obs_rms=obs_rms,
+            clip_obs=clip,
+            name=name or "sb3-ppo-map",
+        )
+        agent.env_kwargs = {k: v for k, v in dict(meta.get("env_kwargs") or {}).items() if k != "max_episode_steps"}
+        return agent
+
+    env_kwargs: dict[str, Any] = {}  # noqa: RUF012  (the env settings the model was trained with; set by load)
+
+    def _normalize(self, o: dict[str, NDArray[Any]]) -> dict[str, NDArray[Any]]:
+        if self.obs_rms is None:
+            return o
+        out = dict(o)
+        for k, rms in self.obs_rms.items():
+            z = (o[k] - rms.mean) / np.sqrt(rms.var + self.epsilon)
+            out[k] = np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+        return out
+
+    def act(self, obs: Mapping[str, Any]) -> NDArray[np.float32]:
+        if self._space is None:
+            raise RuntimeError("call reset(env, obs, info) before act()")
+        o = self._normalize(map_observation(obs, self.n_sectors))
+        a, _ = self.model.predict(o, deterministic=True)
+        return unit_to_action(a, self._space)
+
+
+@dataclass(frozen=True)
+class SuiteEpisode:
+    key: str
+    success: bool
+    collision: bool
+    timeout: bool
+    steps: int
+    path_length_m: float  # the episode's shortest path (the suite's)
+
+
+def run_suite_episodes(
+    agent: MapSB3Agent,
+    family: str,
+    n: int,
+    *,
+    first: int = 0,
+    env_id: str = "EKFNavFast-v0",
+) -> list[SuiteEpisode]:
+    """The first ``n`` held-out (``test``) episodes of ``family`` (from index ``first``), each in a fresh env
+    with the model's env settings, the episode's world/start/goal and the family's step budget."""
+    sc = get_scenario(family)
+    if not sc.map_given:
+        raise ValueError(f"family {family!r} does not give the map; the map policy is scored on map-given families")
+    out: list[SuiteEpisode] = []
+    for ep in sc.episodes("test", n, first):
+        env = gym.make(env_id, max_episode_steps=ep.settings.max_steps, **agent.env_kwargs)
+        try:
+            opts = {"world": ep.world, "start": tuple(ep.start), "goal": tuple(ep.goal)}
+            obs, info = env.reset(seed=ep.seed, options=opts)
+            agent.reset(env, obs, info)
+            steps, terminated, truncated = 0, False, False
+            while not (terminated or truncated):
+                obs, _r, terminated, truncated, info = env.step(agent.act(obs))
+                steps += 1
+            rec = SuiteEpisode(
+                ep.key,
+                bool(info.get("is_success", False)),
+                bool(info.get("collision", False)),
+                bool(truncated and not terminated),
+                steps,
+                float(ep.path_length_m),
+            )
+        finally:
+            env.close()
+        log.info("%s: success %s collision %s steps %d", rec.key, rec.success, rec.collision, rec.steps)
+        out.append(rec)
+    return out
