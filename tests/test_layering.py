@@ -11,11 +11,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "navgym"
 
-BASE = {"geometry", "constants", "assets"}
+BASE = {"geometry", "constants", "assets", "checks"}
 # unit -> the units it may import (besides itself). A unit is a top-level module or subpackage of navgym.
 ALLOWED: dict[str, set[str]] = {
     "geometry": set(),
     "constants": set(),
+    "checks": set(),  # config field checks (navgym/checks.py)
     "assets": set(),
     "worlds": BASE | {"robot", "slam"},  # a world from a map_server map reads it through slam.map_io
     "robot": BASE,

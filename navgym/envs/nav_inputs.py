@@ -5,7 +5,6 @@ allowed (inputs fail closed)."""
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -13,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from navgym.checks import check_fields, finite_nonnegative, finite_positive
 from navgym.constants import LIDAR_SCAN_PERIOD_S, MAX_ANGULAR_RADPS, MAX_LINEAR_MPS, ROBOT_RADIUS_M
 from navgym.envs.reward import RewardWeights
 from navgym.geometry import as_pose
@@ -45,14 +45,9 @@ class NavConfig:
     backend_kwargs: Mapping[str, Any] = field(default_factory=dict)  # e.g. {"physics_hz": 240}
 
     def __post_init__(self) -> None:
-        for name in ("goal_tolerance_m", "control_period_s", "render_resolution_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        for name in ("min_start_goal_distance_m", "start_margin_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        positive = ("goal_tolerance_m", "control_period_s", "render_resolution_m")
+        check_fields(self, positive, finite_positive, "a finite number > 0")
+        check_fields(self, ("min_start_goal_distance_m", "start_margin_m"), finite_nonnegative, "a finite number >= 0")
         if self.start is not None:
             object.__setattr__(self, "start", tuple(float(v) for v in as_pose(self.start)))
         if self.goal is not None:

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from navgym.checks import check_fields
 from navgym.slam.motion import dead_reckon as _arc_dead_reckon
 
 FloatArray = NDArray[np.float64]
@@ -25,10 +26,8 @@ class RewardWeights:
     time_penalty_per_step: float = 0.01
 
     def __post_init__(self) -> None:
-        for name in ("progress_weight_per_m", "success_bonus", "collision_penalty", "time_penalty_per_step"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {v}")
+        names = ("progress_weight_per_m", "success_bonus", "collision_penalty", "time_penalty_per_step")
+        check_fields(self, names, lambda v: math.isfinite(v) and v >= 0, "finite and >= 0")
 
 
 def reward_terms(

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym import constants as c
+from navgym.checks import check_fields, finite_number, finite_positive
 
 __all__ = ["BURGER", "PRESETS", "WAFFLE", "WAFFLE_PI", "LidarGeometry", "RobotDescription", "robot_preset"]
 
@@ -37,10 +38,8 @@ class LidarGeometry:
     def __post_init__(self) -> None:
         if not (isinstance(self.beams, int) and not isinstance(self.beams, bool) and self.beams > 0):
             raise ValueError(f"beams must be a positive int, got {self.beams!r}")
-        for name in ("angle_min_rad", "angle_increment_rad", "range_min_m", "range_max_m", "scan_period_s"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise ValueError(f"{name} must be a finite number, got {v!r}")
+        names = ("angle_min_rad", "angle_increment_rad", "range_min_m", "range_max_m", "scan_period_s")
+        check_fields(self, names, finite_number, "a finite number")
         if not (self.angle_increment_rad > 0 and self.angle_increment_rad * (self.beams - 1) < 2 * math.pi + 1e-9):
             raise ValueError(
                 "need 0 < angle_increment_rad and beams * increment <= 2 pi, "
@@ -82,15 +81,12 @@ class RobotDescription:
     base_link_z_m: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("wheel_radius_m", "wheel_separation_m", "robot_radius_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        check_fields(
+            self, ("wheel_radius_m", "wheel_separation_m", "robot_radius_m"), finite_positive, "a finite number > 0"
+        )
         if not (isinstance(self.ticks_per_rev, int) and self.ticks_per_rev > 0):
             raise ValueError(f"ticks_per_rev must be a positive int, got {self.ticks_per_rev!r}")
-        for name in ("lidar_x_m", "lidar_z_m", "base_link_z_m"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+        check_fields(self, ("lidar_x_m", "lidar_z_m", "base_link_z_m"), math.isfinite, "finite")
 
     @property
     def half_track_m(self) -> float:

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from navgym.checks import check_fields
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig, lds01_range_std_m
 
 __all__ = [
@@ -78,14 +79,10 @@ class LidarErrors:
     rotation_skew: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("range_scale_bound", "dropout_prob", "dropout_far_prob", "mixed_none_prob"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0.0 <= v < 1.0):
-                raise ValueError(f"{name} must be in [0, 1), got {v}")
-        for name in ("range_offset_bound_m", "dropout_far_start_m", "mixed_jump_m"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"{name} must be finite and >= 0, got {v}")
+        fractions = ("range_scale_bound", "dropout_prob", "dropout_far_prob", "mixed_none_prob")
+        check_fields(self, fractions, lambda v: math.isfinite(v) and 0.0 <= v < 1.0, "in [0, 1)")
+        lengths = ("range_offset_bound_m", "dropout_far_start_m", "mixed_jump_m")
+        check_fields(self, lengths, lambda v: math.isfinite(v) and v >= 0.0, "finite and >= 0")
         if not (math.isfinite(self.precision_band_sigmas) and self.precision_band_sigmas > 0):
             raise ValueError(f"precision_band_sigmas must be > 0, got {self.precision_band_sigmas}")
         if self.dropout_prob + self.dropout_far_prob >= 1.0:

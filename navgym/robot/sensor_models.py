@@ -13,6 +13,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from navgym.checks import check_fields
 from navgym.constants import (
     LIDAR_BEAMS,
     LIDAR_MAX_RANGE_M,
@@ -36,10 +37,7 @@ class OdometryNoiseConfig:
     enabled: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("wheel_scale_std", "slip_std"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and 0.0 <= v < 0.5):
-                raise ValueError(f"{name} must be in [0, 0.5), got {v}")
+        check_fields(self, ("wheel_scale_std", "slip_std"), lambda v: np.isfinite(v) and 0.0 <= v < 0.5, "in [0, 0.5)")
 
 
 class EncoderModel:
