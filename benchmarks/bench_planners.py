@@ -103,29 +103,34 @@ def _best_median(fn, n: int) -> tuple[float, float, object]:
     return float(np.min(ts)), float(np.median(ts)), out
 
 
-def _cold_compile_s() -> float:
-    """First A* call in a fresh process with an empty numba cache: the real JIT compile time."""
-    code = (
-        "import time, numpy as np; from navgym.planners import AStarPlanner, CostmapConfig, costmap_from_grid; "
-        "from navgym.slam.grid import OccupancyGrid; g = OccupancyGrid.from_array(np.zeros((8, 8), dtype=int), 0.05); "
-        "cm = costmap_from_grid(g, CostmapConfig(inflation_radius_m=0.0)); t = time.perf_counter(); "
-        "AStarPlanner().plan(cm, (0.01, 0.01), (0.39, 0.39)); print(time.perf_counter() - t)"
-    )
+def _cold_compile_s(code: str) -> float:
+    """The seconds that ``code`` prints last, run in a fresh process with an empty numba cache (its first
+    call of a kernel is then the real JIT compile time)."""
     with tempfile.TemporaryDirectory() as d:
         env = dict(os.environ, NUMBA_CACHE_DIR=d)
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1])
 
 
+COLD_ASTAR = (  # the first A* call
+    "import time, numpy as np; from navgym.planners import AStarPlanner, CostmapConfig, costmap_from_grid; "
+    "from navgym.slam.grid import OccupancyGrid; g = OccupancyGrid.from_array(np.zeros((8, 8), dtype=int), 0.05); "
+    "cm = costmap_from_grid(g, CostmapConfig(inflation_radius_m=0.0)); t = time.perf_counter(); "
+    "AStarPlanner().plan(cm, (0.01, 0.01), (0.39, 0.39)); print(time.perf_counter() - t)"
+)
+COLD_RRT = (  # the first RRT + RRT-Connect calls
+    "import time, numpy as np; from navgym.planners import RRTPlanner, RRTConnectPlanner, build_costmap; "
+    "cm = build_costmap(np.zeros((8, 8)), 0.05); t = time.perf_counter(); "
+    "RRTPlanner().plan(cm, (0.11, 0.11), (0.29, 0.29)); RRTConnectPlanner().plan(cm, (0.11, 0.11), (0.29, 0.29)); "
+    "print(time.perf_counter() - t)"
+)
+
+
 def _median(fn, n: int) -> tuple[float, object]:
     """(median time, last output) of ``n`` runs after one warm-up call."""
     fn()
-    ts, out = [], None
-    for _ in range(n):
-        t0 = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts)), out
+    _, median, out = _best_median(fn, n)
+    return median, out
 
 
 def _peer(name: str):
@@ -133,20 +138,6 @@ def _peer(name: str):
         return importlib.import_module(name)
     except ImportError:
         return None
-
-
-def _cold_compile_rrt_s() -> float:
-    """First RRT + RRT-Connect call in a fresh process with an empty numba cache."""
-    code = (
-        "import time, numpy as np; from navgym.planners import RRTPlanner, RRTConnectPlanner, build_costmap; "
-        "cm = build_costmap(np.zeros((8, 8)), 0.05); t = time.perf_counter(); "
-        "RRTPlanner().plan(cm, (0.11, 0.11), (0.29, 0.29)); RRTConnectPlanner().plan(cm, (0.11, 0.11), (0.29, 0.29)); "
-        "print(time.perf_counter() - t)"
-    )
-    with tempfile.TemporaryDirectory() as d:
-        env = dict(os.environ, NUMBA_CACHE_DIR=d)
-        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    return float(out.stdout.strip().splitlines()[-1])
 
 
 def _benchmark_maps(rng: np.random.Generator) -> dict[str, tuple[Costmap, np.ndarray, np.ndarray]]:
@@ -264,7 +255,7 @@ def main() -> None:
     first_call_s = time.perf_counter() - t0  # compile, or load from numba's on-disk cache
     for cls in (DijkstraPlanner, RRTPlanner, RRTStarPlanner, RRTConnectPlanner):
         cls().plan(tiny, (0.01, 0.01), (0.19, 0.19))  # warm every kernel: no compile inside timed figures
-    cold_s, cold_rrt_s = _cold_compile_s(), _cold_compile_rrt_s()
+    cold_s, cold_rrt_s = _cold_compile_s(COLD_ASTAR), _cold_compile_s(COLD_RRT)
 
     grid = random_obstacle_grid(rng, 0.15, shape=(SIZE, SIZE), resolution_m=RES_M)
     values = grid.to_ros()
