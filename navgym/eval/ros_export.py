@@ -10,7 +10,8 @@ Topics, in REP-105 frames (``map`` -> ``odom`` -> ``base_footprint`` -> ``base_l
 | ``/tf_static`` | tf2_msgs/TFMessage | ``base_footprint -> base_link -> base_scan`` (URDF numbers) |
 | ``/slam_pose`` | geometry_msgs/PoseWithCovarianceStamped | the SLAM pose and its covariance in ``map`` |
 | ``/map`` | nav_msgs/OccupancyGrid | the SLAM grid, at most every ``map_period_s`` |
-| ``/landmarks`` | visualization_msgs/MarkerArray | DELETEALL, then each landmark a cylinder + 2-sigma ellipse |
+| ``/landmarks`` | visualization_msgs/MarkerArray | DELETEALL, then each landmark a cylinder + 2-sigma ellipse; at |
+| | | most every ``map_period_s``, and whenever the number of landmarks changes |
 | ``/goal`` | geometry_msgs/PoseStamped | the navigation goal in ``map``, when it changes |
 | ``/plan`` | nav_msgs/Path | the current global plan, when it changes |
 | ``/ground_truth`` | nav_msgs/Odometry | true pose in ``map`` (simulation only) |
@@ -114,6 +115,7 @@ class RosbagRecorder:
         self.robot = robot
         self._map_period_ns = round(float(map_period_s) * 1e9)
         self._last_map_ns: int | None = None
+        self._last_landmarks: tuple[int, int] | None = None  # (stamp [ns], count) of the last /landmarks
         self._last_plan: FloatArray | None = None
         self._last_goal: FloatArray | None = None
         self._conns: dict[str, Any] = {}
@@ -190,10 +192,14 @@ class RosbagRecorder:
         if true_pose is not None:
             truth = np.asarray(true_pose, dtype=np.float64).reshape(3)
             self._write("/ground_truth", "nav_msgs/msg/Odometry", t, m.odometry(t, "map", truth))
-        if landmarks is not None:
+        t_ns = round(t * 1e9)  # the rate rules in the bag's integer nanoseconds: 0.2 s x 5 is 1 s, not 0.99...
+        if landmarks is not None:  # the markers cost more than the rest of a step: at the map's rate
             lm = np.asarray(landmarks, dtype=np.float64).reshape(-1, 2)
-            self._write("/landmarks", "visualization_msgs/msg/MarkerArray", t, m.landmark_markers(t, lm, landmark_covs))
-        t_ns = round(t * 1e9)  # the rate rule in the bag's integer nanoseconds: 0.2 s x 5 is 1 s, not 0.99...
+            last = self._last_landmarks
+            if last is None or len(lm) != last[1] or t_ns - last[0] >= self._map_period_ns:
+                msg = m.landmark_markers(t, lm, landmark_covs)
+                self._write("/landmarks", "visualization_msgs/msg/MarkerArray", t, msg)
+                self._last_landmarks = (t_ns, len(lm))
         if grid is not None and (self._last_map_ns is None or t_ns - self._last_map_ns >= self._map_period_ns):
             self._write("/map", "nav_msgs/msg/OccupancyGrid", t, m.occupancy_grid(t, grid))
             self._last_map_ns = t_ns

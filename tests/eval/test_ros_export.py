@@ -65,7 +65,7 @@ def test_the_bag_reads_back_with_counts_frames_and_the_slam_pose(tmp_path: Path,
                 frames[conn.topic] = msg.header.frame_id
     assert counts == {
         "/tf_static": 1, "/scan": 25, "/odom": 25, "/tf": 25, "/slam_pose": 25, "/ground_truth": 25,
-        "/landmarks": 25, "/map": 5, "/plan": 2,
+        "/landmarks": 5, "/map": 5, "/plan": 2,
     }  # fmt: skip
     assert frames["/scan"] == "base_scan" and frames["/odom"] == "odom" and frames["/map"] == "map"
     assert set(tf) == {

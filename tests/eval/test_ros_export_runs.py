@@ -163,7 +163,7 @@ def test_demo_mcap_holds_the_whole_run(tmp_path: Path) -> None:
     assert len(rows) == 2
     leg_steps = [round(float(r[7]) / 0.2) for r in rows]  # the goal table's time [s] / the 0.2 s step
     n = len(gt) + sum(s + 1 for s in leg_steps)
-    for name in ("/scan", "/odom", "/tf", "/slam_pose", "/ground_truth", "/landmarks"):
+    for name in ("/scan", "/odom", "/tf", "/slam_pose", "/ground_truth"):
         assert len(topics[name]) == n, name
     assert len(topics["/tf_static"]) == 1
 
@@ -181,6 +181,13 @@ def test_demo_mcap_holds_the_whole_run(tmp_path: Path) -> None:
     while np.any(later := scan_t >= expected[-1] + 10**9):
         expected.append(int(scan_t[later][0]))
     assert map_t == expected and len(map_t) < len(scan_t) / 4
+    # /landmarks: on that schedule at the latest, earlier only when the number of landmarks changed
+    lm = [(t, sum(mk.ns == "landmarks" for mk in m.markers)) for t, m in topics["/landmarks"]]
+    assert lm[0][0] == scan_t[0] and len(lm) < len(scan_t) / 2
+    for (ta, na), (tb, nb) in itertools.pairwise(lm):
+        due = int(scan_t[scan_t >= ta + 10**9][0]) if np.any(scan_t >= ta + 10**9) else None
+        assert (due is not None and tb <= due) and (tb == due or nb != na), (ta, tb, na, nb)
+    assert lm[-1][1] >= 1 and any(nb != na for (_ta, na), (_tb, nb) in itertools.pairwise(lm))
     grid = topics["/map"][-1][1]
     assert grid.header.frame_id == "map" and grid.info.resolution == pytest.approx(0.05)
     assert len(grid.data) == grid.info.width * grid.info.height and np.any(np.asarray(grid.data) == 100)
