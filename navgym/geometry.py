@@ -1,8 +1,8 @@
-"""SE(2) helpers shared by every package (pure numpy)."""
+"""SE(2) helpers and the grids' raster-cell convention, shared by every package (pure numpy)."""
 
 from __future__ import annotations
 
-from typing import TypeAlias
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,3 +43,45 @@ def transform_points(pose: Pose2D, pts: FloatArray) -> FloatArray:
     c, s = np.cos(pose[2]), np.sin(pose[2])
     rot = np.array([[c, -s], [s, c]])
     return np.asarray(pts, dtype=np.float64) @ rot.T + pose[:2]
+
+
+class RasterFrame:
+    """The raster-cell convention of the grids (occupancy grid, costmap): row = y, col = x, row 0 at the
+    bottom, cell (r, c) covering [x0 + c res, x0 + (c + 1) res) x [y0 + r res, y0 + (r + 1) res). A mixin: the
+    class provides ``shape`` (H, W), ``origin_xy`` (x0, y0) [m] and ``resolution_m``."""
+
+    __slots__ = ()
+    origin_xy: tuple[float, float]
+    resolution_m: float
+
+    if TYPE_CHECKING:
+
+        @property
+        def shape(self) -> tuple[int, int]: ...
+
+    @property
+    def extent_m(self) -> tuple[float, float, float, float]:
+        """(xmin, xmax, ymin, ymax) for matplotlib's ``imshow(..., origin='lower', extent=...)``."""
+        h, w = self.shape
+        x0, y0 = self.origin_xy
+        return (x0, x0 + w * self.resolution_m, y0, y0 + h * self.resolution_m)
+
+    def world_to_cell(self, xy: FloatArray) -> NDArray[np.int64]:
+        """World points (..., 2) -> integer cells (..., 2) as (row, col); may be out of bounds."""
+        p = np.asarray(xy, dtype=np.float64)
+        col = np.floor((p[..., 0] - self.origin_xy[0]) / self.resolution_m).astype(np.int64)
+        row = np.floor((p[..., 1] - self.origin_xy[1]) / self.resolution_m).astype(np.int64)
+        return np.stack([row, col], axis=-1)
+
+    def cell_to_world(self, rc: NDArray[np.integer]) -> FloatArray:
+        """Cells (..., 2) as (row, col) -> world coordinates (..., 2) of the cell centres."""
+        c = np.asarray(rc)
+        x = self.origin_xy[0] + (c[..., 1] + 0.5) * self.resolution_m
+        y = self.origin_xy[1] + (c[..., 0] + 0.5) * self.resolution_m
+        return np.stack([x, y], axis=-1)
+
+    def in_bounds(self, rc: NDArray[np.integer]) -> NDArray[np.bool_]:
+        """True for the cells (..., 2) inside the (H, W) raster."""
+        c = np.asarray(rc)
+        h, w = self.shape
+        return (c[..., 0] >= 0) & (c[..., 0] < h) & (c[..., 1] >= 0) & (c[..., 1] < w)

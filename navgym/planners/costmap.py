@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from navgym.constants import ROBOT_RADIUS_M
+from navgym.geometry import RasterFrame
 from navgym.slam.grid import OccupancyGrid
 
 FloatArray = NDArray[np.float64]
@@ -61,8 +62,9 @@ class CostmapConfig:
 
 
 @dataclass(frozen=True, slots=True, eq=False)
-class Costmap:
-    """Planner view of an occupancy grid (same cell convention: row = y, col = x, row 0 at the bottom).
+class Costmap(RasterFrame):
+    """Planner view of an occupancy grid (same cell convention, ``RasterFrame``: row = y, col = x, row 0 at
+    the bottom; ``extent_m``, ``world_to_cell``, ``cell_to_world``, ``in_bounds`` from there).
 
     ``free`` (H, W) marks traversable cells; ``dist_m`` is each cell centre's distance to the nearest
     obstacle cell centre (inf without obstacles; None when the distance transform was not needed);
@@ -81,29 +83,6 @@ class Costmap:
     @property
     def shape(self) -> tuple[int, int]:
         return self.free.shape  # type: ignore[return-value]
-
-    @property
-    def extent_m(self) -> tuple[float, float, float, float]:
-        h, w = self.shape
-        x0, y0 = self.origin_xy
-        return (x0, x0 + w * self.resolution_m, y0, y0 + h * self.resolution_m)
-
-    def world_to_cell(self, xy: FloatArray) -> NDArray[np.int64]:
-        p = np.asarray(xy, dtype=np.float64)
-        col = np.floor((p[..., 0] - self.origin_xy[0]) / self.resolution_m).astype(np.int64)
-        row = np.floor((p[..., 1] - self.origin_xy[1]) / self.resolution_m).astype(np.int64)
-        return np.stack([row, col], axis=-1)
-
-    def cell_to_world(self, rc: NDArray[np.integer]) -> FloatArray:
-        c = np.asarray(rc)
-        x = self.origin_xy[0] + (c[..., 1] + 0.5) * self.resolution_m
-        y = self.origin_xy[1] + (c[..., 0] + 0.5) * self.resolution_m
-        return np.stack([x, y], axis=-1)
-
-    def in_bounds(self, rc: NDArray[np.integer]) -> NDArray[np.bool_]:
-        c = np.asarray(rc)
-        h, w = self.shape
-        return (c[..., 0] >= 0) & (c[..., 0] < h) & (c[..., 1] >= 0) & (c[..., 1] < w)
 
     def why_blocked(self, r: int, c: int) -> str:
         if self.obstacle[r, c]:
