@@ -97,6 +97,8 @@ def test_the_bag_appears_at_its_path_only_when_complete(tmp_path: Path) -> None:
     assert _leftovers(tmp_path, "run") == []
     rec.close()  # idempotent
     assert [topic for topic, _t, _m in _read(bag)] == ["/tf_static", "/scan", "/odom", "/tf", "/slam_pose"]
+    with Reader(bag) as reader:  # the metadata the writer finished with counts every message written
+        assert reader.message_count == sum(rec.counts.values()) == 5
 
 
 def test_an_error_inside_the_run_leaves_nothing(tmp_path: Path) -> None:
