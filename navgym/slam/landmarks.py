@@ -1,17 +1,16 @@
 """Cylinder landmarks from a 2D scan (design document section 4.2, "Feature Extraction").
 
 Pipeline: scan (ranges + validity) -> Cartesian points in the scan frame -> clusters of consecutive
-points (with the wrap-around merge when the scan covers the full circle) -> circle fit per cluster
-(eq. 4.2, centroid-shifted algebraic least squares solved with SVD) -> filters ->
+points (with the wrap-around merge when the scan covers the full circle) -> circle fit per cluster (eq.
+4.2, centroid-shifted algebraic least squares solved with SVD) -> filters ->
 :class:`~navgym.slam.types.Detection` in the robot frame with a covariance from the fit. A cluster is
-kept only if (in order): both its ends are
-depth discontinuities (silhouette: a wall piece split off by noise is not), it is no wider than a
-pillar, the free fit's radius is within ``radius_tolerance_m`` of ``expected_radius_m`` with RMS
-residual <= ``max_residual_m`` (corners fit badly; a straight cluster fits a huge circle), the centre
-lies farther from the sensor than the points (near side; rejects concave corners), the mean
-inscribed angle is below ``max_inscribed_angle_rad`` (straightness), the known-radius fit's residuals
-pass a chi-square test against the range noise, and that circle beats the best straight line by
-``min_line_chi2`` sigma^2 (distant wall pieces seen through gaps).
+kept only if (in order): both its ends are depth discontinuities (silhouette: a wall piece split off by
+noise is not), it is no wider than a pillar, the free fit's radius is within ``radius_tolerance_m`` of
+``expected_radius_m`` with RMS residual <= ``max_residual_m`` (corners fit badly; a straight cluster
+fits a huge circle), the centre lies farther from the sensor than the points (near side; rejects concave
+corners), the mean inscribed angle is below ``max_inscribed_angle_rad`` (straightness), the known-radius
+fit's residuals pass a chi-square test against the range noise, and that circle beats the best straight
+line by ``min_line_chi2`` sigma^2 (distant wall pieces seen through gaps).
 
 Conventions (decided here, tested in ``tests/slam/test_landmarks.py``):
 
