@@ -98,11 +98,11 @@ def run_spec(spec: EpisodeSpec, agent_spec: str, backend: str = "kinematic", max
     return dataclasses.replace(rec, world=spec.world)  # the suite's name (a reseeded random world renames)
 
 
-Runner = Callable[[Any, str, str], EpisodeRecord]  # (episode spec, agent spec, backend) -> record
+Runner = Callable[[Any, str, str], Any]  # (episode spec, agent spec, backend) -> a record with agent and episode
 Job = tuple[Runner, Any, str, str]
 
 
-def _run_star(job: Job) -> EpisodeRecord:
+def _run_star(job: Job) -> Any:
     runner, spec, agent_spec, backend = job
     return runner(spec, agent_spec, backend)
 
@@ -116,15 +116,16 @@ def run_suite(
     ray_address: str | None = None,
     progress: bool = True,
     runner: Runner = run_spec,
-) -> list[EpisodeRecord]:
+) -> list[Any]:
     """Every agent on every spec; results sorted by (agent order, episode id) whatever ran where.
     ``runner(spec, agent_spec, backend)`` runs one episode (a module-level function, so it pickles for the
-    process pool and Ray): :func:`run_spec` for :class:`EpisodeSpec`, the scenario suite's own for its specs."""
+    process pool and Ray) and returns its record (``agent`` and ``episode`` attributes): :func:`run_spec`
+    (an :class:`EpisodeRecord`) for :class:`EpisodeSpec`, the scenario suite's own for its specs."""
     env_id_for(backend)  # fail here, not in every worker
     if not specs or not agents:
         raise ValueError(f"need at least one episode spec and one agent, got {len(specs)} and {len(agents)}")
     jobs: list[Job] = [(runner, s, a, backend) for a in agents for s in specs]
-    results: list[EpisodeRecord]
+    results: list[Any]
     if ray_address is not None:
         results = _run_ray(jobs, ray_address, progress)
     elif workers <= 1:
@@ -136,7 +137,7 @@ def run_suite(
     return sorted(results, key=lambda r: (order.get(r.agent, len(order)), r.episode))
 
 
-def _run_ray(jobs: list[Job], address: str, progress: bool) -> list[EpisodeRecord]:
+def _run_ray(jobs: list[Job], address: str, progress: bool) -> list[Any]:
     try:
         import ray
     except ImportError as exc:  # pragma: no cover - depends on the optional extra
@@ -152,7 +153,7 @@ def _run_ray(jobs: list[Job], address: str, progress: bool) -> list[EpisodeRecor
     try:
         task: Callable[..., Any] = ray.remote(_run_star)
         refs = [task.remote(j) for j in jobs]
-        out: list[EpisodeRecord] = []
+        out: list[Any] = []
         pending = list(refs)
         bar = progress_bar(range(len(refs)), progress, len(refs), "episodes", "ep")
         it = iter(bar)

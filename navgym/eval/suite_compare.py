@@ -41,11 +41,13 @@ log = logging.getLogger(__name__)
 __all__ = [
     "ALPHA",
     "FamilyResult",
+    "RefusedEpisode",
     "SuiteEpisodeSpec",
     "family_of",
     "family_results",
     "run_suite_episodes",
     "run_suite_spec",
+    "split_refused",
     "suite_specs",
 ]
 
@@ -91,7 +93,22 @@ def suite_specs(families: Sequence[str] | None, per_family: int, first: int = 0)
     return specs
 
 
-def run_suite_spec(spec: SuiteEpisodeSpec, agent_spec: str, backend: str = "kinematic") -> EpisodeRecord:
+@dataclass(frozen=True, slots=True)
+class RefusedEpisode:
+    """A generated episode the env refused at reset (e.g. a start closer to a thin table leg than the robot's
+    radius: the generator's raster missed the leg). Not run; :func:`split_refused` leaves the episode out
+    for every agent, and the report lists it."""
+
+    episode: int
+    agent: str
+    world: str  # the episode key
+    seed: int
+    reason: str
+
+
+def run_suite_spec(
+    spec: SuiteEpisodeSpec, agent_spec: str, backend: str = "kinematic"
+) -> EpisodeRecord | RefusedEpisode:
     """Run one agent on one suite episode (safe in any process): the episode's world, start, goal, step
     budget, sensing profile, goal tolerance and pedestrians (crowd), on ``backend``'s EKF-SLAM env."""
     import gymnasium as gym
@@ -113,7 +130,13 @@ def run_suite_spec(spec: SuiteEpisodeSpec, agent_spec: str, backend: str = "kine
     if "pedestrians" in ep.extras:  # the crowd: the simulator walks them, the lidar sees them, contact = collision
         options["pedestrians"] = tuple(ep.extras["pedestrians"])
     try:
-        rec = run_episode(env, agent, seed=spec.seed, options=options, episode=spec.episode_id)
+        try:  # the env's own checks (e.g. the start's clearance from the exact geometry) have the last word
+            env.reset(seed=spec.seed, options=options)
+        except ValueError as e:
+            reason = " ".join(str(e).split())
+            log.warning("%s refused by the env, left out: %s", ep.key, reason)
+            return RefusedEpisode(spec.episode_id, agent.name, ep.key, spec.seed, reason)
+        rec = run_episode(env, agent, seed=spec.seed, options=options, episode=spec.episode_id)  # same reset again
     finally:
         env.close()
     return dataclasses.replace(rec, world=ep.key)
@@ -127,9 +150,10 @@ def run_suite_episodes(
     workers: int = 2,
     ray_address: str | None = None,
     progress: bool = True,
-) -> list[EpisodeRecord]:
-    """Every agent on every suite spec (process pool or Ray), sorted by (agent order, episode id)."""
-    return run_suite(
+) -> tuple[list[EpisodeRecord], list[RefusedEpisode]]:
+    """Every agent on every suite spec (process pool or Ray): the records, sorted by (agent order, episode
+    id), of the episodes no agent was refused, and the refusals (:func:`split_refused`)."""
+    out = run_suite(
         specs,
         agents,
         backend=backend,
@@ -138,6 +162,17 @@ def run_suite_episodes(
         progress=progress,
         runner=run_suite_spec,
     )
+    return split_refused(out)
+
+
+def split_refused(
+    results: Sequence[EpisodeRecord | RefusedEpisode],
+) -> tuple[list[EpisodeRecord], list[RefusedEpisode]]:
+    """(records, refusals): an episode refused for any agent is dropped for every agent, so the agents
+    keep facing the same episodes."""
+    refused = [r for r in results if isinstance(r, RefusedEpisode)]
+    drop = {r.world for r in refused}
+    return [r for r in results if isinstance(r, EpisodeRecord) and r.world not in drop], refused
 
 
 def family_of(r: EpisodeRecord) -> str:

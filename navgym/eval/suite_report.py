@@ -20,6 +20,7 @@ from navgym.eval.suite_compare import (
     ALPHA,
     DEFAULT_REFERENCE,
     FamilyResult,
+    RefusedEpisode,
     family_of,
     family_results,
     run_suite_episodes,
@@ -116,9 +117,11 @@ def write_suite_outputs(
     *,
     header: str = "",
     meta: dict[str, Any] | None = None,
+    refused: Sequence[RefusedEpisode] = (),
 ) -> dict[str, Path]:
-    """``episodes.csv``, ``suite.md`` (``header``, the legend, one table per family), ``suite.json`` (``meta``
-    plus the tables and tests) and ``suite_<family>.png`` into ``out``; returns the paths by name."""
+    """``episodes.csv``, ``suite.md`` (``header``, the legend, one table per family, the episodes the env
+    refused), ``suite.json`` (``meta`` plus the tables, tests and refusals) and ``suite_<family>.png`` into
+    ``out``; returns the paths by name."""
     from navgym.eval.plots import plot_agent_comparison
 
     out.mkdir(parents=True, exist_ok=True)
@@ -135,8 +138,13 @@ def write_suite_outputs(
         marks = {a: (fr.success_significant(a), fr.spl_significant(a)) for a in fr.pairs}
         plot_agent_comparison(png, fr.rows, marks, title=f"{fr.family}: agents on the same held-out episodes")
         paths[f"png_{fr.family}"] = png
+    reasons = {r.world: r.reason for r in refused}  # one line per episode (every agent was refused alike)
+    if reasons:
+        md += "\nEpisodes the env refused at reset, left out for every agent:\n\n"
+        md += "".join(f"- {k}: {v}\n" for k, v in reasons.items())
     paths["md"].write_text(md, encoding="utf-8")
     doc = {**(meta or {}), "alpha": ALPHA, "families": [_family_json(fr) for fr in results]}
+    doc["refused"] = [{"episode": k, "reason": v} for k, v in reasons.items()]
     paths["json"].write_text(json.dumps(_finite(doc), indent=1, allow_nan=False), encoding="utf-8")
     return paths
 
@@ -174,7 +182,7 @@ def run_suite_compare(
     specs = suite_specs(families, per_family, first)
     out_dir = writable_dir(out)
     t0 = time.perf_counter()
-    records = run_suite_episodes(
+    records, refused = run_suite_episodes(
         specs, agents, backend=backend, workers=workers, ray_address=ray_address, progress=progress
     )
     wall_s = time.perf_counter() - t0
@@ -195,5 +203,5 @@ def run_suite_compare(
         "ray_address": ray_address,
         "wall_time_s": wall_s,
     }
-    write_suite_outputs(records, out_dir, results, header=header, meta=meta)
+    write_suite_outputs(records, out_dir, results, header=header, meta=meta, refused=refused)
     return (out_dir / "suite.md").read_text(encoding="utf-8")

@@ -16,11 +16,13 @@ from navgym.eval import suite_compare
 from navgym.eval.episode import EpisodeRecord
 from navgym.eval.suite_compare import (
     ALPHA,
+    RefusedEpisode,
     SuiteEpisodeSpec,
     family_of,
     family_results,
     run_suite_episodes,
     run_suite_spec,
+    split_refused,
     suite_specs,
 )
 from navgym.eval.suite_report import family_table, run_suite_compare, write_suite_outputs
@@ -160,7 +162,8 @@ def test_outputs_csv_json_and_one_png_per_family(tmp_path) -> None:
 def test_every_agent_runs_the_scenario_episode_itself() -> None:
     """Real episodes (3 steps): each agent starts at the episode's start and drives to its goal."""
     specs = [SuiteEpisodeSpec(0, "tb3", 9001, max_steps=3), SuiteEpisodeSpec(1, "clutter", 9000, max_steps=3)]
-    recs = run_suite_episodes(specs, ["astar", "gt-astar"], workers=1, progress=False)
+    recs, refused = run_suite_episodes(specs, ["astar", "gt-astar"], workers=1, progress=False)
+    assert refused == []
     assert [(r.agent, r.world) for r in recs] == [
         (a, w) for a in ("astar", "gt-astar") for w in ("tb3/v1/9001", "clutter/v1/9000")
     ]
@@ -210,3 +213,36 @@ def test_run_suite_compare_checks_before_running(tmp_path, monkeypatch: pytest.M
         args = {"agents": ["astar"]} | kw
         with pytest.raises(ValueError, match=msg):
             run_suite_compare(out, args.pop("agents"), **args)  # type: ignore[arg-type]
+
+
+def test_an_episode_the_env_refuses_is_left_out_for_every_agent(monkeypatch: pytest.MonkeyPatch) -> None:
+    good = get_scenario("tb3").episode(9000)
+    x, y, _r = good.world.cylinders[0]
+    bad = dataclasses.replace(good, start=np.array([x, y, 0.0]))  # on a pillar: NavEnv refuses the start
+
+    class _Family:
+        def episode(self, seed: int, split: str | None = None) -> object:
+            return bad
+
+    monkeypatch.setattr(suite_compare, "get_scenario", lambda name: _Family())
+    out = run_suite_spec(SuiteEpisodeSpec(4, "tb3", 9000), "astar")
+    assert isinstance(out, RefusedEpisode) and (out.episode, out.world, out.agent) == (4, "tb3/v1/9000", "astar")
+    assert "obstacle" in out.reason or "occupied" in out.reason or "free" in out.reason, out.reason
+    # split: the refused episode goes for every agent, the others stay
+    recs = _agents(3, {"rrt": 1}, "tb3")
+    refused = RefusedEpisode(1, "rrt", "tb3/v1/1", 1, "start too close")
+    kept, gone = split_refused([*recs, refused])
+    assert gone == [refused] and {r.world for r in kept} == {"tb3/v1/0", "tb3/v1/2"}
+    assert sorted(r.agent for r in kept) == ["astar", "astar", "rrt", "rrt"]
+
+
+def test_refusals_are_listed_in_the_report(tmp_path) -> None:
+    recs = _agents(4, {"rrt": 1}, "clutter")
+    refused = [RefusedEpisode(9, a, "clutter/v1/9", 9, "start 0.08 m from an obstacle") for a in ("astar", "rrt")]
+    kept, gone = split_refused([*recs, *refused])
+    paths = write_suite_outputs(kept, tmp_path, family_results(kept, n_resamples=200), refused=gone)
+    md = paths["md"].read_text()
+    assert md.count("clutter/v1/9: start 0.08 m from an obstacle") == 1
+    assert json.loads(paths["json"].read_text())["refused"] == [
+        {"episode": "clutter/v1/9", "reason": "start 0.08 m from an obstacle"}
+    ]
