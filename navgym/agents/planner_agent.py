@@ -18,7 +18,11 @@ Per step (:meth:`PlannerAgent.act`):
    agent plans on, and the next ``local_check_ahead_m`` of the path is checked against the returns ahead
    of the robot: one within reach of the robot's disc (``ROBOT_RADIUS_M + local_contact_margin_m``)
    triggers a replan ("scan_blocked"); if the path is still blocked after it, the robot stops (fails
-   closed) instead of driving the path, and replans on the next step.
+   closed) instead of driving the path, and replans on the next step. With ``predict_walkers``, moving
+   person-sized clusters are tracked from scan to scan (:mod:`navgym.agents.walker_tracker`) and their
+   positions over the next ``predict_horizon_s`` are marked too (inflated by a further
+   ``walker_mark_radius_m``) and checked like returns; a start inside that swept area is moved to the
+   nearest free cell within ``evade_search_radius_m`` (the plan then leads out of the walker's way).
 3. Follow the path with :class:`~navgym.control.PurePursuit`, slowing by the clearance the scan shows.
 4. Recover when stuck (no progress toward the goal for ``stuck_window_steps``, or an obstacle too close
    ahead): back off if the rear is clear, rotate, replan.
@@ -31,7 +35,7 @@ import logging
 import math
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -46,8 +50,10 @@ from navgym.agents.local_obstacles import (
     path_gap_m,
     scan_points,
 )
-from navgym.constants import ROBOT_RADIUS_M
-from navgym.control import PurePursuit, PurePursuitConfig, project_onto_path
+from navgym.agents.planner_config import PlannerAgentConfig
+from navgym.agents.walker_tracker import WalkerTracker
+from navgym.constants import LIDAR_SCAN_PERIOD_S, ROBOT_RADIUS_M
+from navgym.control import PurePursuit, project_onto_path
 from navgym.planners import Planner, PlanningError, make_planner, path_length
 from navgym.planners.costmap import Costmap, CostmapCache, CostmapConfig
 
@@ -55,82 +61,6 @@ __all__ = ["PlanRecord", "PlannerAgent", "PlannerAgentConfig", "nearest_free_cel
 
 logger = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True, slots=True)
-class PlannerAgentConfig:
-    """Tuning of :class:`PlannerAgent` (distances in metres, periods in env steps of 0.2 s)."""
-
-    inflation_radius_m: float = ROBOT_RADIUS_M + 0.055  # robot radius plus a margin for SLAM pose error
-    gradient_radius_m: float = 0.25  # Nav2-style cost gradient beyond the inflation: keeps clearance
-    cost_scaling_per_m: float = 8.0
-    gradient_weight: float = 2.0
-    footprint_clear_radius_m: float = 0.3  # unknown cells this close to the robot are treated as free
-    replan_period_steps: int = 10
-    max_cross_track_m: float = 0.2
-    path_check_skip_m: float = 0.15  # the blocked-path check ignores the path's first stretch
-    goal_tolerance_m: float = 0.08  # stop here (the env's success radius is larger)
-    start_search_radius_m: float = 0.4  # an inflated start is moved to the nearest free cell within this
-    goal_search_radius_m: float = 0.15  # an inflated goal likewise (the env's success radius is 0.2 m)
-    explore_shortcut_ratio: float = 1.25  # take the path through unknown space if the known one is this much longer
-    stuck_window_steps: int = 30
-    stuck_progress_m: float = 0.05
-    too_close_ahead_m: float = 0.05  # free gap [m] in front of the robot's disc that triggers recovery
-    backoff_steps: int = 4
-    backoff_speed_mps: float = 0.08
-    rotate_steps: int = 6
-    rotate_speed_radps: float = 1.0
-    local_check: bool = True  # the scan layer (module docstring); False: plan on the map alone
-    local_horizon_m: float = 1.5  # scan returns this close to the robot are marked into the costmaps
-    local_check_ahead_m: float = 1.0  # path stretch checked against the scan each step
-    local_contact_margin_m: float = 0.03  # a return this close to the robot's disc on the path blocks it
-    follower: PurePursuitConfig = field(default_factory=PurePursuitConfig)
-
-    def __post_init__(self) -> None:
-        for name in (
-            "inflation_radius_m",
-            "gradient_radius_m",
-            "cost_scaling_per_m",
-            "gradient_weight",
-            "footprint_clear_radius_m",
-            "path_check_skip_m",
-            "start_search_radius_m",
-            "goal_search_radius_m",
-            "explore_shortcut_ratio",
-            "too_close_ahead_m",
-            "local_contact_margin_m",
-        ):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {v}")
-        for name in (
-            "max_cross_track_m",
-            "goal_tolerance_m",
-            "stuck_progress_m",
-            "backoff_speed_mps",
-            "rotate_speed_radps",
-            "local_horizon_m",
-            "local_check_ahead_m",
-        ):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {v}")
-        if not isinstance(self.local_check, bool):
-            raise ValueError(f"local_check must be a bool, got {self.local_check!r}")
-        for name in ("replan_period_steps", "stuck_window_steps"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("backoff_steps", "rotate_steps"):
-            if int(getattr(self, name)) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.backoff_speed_mps > self.follower.max_linear_mps:
-            raise ValueError(
-                f"backoff_speed_mps must be <= {self.follower.max_linear_mps}, got {self.backoff_speed_mps}"
-            )
-        if self.rotate_speed_radps > self.follower.max_angular_radps:
-            raise ValueError(
-                f"rotate_speed_radps must be <= {self.follower.max_angular_radps}, got {self.rotate_speed_radps}"
-            )
 
 
 @dataclass(frozen=True, slots=True)
@@ -189,6 +119,8 @@ class PlannerAgent:
         self.through_unknown = False
         self._local = np.zeros((0, 2))  # this step's scan returns within local_horizon_m, world frame
         self._local_ahead = np.zeros((0, 2))  # those of them ahead of the robot
+        self._walkers = np.zeros((0, 2))  # predicted walker centroids over the horizon, world frame
+        self.tracker = WalkerTracker(LIDAR_SCAN_PERIOD_S)  # one scan per env step (5 Hz)
 
     def reset(self, env: Any, obs: dict[str, Any], info: dict[str, Any] | None = None) -> None:
         """Start an episode on ``env`` (anything with ``get_wrapper_attr``); ``info`` is not used."""
@@ -213,8 +145,10 @@ class PlannerAgent:
         cells minus the unknown ones outside the footprint disc. ``scan_layer``: with this step's nearby scan
         returns marked and inflated by ``inflation_radius_m`` (when ``local_check`` is on)."""
         cm = self._map_costmap(pose, unknown_traversable)
-        if scan_layer and self.config.local_check and len(self._local):
-            return mark_points(cm, self._local, self.config.inflation_radius_m)
+        cfg = self.config
+        if scan_layer and cfg.local_check:
+            cm = mark_points(cm, self._local, cfg.inflation_radius_m)
+            cm = mark_points(cm, self._walkers, cfg.inflation_radius_m + cfg.walker_mark_radius_m)
         return cm
 
     def _map_costmap(self, pose: FloatArray, unknown_traversable: bool) -> Costmap:
@@ -243,7 +177,10 @@ class PlannerAgent:
         prefix: list[FloatArray] = []
         s_rc = cm.world_to_cell(start)
         if cm.in_bounds(s_rc) and not cm.free[s_rc[0], s_rc[1]]:
-            alt = nearest_free_cell(cm, start, self.config.start_search_radius_m)
+            cfg = self.config  # out of a walker's predicted way: search farther
+            alt = nearest_free_cell(
+                cm, start, cfg.evade_search_radius_m if len(self._walkers) else cfg.start_search_radius_m
+            )
             if alt is not None:
                 prefix, start = [start.copy()], alt
         g_rc = cm.world_to_cell(goal)
@@ -317,6 +254,9 @@ class PlannerAgent:
         if cfg.local_check:
             self._local = local_points(pose, pts, cfg.local_horizon_m)
             self._local_ahead = local_points(pose, pts[pts[:, 0] > 0], cfg.local_horizon_m)
+            if cfg.predict_walkers:
+                self.tracker.update(local_points(pose, pts, math.inf))
+                self._walkers = self.tracker.predicted(cfg.predict_horizon_s)
         goal_dist = float(np.hypot(*(goal - pose[:2])))
         if goal_dist <= cfg.goal_tolerance_m:
             self.last_mode = "arrived"
@@ -370,11 +310,18 @@ class PlannerAgent:
         """True when a scan return ahead of the robot lies within reach of its disc somewhere on the next
         ``local_check_ahead_m`` of the path (False without a path or with ``local_check`` off)."""
         cfg = self.config
-        if not cfg.local_check or self.path is None or len(self._local_ahead) == 0:
+        if not cfg.local_check or self.path is None or len(self._local_ahead) + len(self._walkers) == 0:
             return False
         seg = self.follower.segment_index
         ahead = path_ahead(pose[:2], self.path[seg + 1 :], cfg.local_check_ahead_m)
-        return path_gap_m(ahead, self._local_ahead) < ROBOT_RADIUS_M + cfg.local_contact_margin_m
+        reach = ROBOT_RADIUS_M + cfg.local_contact_margin_m
+        for pts, limit in ((self._local_ahead, reach), (self._walkers, reach + cfg.walker_mark_radius_m)):
+            # blocked: the path comes within reach, and closer than the robot is now (a path that leads out
+            # of a walker's predicted way, or away from a return already near, is the way to take)
+            gap = path_gap_m(ahead[1:], pts)
+            if gap < limit and gap < path_gap_m(ahead[:1], pts) - 0.02:
+                return True
+        return False
 
     def _gap_ahead(self, pts: FloatArray) -> float:
         """Free distance in front of the robot's disc within its width (inf when nothing is there)."""
