@@ -55,6 +55,7 @@ from navgym.planners.grid_queues import (
     SearchStatus,
     _astar_fifos,
     _heap_push,
+    _heap_sift_last,
     _neighbours,
     _settle,
     _two_fifo,
@@ -118,26 +119,12 @@ def _best_first(
                 size = _heap_push(qf, qg, qn, size, sf[e], sg[e], sn[e])
                 pending -= 1
                 e = snext[e]
-        # pop the lowest f (Algorithm 2 line 10): grid_queues._heap_pop written out, since through the helper
-        # this loop ran 1.5-2x slower (A* with the gradient, 384 S-maze: 23 -> 34-51 ms median)
+        # pop the lowest (f, -g) (Algorithm 2 line 10): the top read here, the sift shared with _heap_pop; through
+        # _heap_pop's (g, n, size) return this loop ran 1.4-1.8x slower (A* / Dijkstra with the gradient, 384 S-maze)
         gn, n = qg[0], qn[0]
         size -= 1
         if size > 0:
-            lf, lg, ln = qf[size], qg[size], qn[size]
-            i = 0
-            while True:
-                a = 2 * i + 1
-                if a >= size:
-                    break
-                b = a + 1
-                if b < size and (qf[b] < qf[a] or (qf[b] == qf[a] and qg[b] > qg[a])):
-                    a = b
-                if qf[a] < lf or (qf[a] == lf and qg[a] > lg):
-                    qf[i], qg[i], qn[i] = qf[a], qg[a], qn[a]
-                    i = a
-                else:
-                    break
-            qf[i], qg[i], qn[i] = lf, lg, ln
+            _heap_sift_last(qf, qg, qn, size)
         state, expanded = _settle(gs, gn, n, goal, expanded, max_expansions)
         if state == SKIP:
             continue

@@ -86,27 +86,33 @@ def _heap_push(hf: NDArray, hg: NDArray, hn: NDArray, size: int, f: float, g: fl
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _heap_sift_last(hf: NDArray, hg: NDArray, hn: NDArray, size: int) -> None:
+    """Move row ``size`` (the old last row) to the top of a heap of ``size`` >= 1 rows and sift it down."""
+    lf, lg, ln = hf[size], hg[size], hn[size]
+    i = 0
+    while True:
+        a = 2 * i + 1
+        if a >= size:
+            break
+        b = a + 1
+        if b < size and (hf[b] < hf[a] or (hf[b] == hf[a] and hg[b] > hg[a])):
+            a = b
+        if hf[a] < lf or (hf[a] == lf and hg[a] > lg):
+            hf[i], hg[i], hn[i] = hf[a], hg[a], hn[a]
+            i = a
+        else:
+            break
+    hf[i], hg[i], hn[i] = lf, lg, ln
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
 def _heap_pop(hf: NDArray, hg: NDArray, hn: NDArray, size: int) -> tuple[float, int, int]:
     """Remove the lowest (f, -g) row of a heap of ``size`` >= 1 rows (the last row sifted down from the
     top); returns its (g, n) and the new size."""
     g, n = hg[0], hn[0]
     size -= 1
     if size > 0:
-        lf, lg, ln = hf[size], hg[size], hn[size]
-        i = 0
-        while True:
-            a = 2 * i + 1
-            if a >= size:
-                break
-            b = a + 1
-            if b < size and (hf[b] < hf[a] or (hf[b] == hf[a] and hg[b] > hg[a])):
-                a = b
-            if hf[a] < lf or (hf[a] == lf and hg[a] > lg):
-                hf[i], hg[i], hn[i] = hf[a], hg[a], hn[a]
-                i = a
-            else:
-                break
-        hf[i], hg[i], hn[i] = lf, lg, ln
+        _heap_sift_last(hf, hg, hn, size)
     return g, n, size
 
 
