@@ -210,6 +210,7 @@ class KinematicBackend(SimulatedSensing):
         self.substep_s = float(substep_s)
         self._set_world(world)
         self.pedestrians = PedestrianTable.of(())
+        self._walkers_xy = np.zeros((0, 2))  # the walkers' centres at the current stamp
         self._pose = np.zeros(3)
         self._rates = np.zeros(2)  # true wheel rates (left, right) [rad/s]
         self._angles = np.zeros(2)  # true wheel angles [rad]
@@ -239,7 +240,7 @@ class KinematicBackend(SimulatedSensing):
 
     def pedestrian_positions(self) -> FloatArray:
         """(P, 2) centres of this episode's walkers now. GROUND TRUTH: for evaluation only."""
-        return self.pedestrians.at(self._stamp_s)
+        return self._walkers_xy.copy()
 
     def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None) -> SensorFrame:
         new_world, start, peds = parse_reset_options(options)
@@ -253,6 +254,7 @@ class KinematicBackend(SimulatedSensing):
         check_pedestrians_clear(pose, self.pedestrians if peds is None else peds, self.world)
         if peds is not None:
             self.pedestrians = peds
+        self._walkers_xy = self.pedestrians.at(0.0)
         self._pose = np.array([pose[0], pose[1], wrap_angle(pose[2])])
         self._rates = np.zeros(2)
         self._angles = np.zeros(2)
@@ -291,6 +293,7 @@ class KinematicBackend(SimulatedSensing):
         if len(self.pedestrians):
             walkers = self.pedestrians.at_times(self._stamp_s + dt * np.arange(n + 1))
             radii = self.pedestrians.radii_m
+            self._walkers_xy = walkers[-1]  # at the end of the step: what the scan sees
         x, y, th, rl, rr, al, ar, collided, m, by_walker = _integrate_kernel(  # type: ignore[call-arg]
             *self._pose, *self._rates, *self._angles, tl, tr, dt, n, c.scene, track, walkers, radii
         )
@@ -339,7 +342,7 @@ class KinematicBackend(SimulatedSensing):
         """The scene the lidar sees now: this episode's world plus every walker at the current stamp."""
         if not len(self.pedestrians):
             return self._true_caster.scene
-        return self._true_caster.scene_with_cylinders(self.pedestrians.cylinders_at(self._stamp_s))
+        return self._true_caster.scene_with_cylinders(np.hstack([self._walkers_xy, self.pedestrians.radii_m[:, None]]))
 
     def _frame(self, *, collision: bool, with_walker: bool = False) -> SensorFrame:
         poses = self.sensors.beam_poses(self._stamp_s)

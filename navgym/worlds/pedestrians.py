@@ -6,7 +6,8 @@ The one motion model of the moving obstacles: the scenario suite samples them
 world data that ``sim/`` and ``scenarios/`` both read, and neither may import the other.
 
 :class:`PedestrianTable` packs a crowd into padded arrays once, so a simulator evaluates every walker at
-once per call (one vectorised search instead of one per pedestrian).
+once per call, in one compiled loop (a simulator asks every step: numpy's fancy indexing cost ~0.15 ms per
+call for 6 walkers, a third of a kinematic step).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -60,6 +62,34 @@ class Pedestrian:
     @property
     def period_s(self) -> float:
         return self.loop_length_m / self.speed_mps
+
+
+@numba.njit(cache=True)
+def _positions_kernel(
+    a: FloatArray,
+    e: FloatArray,
+    leg: FloatArray,
+    cum_end: FloatArray,
+    n_legs: NDArray[np.int64],
+    loop: FloatArray,
+    speed: FloatArray,
+    phase: FloatArray,
+    t: FloatArray,
+) -> FloatArray:
+    """(T, P, 2): walker p at time t[i] is ``s = (phase + speed t) mod loop`` along its loop, on the first leg
+    whose end lies beyond s, ``(s - leg start) / leg length`` of the way along it."""
+    n_t, n_p = t.shape[0], speed.shape[0]
+    out = np.empty((n_t, n_p, 2))
+    for i in range(n_t):
+        for p in range(n_p):
+            s = (phase[p] + speed[p] * t[i]) % loop[p]  # arc length along the loop (Python's mod: in [0, loop))
+            k = 0
+            while k < n_legs[p] - 1 and cum_end[p, k] <= s:
+                k += 1
+            f = (s - (cum_end[p, k] - leg[p, k])) / leg[p, k]
+            out[i, p, 0] = a[p, k, 0] + f * e[p, k, 0]
+            out[i, p, 1] = a[p, k, 1] + f * e[p, k, 1]
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,15 +153,11 @@ class PedestrianTable:
         t = np.asarray(t_s, dtype=np.float64).reshape(-1)
         if not np.all(np.isfinite(t)):
             raise ValueError(f"t_s must be finite, got {t_s!r}")
-        n = len(self.pedestrians)
-        if n == 0:
+        if len(self.pedestrians) == 0:
             return np.zeros((len(t), 0, 2))
-        s = np.mod(self.phase_m[None, :] + self.speed_mps[None, :] * t[:, None], self.loop_m[None, :])  # (T, P)
-        # leg index = number of leg ends at or before s (as searchsorted(cum, s, "right") - 1 with cum[0] = 0)
-        k = np.minimum((self.cum_end[None, :, :] <= s[:, :, None]).sum(axis=2), self.n_legs[None, :] - 1)
-        rows = np.arange(n)[None, :]
-        f = (s - (self.cum_end[rows, k] - self.leg_m[rows, k])) / self.leg_m[rows, k]  # fraction along the leg
-        return self.a[rows, k] + f[:, :, None] * self.e[rows, k]
+        return _positions_kernel(  # type: ignore[no-any-return]
+            self.a, self.e, self.leg_m, self.cum_end, self.n_legs, self.loop_m, self.speed_mps, self.phase_m, t
+        )
 
     def at(self, t_s: float) -> FloatArray:
         """(P, 2) centres at ``t_s`` [s]."""
