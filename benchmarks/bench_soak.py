@@ -6,7 +6,13 @@ Table 2: one env stepped for many steps with a reset whenever an episode ends (g
 Table 3: ``gymnasium.make_vec(..., vectorization_mode="async")`` over many short episodes: the workers'
 RSS, and the parent's fds/threads/child processes before ``make_vec`` and after ``close()``.
 
-Memory is read from ``/proc/self/status`` (VmRSS; Linux). Each reading follows ``gc.collect()`` and glibc's
+The real backend (TurtleBot3Real-v0) talks to the OpenCR and LDS-01 emulators on ptys; they run in a child
+process (:class:`navgym.real.emulators.child.EmulatorProcess`), so this process's RSS is the product's alone
+(backend, drivers, NavEnv). In one process the emulators' bounded test records (``SENT_KEPT`` revolutions,
+``LOG_KEPT`` command/heartbeat/torque records) fill over the first ~2000 steps and were read as backend
+growth. The child's RSS is printed beside each real row (``emulators``, information only).
+
+Memory is read from ``/proc/<pid>/status`` (VmRSS; Linux). Each reading follows ``gc.collect()`` and glibc's
 ``malloc_trim(0)``, so it counts memory still allocated, not free pages the allocator keeps for reuse
 (those plateau: without the trim the PyBullet cycle rises ~3 MB over its first ~40 cycles, then stays flat).
 "Threads" is the kernel's count for the process (``Threads:`` in /proc/self/status), so native threads
@@ -15,12 +21,13 @@ Memory is read from ``/proc/self/status`` (VmRSS; Linux). Each reading follows `
 Targets: <= 0.05 MB per make/close cycle; no growth per 10k steps (PASS below 0.5 MB per 10k steps: one
 measurement's page/arena noise); no fd, thread or child process left after ``close()``.
 
-Run: ``.venv/bin/python -m benchmarks soak``.
+Run: ``.venv/bin/python -m benchmarks soak`` (``SOAK_REAL_STEPS=10000`` for a 10k-step real row: ~20 min).
 """
 
 from __future__ import annotations
 
 import ctypes
+import functools
 import gc
 import os
 import threading
@@ -99,20 +106,36 @@ def _sim_cycle(env_id: str, **kw: object) -> Callable[[], None]:
     return cycle
 
 
-def _real_cycle() -> Callable[[], None]:
-    """TurtleBot3Real-v0 on a fresh emulated robot (OpenCR + LDS-01 on ptys); the rig stops after close()."""
-    from navgym.envs.emulated import emulated_robot
-    from navgym.real.clock import ScaledClock
+def _emulators() -> Any:
+    """A started :class:`EmulatorProcess`: an emulated TurtleBot3 on the fixed-scan plant, in a child process.
+
+    Not in a world: driven at random through turtlebot3_world the robot ends against a wall, where the
+    plant's wheels stop and the backend rightly raises WheelStallError; the fixed scan (1.5 m all round) has
+    no walls, so the run measures memory, not how long random driving survives."""
+    from navgym.real.emulators.child import EmulatorProcess
+    from navgym.real.emulators.rig import EmulatedTurtleBot3
+
+    return EmulatorProcess(functools.partial(EmulatedTurtleBot3), rate=REAL_CLOCK_SCALE).start()
+
+
+def _real_config(emu: Any) -> Any:
+    """The backend's config on ``emu``'s ptys, with two fault detectors relaxed: the soak measures memory, and a
+    loaded machine (load average 15-18 on 2 cores while this was measured) made the rig, not the product, fail.
+    The fixed scan repeats while the robot moves, which the frozen-scan detector reports: off. A revolution came
+    0.72-1.15 s late and a heartbeat late enough for the firmware's 500 ms watchdog to stop the wheels, which the
+    stall detector (1 s) reported: the stale-scan and stall limits are 3 s. No allocation depends on them."""
+    return emu.backend_config(frozen_scan_steps=None, stale_scan_s=3.0, stall_timeout_s=3.0)
+
+
+def _real_cycle(emu: Any) -> Callable[[], None]:
+    """TurtleBot3Real-v0 connecting to the emulators in ``emu``'s child process; close() disconnects (the
+    emulated robot keeps running, as a real one stays powered between sessions)."""
 
     def cycle() -> None:
-        rig = emulated_robot("turtlebot3_world", start=(-2.0, -0.5, 0.0), clock=ScaledClock(REAL_CLOCK_SCALE)).start()
-        try:
-            env = gym.make("TurtleBot3Real-v0", backend_config=rig.backend_config(), clock=rig.clock, goal=(1.0, 0.0))
-            env.reset(seed=0)
-            env.step(np.array([0.1, 0.0], dtype=np.float32))
-            env.close()
-        finally:
-            rig.stop()
+        env = gym.make("TurtleBot3Real-v0", backend_config=_real_config(emu), clock=emu.clock, goal=(1.0, 0.0))
+        env.reset(seed=0)
+        env.step(np.array([0.1, 0.0], dtype=np.float32))
+        env.close()
 
     return cycle
 
@@ -138,13 +161,20 @@ def _verdict(ok: bool) -> str:
     return "PASS" if ok else "FAIL"
 
 
+def _child_row(label: str, pid: int, mb0: float, units: float, per: str) -> None:
+    """The emulator child's RSS over the same run (the test rig, not the product: information only)."""
+    mb1 = _status_kb("VmRSS", pid) / 1024.0
+    print(
+        f"| {label:30s} | child pid {pid}: RSS {mb0:.1f} -> {mb1:.1f} MB, {(mb1 - mb0) / units:+.4f} MB {per} | info |"
+    )
+
+
 def _cycle_table() -> list[bool]:
     cases: list[tuple[str, Callable[[], None], int, int]] = [
         ("TurtleBot3Nav-v0 (pybullet)", _sim_cycle("TurtleBot3Nav-v0"), 20, 60),
         ("EKFNav-v0 (pybullet)", _sim_cycle("EKFNav-v0"), 10, 30),
         ("TurtleBot3Nav-v0 (kinematic)", _sim_cycle("TurtleBot3Nav-v0", backend="kinematic"), 20, 100),
         ("EKFNavFast-v0 (kinematic)", _sim_cycle("EKFNavFast-v0"), 10, 30),
-        ("TurtleBot3Real-v0 (emulators)", _real_cycle(), 3, 10),
     ]
     print("Table 1: make/reset/step/close cycles after a warm-up")
     print(
@@ -152,21 +182,34 @@ def _cycle_table() -> list[bool]:
         "| s/cycle | verdict |"
     )
     print("|" + "|".join(["-" * 32, "-" * 9, "-" * 5, "-" * 23, "-" * 10, "-" * 9, "-" * 13, "-" * 9, "-" * 9]) + "|")
-    results = []
-    for name, cycle, warmup, n in cases:
-        try:
-            b, a, s = _cycles(cycle, warmup, n)
-        except Exception as e:  # a backend that cannot run here is a failed row, not a lost table
-            results.append(_error_row(name, e))
-            continue
-        growth = (a.rss_mb - b.rss_mb) / n
-        ok = growth <= CYCLE_TARGET_MB and a.fds <= b.fds and a.threads <= b.threads and a.py_threads <= b.py_threads
-        results.append(ok)
-        print(
-            f"| {name:30s} | {warmup:7d} | {n:3d} | {b.rss_mb:9.1f} / {a.rss_mb:9.1f} | {growth:+8.4f} | "
-            f"{b.fds:3d}/{a.fds:3d} | {b.threads:4d}/{a.threads:4d}  | {s:7.3f} | {_verdict(ok):7s} |"
-        )
+    results = [_cycle_row(name, cycle, warmup, n) for name, cycle, warmup, n in cases]
+    name = "TurtleBot3Real-v0 (emulators)"
+    try:
+        emu = _emulators()
+    except Exception as e:
+        return [*results, _error_row(name, e)]
+    try:
+        warmup, n = 5, 20
+        child0 = _status_kb("VmRSS", emu.pid) / 1024.0
+        results.append(_cycle_row(name, _real_cycle(emu), warmup, n))
+        _child_row("  emulators (test rig)", emu.pid, child0, warmup + n, "per cycle")
+    finally:
+        emu.stop()
     return results
+
+
+def _cycle_row(name: str, cycle: Callable[[], None], warmup: int, n: int) -> bool:
+    try:
+        b, a, s = _cycles(cycle, warmup, n)
+    except Exception as e:  # a backend that cannot run here is a failed row, not a lost table
+        return _error_row(name, e)
+    growth = (a.rss_mb - b.rss_mb) / n
+    ok = growth <= CYCLE_TARGET_MB and a.fds <= b.fds and a.threads <= b.threads and a.py_threads <= b.py_threads
+    print(
+        f"| {name:30s} | {warmup:7d} | {n:3d} | {b.rss_mb:9.1f} / {a.rss_mb:9.1f} | {growth:+8.4f} | "
+        f"{b.fds:3d}/{a.fds:3d} | {b.threads:4d}/{a.threads:4d}  | {s:7.3f} | {_verdict(ok):7s} |"
+    )
+    return ok
 
 
 def _stepping_run(env: gym.Env, warmup: int, n: int) -> tuple[Probe, Probe, int, int]:
@@ -191,56 +234,20 @@ def _stepping_run(env: gym.Env, warmup: int, n: int) -> tuple[Probe, Probe, int,
                     return before, Probe.now(), k - k0, episodes
 
 
-def _real_env(trim_emulator_logs: bool = False) -> Callable[[], tuple[gym.Env, Callable[[], None]]]:
-    """TurtleBot3Real-v0 on emulators. The emulators record what they sent and received for the tests
-    (``LDS01Emulator.sent``: ~2.1 kB per revolution; ``OpenCREmulator`` heartbeat/command logs), growing
-    ~2.6 kB per step; with ``trim_emulator_logs`` those records are cut at every reset, so the row
-    measures the real backend and NavEnv alone."""
+def _real_env(emu: Any) -> Callable[[], tuple[gym.Env, Callable[[], None]]]:
+    """TurtleBot3Real-v0 on the emulators in ``emu``'s child process."""
 
     def make() -> tuple[gym.Env, Callable[[], None]]:
-        from navgym.envs.emulated import emulated_robot
-        from navgym.real.clock import ScaledClock
-
-        rig = emulated_robot("turtlebot3_world", start=(-2.0, -0.5, 0.0), clock=ScaledClock(REAL_CLOCK_SCALE))
-        rig.start()
         env: gym.Env = gym.make(
             "TurtleBot3Real-v0",
-            backend_config=rig.backend_config(),
-            clock=rig.clock,
+            backend_config=_real_config(emu),
+            clock=emu.clock,
             goal=(1.0, 0.0),
             max_episode_steps=100,
         )
-        if trim_emulator_logs:
-            env = _TrimEmulatorLogs(env, rig)
-
-        def close() -> None:
-            try:
-                env.close()
-            finally:
-                rig.stop()
-
-        return env, close
+        return env, env.close
 
     return make
-
-
-class _TrimEmulatorLogs(gym.Wrapper):
-    def __init__(self, env: gym.Env, rig: Any) -> None:
-        super().__init__(env)
-        self._rig = rig
-
-    def reset(self, **kw: Any) -> Any:
-        last = self._rig.lds.sent[-1] if self._rig.lds.sent else None  # the emulator reads the last one back
-        self._rig.lds.sent.clear()
-        if last is not None:
-            self._rig.lds.sent.append(last)
-        for name in ("heartbeat_log", "command_log", "torque_log"):
-            log_ = getattr(self._rig.opencr, name)
-            keep = log_[-1] if log_ else None
-            log_.clear()
-            if keep is not None:
-                log_.append(keep)
-        return self.env.reset(**kw)
 
 
 def _sim_env(env_id: str, **kw: object) -> Callable[[], tuple[gym.Env, Callable[[], None]]]:
@@ -257,33 +264,44 @@ def _stepping_table() -> list[bool]:
         ("EKFNav-v0 (pybullet)", _sim_env("EKFNav-v0"), 600, 3_000),
         ("TurtleBot3Nav-v0 (kinematic)", _sim_env("TurtleBot3Nav-v0", backend="kinematic"), 1000, 10_000),
         ("EKFNavFast-v0 (kinematic)", _sim_env("EKFNavFast-v0"), 600, 3_000),
-        ("TurtleBot3Real-v0 (emulators)", _real_env(), 100, 500),
-        ("Real-v0 (emulators, logs cut)", _real_env(trim_emulator_logs=True), 100, 500),
     ]
     print("\nTable 2: one env, random actions, reset when an episode ends; probes right after a reset")
     print(
         f"| {'env (backend)':30s} | warm-up | steps  | episodes | RSS before/after [MB] | MB per 10k steps | verdict |"
     )
     print("|" + "|".join(["-" * 32, "-" * 9, "-" * 8, "-" * 10, "-" * 23, "-" * 18, "-" * 9]) + "|")
-    results = []
-    for name, make, warmup, n in cases:
-        try:
-            env, close = make()
-            try:
-                b, a, n, episodes = _stepping_run(env, warmup, n)
-            finally:
-                close()
-        except Exception as e:
-            results.append(_error_row(name, e))
-            continue
-        per10k = (a.rss_mb - b.rss_mb) * 10_000 / n
-        ok = per10k <= STEP_TARGET_MB_PER_10K
-        results.append(ok)
-        print(
-            f"| {name:30s} | {warmup:7d} | {n:6d} | {episodes:8d} | {b.rss_mb:9.1f} / {a.rss_mb:9.1f} | "
-            f"{per10k:+16.3f} | {_verdict(ok):7s} |"
-        )
+    results = [_stepping_row(name, make, warmup, n) for name, make, warmup, n in cases]
+    name = "TurtleBot3Real-v0 (emulators)"
+    try:
+        emu = _emulators()
+    except Exception as e:
+        return [*results, _error_row(name, e)]
+    try:
+        child0 = _status_kb("VmRSS", emu.pid) / 1024.0
+        n = int(os.environ.get("SOAK_REAL_STEPS", "2000"))
+        results.append(_stepping_row(name, _real_env(emu), 500, n))
+        _child_row("  emulators (test rig)", emu.pid, child0, (500 + n) / 10_000, "per 10k steps (warm-up included)")
+    finally:
+        emu.stop()
     return results
+
+
+def _stepping_row(name: str, make: Callable[[], tuple[gym.Env, Callable[[], None]]], warmup: int, n: int) -> bool:
+    try:
+        env, close = make()
+        try:
+            b, a, n, episodes = _stepping_run(env, warmup, n)
+        finally:
+            close()
+    except Exception as e:
+        return _error_row(name, e)
+    per10k = (a.rss_mb - b.rss_mb) * 10_000 / n
+    ok = per10k <= STEP_TARGET_MB_PER_10K
+    print(
+        f"| {name:30s} | {warmup:7d} | {n:6d} | {episodes:8d} | {b.rss_mb:9.1f} / {a.rss_mb:9.1f} | "
+        f"{per10k:+16.3f} | {_verdict(ok):7s} |"
+    )
+    return ok
 
 
 def _children() -> set[int]:

@@ -7,6 +7,7 @@ lidar) keeps its relative timing while the test takes ``1/rate`` of the wall tim
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from typing import Protocol
@@ -29,11 +30,21 @@ class Clock(Protocol):
 class ScaledClock:
     """Monotonic time scaled by ``rate`` (1.0 = real time)."""
 
-    def __init__(self, rate: float = 1.0) -> None:
+    def __init__(self, rate: float = 1.0, *, epoch_s: float | None = None) -> None:
+        """``epoch_s``: the ``time.monotonic()`` reading at which this clock reads 0 (default: now). The
+        monotonic clock is system-wide, so processes given the same ``rate`` and ``epoch_s`` share one clock
+        (an emulator in a child process, the backend in its parent)."""
         if not (rate > 0 and rate < 1e3):
             raise ValueError(f"rate must be in (0, 1000), got {rate}")
+        if epoch_s is not None and not (math.isfinite(epoch_s) and epoch_s <= time.monotonic()):
+            raise ValueError(f"epoch_s must be a finite time.monotonic() reading not in the future, got {epoch_s}")
         self.rate = float(rate)
-        self._t0 = time.monotonic()
+        self._t0 = time.monotonic() if epoch_s is None else float(epoch_s)
+
+    @property
+    def epoch_s(self) -> float:
+        """The ``time.monotonic()`` reading at which this clock read 0."""
+        return self._t0
 
     def now(self) -> float:
         return (time.monotonic() - self._t0) * self.rate

@@ -99,7 +99,7 @@ def test_heartbeat_keeps_the_latched_command_alive(
 ) -> None:
     board.set_velocity(0.1, 0.0)
     clock.sleep(1.5)  # three watchdog periods without any other traffic
-    assert opencr_emu.watchdog_trips == []
+    assert not opencr_emu.watchdog_trips
     assert np.all(opencr_emu.wheel_units > 0)
     values = [v for _, v in opencr_emu.heartbeat_log]
     assert len(values) >= 10 and all(a != b for a, b in itertools.pairwise(values))
@@ -212,7 +212,7 @@ def test_killed_host_stops_the_wheels_by_watchdog() -> None:
     try:
         assert proc.stdout is not None and proc.stdout.readline().strip() == "driving"
         time.sleep(1.0)  # two watchdog periods alive: the heartbeat thread holds the command
-        assert opencr_moving(emu) and emu.watchdog_trips == []
+        assert opencr_moving(emu) and not emu.watchdog_trips
         proc.kill()  # SIGKILL: no close(), no zero command
         proc.wait(timeout=5)
         t_kill = emu.clock.now()
@@ -280,7 +280,7 @@ def test_host_side_command_timeout_zeroes_a_stale_command(opencr_emu: OpenCREmul
         assert d.stats.command_timeouts == 1
         last = opencr_emu.last_command
         assert last is not None and (last.linear_raw, last.angular_raw) == (0, 0)
-        assert opencr_emu.torque_enabled and opencr_emu.watchdog_trips == []  # the heartbeat kept running
+        assert opencr_emu.torque_enabled and not opencr_emu.watchdog_trips  # the heartbeat kept running
     finally:
         d.close()
     with pytest.raises(ValueError, match="command_timeout_s"):
@@ -308,7 +308,7 @@ def test_failing_transactions_do_not_starve_the_heartbeat(fault: str) -> None:
         # the heartbeat runs between the attempts (period 0.1 s; one attempt holds the port <= 50 ms):
         # a gap of 0.4 s is 2x the worst case and still inside the firmware's 0.5 s watchdog
         assert float(gaps.max()) < 0.4, gaps
-        assert emu.watchdog_trips == []
+        assert not emu.watchdog_trips
     finally:
         d.close()
         emu.stop()

@@ -28,6 +28,7 @@ from navgym.real.emulators.pty_link import PtyDevice
 from navgym.real.lds01 import INDEX_FIRST, PACKETS_PER_REV, READINGS_PER_PACKET, SYNC, packet_checksum
 
 SENT_KEPT = 128  # revolutions the emulator remembers for tests (~0.3 MB; 25 s at 5 Hz)
+COMMANDS_KEPT = 256  # command bytes remembered (two per connect/close of a driver)
 
 ScanSource = Callable[[], tuple[NDArray[np.float32], NDArray[np.bool_]]]
 
@@ -79,7 +80,7 @@ class LDS01Emulator(PtyDevice):
         self._spinning = threading.Event()
         if spin_on_power:
             self._spinning.set()
-        self.commands: list[bytes] = []
+        self.commands: deque[bytes] = deque(maxlen=COMMANDS_KEPT)  # 'b' / 'e' bytes received, for tests
         # (rev, scan, valid, touched) of the latest revolutions, for tests; bounded so a long run stays flat
         self.sent: deque[tuple[int, NDArray[np.float32], NDArray[np.bool_], bool]] = deque(maxlen=SENT_KEPT)
         self.revolutions_sent = 0

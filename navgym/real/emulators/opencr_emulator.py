@@ -40,7 +40,9 @@ from navgym.real.emulators.plant import Plant
 from navgym.real.emulators.pty_link import PtyDevice
 from navgym.robot.backend import Twist
 
-LOG_KEPT = 2048  # heartbeat / command / torque records the emulator remembers for tests (bounded: soak-flat)
+# heartbeat / command / torque / watchdog / wheel-stop / reboot records the emulator remembers for tests (bounded:
+# a long run stays flat once they are full, after ~2000 steps of 0.2 s)
+LOG_KEPT = 2048
 
 log = logging.getLogger(__name__)
 
@@ -124,11 +126,11 @@ class OpenCREmulator(PtyDevice):
         # records for tests
         self.command_log: deque[CommandRecord] = deque(maxlen=LOG_KEPT)
         self.torque_log: deque[tuple[float, bool]] = deque(maxlen=LOG_KEPT)
-        self.watchdog_trips: list[float] = []
+        self.watchdog_trips: deque[float] = deque(maxlen=LOG_KEPT)
         self.heartbeat_log: deque[tuple[float, int]] = deque(maxlen=LOG_KEPT)
-        self.wheel_stop_times: list[float] = []
+        self.wheel_stop_times: deque[float] = deque(maxlen=LOG_KEPT)  # one per stop: ~1 per 20 steps in a soak
         self.faults_applied = 0
-        self.reboots: list[float] = []
+        self.reboots: deque[float] = deque(maxlen=LOG_KEPT)
         self.crc_errors = 0
         if plant is not None:
             # the first plant step may compile kernels (numba: ~1 s): never inside the first status reply,

@@ -55,19 +55,25 @@ class EmulatedTurtleBot3:
 
     def backend_config(self, **overrides: Any) -> Any:
         """TurtleBot3BackendConfig on the emulator ptys (``opencr_*``/``lidar_*`` keys go to the sub-configs)."""
-        from navgym.real.backend import TurtleBot3BackendConfig
-        from navgym.real.lds01 import LDS01Config
-        from navgym.real.opencr import OpenCRConfig
+        return emulator_backend_config(self.opencr.port, self.lds.port, **overrides)
 
-        oc = {k[7:]: overrides.pop(k) for k in list(overrides) if k.startswith("opencr_")}
-        lc = {k[6:]: overrides.pop(k) for k in list(overrides) if k.startswith("lidar_")}
-        return TurtleBot3BackendConfig(
-            opencr=dataclasses.replace(
-                OpenCRConfig(port=self.opencr.port, rx_timeout_ms=150.0, max_retries=5, command_timeout_s=1.0), **oc
-            ),
-            lidar=dataclasses.replace(LDS01Config(port=self.lds.port), **lc),
-            **overrides,
-        )
+
+def emulator_backend_config(opencr_port: str, lidar_port: str, **overrides: Any) -> Any:
+    """TurtleBot3BackendConfig for emulators on ``opencr_port`` / ``lidar_port`` (``opencr_*``/``lidar_*``
+    keys go to the sub-configs), with a 150 ms OpenCR reply timeout and 5 retries."""
+    from navgym.real.backend import TurtleBot3BackendConfig
+    from navgym.real.lds01 import LDS01Config
+    from navgym.real.opencr import OpenCRConfig
+
+    oc = {k[7:]: overrides.pop(k) for k in list(overrides) if k.startswith("opencr_")}
+    lc = {k[6:]: overrides.pop(k) for k in list(overrides) if k.startswith("lidar_")}
+    return TurtleBot3BackendConfig(
+        opencr=dataclasses.replace(
+            OpenCRConfig(port=opencr_port, rx_timeout_ms=150.0, max_retries=5, command_timeout_s=1.0), **oc
+        ),
+        lidar=dataclasses.replace(LDS01Config(port=lidar_port), **lc),
+        **overrides,
+    )
 
 
 class EmulatedTurtleBot3Backend(TurtleBot3Backend):
