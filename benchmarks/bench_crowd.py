@@ -2,8 +2,8 @@
 
 Table 1: ``KinematicBackend.step`` rate (datasheet sensing, 5 Hz steps, driving in a crowd hall) with 0 and
 with the episode's walkers, and with 0 walkers on the code before the walkers existed (``BASE_COMMIT``,
-extracted with ``git archive`` and timed in a subprocess of the same run, interleaved with the current
-code); target: current / base >= 0.9 with 0 walkers.
+extracted with ``git archive``); every figure is timed the same way, in a fresh subprocess of this run,
+base and current interleaved (best of ``ROUNDS``); target: current / base >= 0.9 with 0 walkers.
 Table 2: the same for ``PyBulletBackend.step``.
 
 Run: ``.venv/bin/python -m benchmarks crowd``.
@@ -71,15 +71,17 @@ def _base_tree(tmp: str) -> Path | None:
     return Path(tmp)
 
 
-def _base_rate(tree: Path, name: str, n: int) -> float:
-    """Steps/s of the base commit's backend with no walkers (its reset knows no 'pedestrians' option)."""
+def _rate(tree: Path, name: str, n: int, walkers: bool) -> float:
+    """Steps/s of the backend ``name`` of the ``navgym`` in ``tree``, in a fresh interpreter: with the
+    episode's walkers, or with no ``pedestrians`` option at all (the base commit knows none)."""
+    peds = 'ep.extras["pedestrians"]' if walkers else "None"
     code = (
         _LOOP
         + f"""
 from navgym.scenarios import get_scenario
 ep = get_scenario("crowd").episode({SEED}, "test")
 start = tuple(float(v) for v in ep.start)
-print(rate({name!r}, ep.world, start, None, {n}))
+print(rate({name!r}, ep.world, start, {peds}, {n}))
 """
     )
     env = {**os.environ, "PYTHONPATH": str(tree)}
@@ -88,19 +90,17 @@ print(rate({name!r}, ep.world, start, None, {n}))
 
 
 def main() -> None:
-    ns: dict[str, object] = {}
-    exec(_LOOP, ns)  # the same loop the subprocess runs
-    rate = ns["rate"]
-    world, start, peds = _episode()
+    _world, _start, peds = _episode()
+    here = Path(__file__).resolve().parent.parent
     with tempfile.TemporaryDirectory(prefix="navgym-base-") as tmp:
         tree = _base_tree(tmp)
         for name, n in (("kinematic", N_STEPS), ("pybullet", N_STEPS // 8)):
             base = cur0 = curp = 0.0
             for _ in range(ROUNDS):
                 if tree is not None:
-                    base = max(base, _base_rate(tree, name, n))
-                cur0 = max(cur0, rate(name, world, start, (), n))  # type: ignore[operator]
-                curp = max(curp, rate(name, world, start, peds, n))  # type: ignore[operator]
+                    base = max(base, _rate(tree, name, n, walkers=False))
+                cur0 = max(cur0, _rate(here, name, n, walkers=False))
+                curp = max(curp, _rate(here, name, n, walkers=True))
             print(f"\n{name}: crowd seed {SEED}, {len(peds)} walkers, {n} steps x 3, best of {ROUNDS} rounds\n")
             print("| code | walkers | steps/s | ratio to base | target |")
             print("|---|---|---|---|---|")
