@@ -76,7 +76,12 @@ def _parser() -> argparse.ArgumentParser:
     _add_scene(se, backend="pybullet")
     se.add_argument("--out", default=None, help="also write slam_eval.md here (with --matrix: stress.csv, stress.md)")
     se.add_argument("--sensing", default=None, help="sensing profile(s), comma list (default: the env's; matrix: all)")
-    se.add_argument("--scan-match", action="store_true", help="fuse scan-to-map matches (SlamSettings.scan_match)")
+    se.add_argument(
+        "--scan-match",
+        choices=("auto", "on", "off"),
+        default=None,
+        help="fuse scan-to-map matches (SlamSettings.scan_match; default: auto, where landmarks do not localise)",
+    )
     se.add_argument("--matrix", action="store_true", help="stress matrix: sensing x worlds x backends x seeds")
     se.add_argument("--worlds", default=None, help="matrix worlds, comma list (default: with and without pillars)")
     se.add_argument("--backends", default=None, help="matrix backends, comma list (default: kinematic,pybullet)")
@@ -115,6 +120,7 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--out", default="runs/ppo")
     t.add_argument("--train-seeds", default=None, metavar="START:STOP", help="ppo-map: suite training seed range")
     t.add_argument("--time-limit-min", type=float, default=None, help="ppo-map: stop (and save) after this long")
+    t.add_argument("--resume", default=None, metavar="DIR", help="ppo-map: continue from a run's checkpoint folder")
 
     e = cmd("evaluate", "evaluate a saved SB3 model (extra: rl)", _evaluate)
     e.add_argument("model", help="a `navgym train` output folder")
@@ -205,7 +211,7 @@ def _planners(args: argparse.Namespace) -> tuple[str, int]:
 def _slam_eval(args: argparse.Namespace) -> tuple[str, int]:
     from navgym.eval.acceptance import slam_eval_report, stress_matrix_report
 
-    slam = {"scan_match": True} if args.scan_match else {}
+    slam = {"scan_match": args.scan_match} if args.scan_match else {}
     if args.matrix:
         opt = {k: _list(getattr(args, k), k) for k in ("sensing", "worlds", "backends") if getattr(args, k)}
         rep = stress_matrix_report(
@@ -234,8 +240,8 @@ def _train(args: argparse.Namespace) -> tuple[str, int]:
     opts = _kw(args, "timesteps", "n_envs", "seed", "out", "hyperparams")
     if args.algo == "ppo-map":
         return _train_map(args, opts)
-    if args.train_seeds is not None or args.time_limit_min is not None:
-        raise UsageError("--train-seeds and --time-limit-min: only with --algo ppo-map")
+    if args.train_seeds is not None or args.time_limit_min is not None or args.resume is not None:
+        raise UsageError("--train-seeds, --time-limit-min and --resume: only with --algo ppo-map")
     res = train_baseline(args.env, args.algo, **opts)
     curve = "" if res.learning_curve is None else f" (learning curve {res.learning_curve}, "
     curve += "" if res.learning_curve is None else f"final success rate {res.final_success_rate:.2f})"
@@ -258,7 +264,7 @@ def _train_map(args: argparse.Namespace, opts: dict[str, Any]) -> tuple[str, int
     from navgym.agents.train import train_map_policy
 
     limit = None if args.time_limit_min is None else 60.0 * args.time_limit_min
-    res = train_map_policy(args.env, train_seeds=seeds, time_limit_s=limit, **opts)
+    res = train_map_policy(args.env, train_seeds=seeds, time_limit_s=limit, resume=args.resume, **opts)
     return (
         f"model saved to {res.model_path} after {res.timesteps} steps ({res.steps_per_s:.1f} steps/s, "
         f"{res.episodes} episodes; curve {res.curve_csv}, {res.curve_png})"

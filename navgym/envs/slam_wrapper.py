@@ -208,7 +208,8 @@ class EKFSLAMWrapper(
     | ``real_grid_size_m`` | 20.0 | grid side centred on the start when there is no world (real robot) |
     | ``landmark_max_range_m`` | 2.5 | detections farther than this are dropped (wall fragments at 3.5 m pass as arcs) |
     | ``deskew`` | "auto" | de-skew rotating scans with the odometry ("auto": off for sensing="ideal", real robot) |
-    | ``scan_match`` | False | fuse scan-to-grid matches as pose measurements (the source without pillars) |
+    | ``scan_match`` | "auto" | fuse scan-to-grid matches as pose measurements (the source without pillars): "auto" |
+    | | | in steps where no landmark was associated, "on" every step, "off" |
 
     ## Version History
     * v0: initial version.

@@ -81,7 +81,7 @@ class StressRun:
     seed: int
     minutes: float
     noise_model: str
-    scan_match: bool
+    scan_match: str  # "auto", "on" or "off" (SlamSettings.scan_match)
     steps: int
     distance_m: float
     ate_slam_m: float
@@ -217,7 +217,7 @@ def run_case(case: StressCase) -> StressRun:
         seed=case.seed,
         minutes=case.minutes,
         noise_model=str(settings.noise_model),
-        scan_match=bool(settings.scan_match),
+        scan_match=str(settings.scan_match),
         steps=tour.steps,
         distance_m=tour.distance_m,
         ate_slam_m=s.ate_slam_m,

@@ -23,7 +23,14 @@ from scipy.stats import chi2
 
 from navgym.constants import HALF_TRACK_M, WHEEL_RADIUS_M
 from navgym.geometry import FloatArray, as_pose, wrap_angle
-from navgym.slam.ekf_update import inverse_measurement, joseph_update_inplace, mahalanobis_all, symmetrize_inplace
+from navgym.slam.ekf_update import (
+    N_BIAS,
+    bias_row,
+    inverse_measurement,
+    joseph_update_inplace,
+    mahalanobis_all,
+    symmetrize_inplace,
+)
 from navgym.slam.motion import (
     MotionNoiseConfig,
     motion_jacobian,
@@ -49,6 +56,12 @@ class EKFConfig:
     ``new_landmark_prob``: larger probability whose quantile a detection must exceed for every
     landmark to start a new one (0.9999 -> D^2 > 18.42). ``max_wheel_increment_rad`` and
     ``max_range_m`` bound what ``predict``/``update`` accept (larger values are glitches and raise).
+    Biases constant over a run, carried as consider parameters (not estimated; Schmidt-Kalman, see
+    :mod:`navgym.slam.ekf_update`), beta = (range scale, range offset, left wheel radius, right wheel
+    radius, track), each a fraction of nominal except the offset [m]: ``range_bias_std`` 1-sigma of the
+    lidar's (scale, offset), ``range_bias_lever_m`` the range at which the scale acts on nothing (the
+    landmark radius), ``wheel_bias_std`` 1-sigma of each wheel's effective radius and of the track.
+    All zero (the default): the plain EKF.
     """
 
     gate_prob: float = 0.99
@@ -61,6 +74,9 @@ class EKFConfig:
     max_wheel_increment_rad: float = 1.0e4
     min_range_m: float = 1.0e-3
     max_range_m: float = 1.0e4
+    range_bias_std: tuple[float, float] = (0.0, 0.0)
+    range_bias_lever_m: float = 0.0
+    wheel_bias_std: tuple[float, float] = (0.0, 0.0)  # (each wheel's radius, track), fractions
 
     def __post_init__(self) -> None:
         if not 0.0 < self.gate_prob < 1.0:
@@ -77,6 +93,16 @@ class EKFConfig:
             raise ValueError(f"min_range_m must be < max_range_m, got {self.min_range_m}, {self.max_range_m}")
         if not isinstance(self.motion_noise, MotionNoiseConfig):
             raise ValueError(f"motion_noise must be a MotionNoiseConfig, got {self.motion_noise!r}")
+        rb = tuple(self.range_bias_std)
+        if len(rb) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) and v >= 0.0 for v in rb):
+            raise ValueError(f"range_bias_std must be two finite stds >= 0 (scale, offset [m]), got {rb!r}")
+        object.__setattr__(self, "range_bias_std", (float(rb[0]), float(rb[1])))
+        wb = tuple(self.wheel_bias_std)
+        if len(wb) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) and 0.0 <= v < 0.5 for v in wb):
+            raise ValueError(f"wheel_bias_std must be two stds in [0, 0.5) (wheel radius, track), got {wb!r}")
+        object.__setattr__(self, "wheel_bias_std", (float(wb[0]), float(wb[1])))
+        if not (math.isfinite(self.range_bias_lever_m) and self.range_bias_lever_m >= 0.0):
+            raise ValueError(f"range_bias_lever_m must be finite and >= 0, got {self.range_bias_lever_m}")
         if self.max_landmarks < 0 or self.initial_capacity < 1:
             raise ValueError(
                 f"need max_landmarks >= 0 and initial_capacity >= 1, got {self.max_landmarks}, {self.initial_capacity}"
@@ -119,6 +145,10 @@ class EKFSLAM:
         self._gate = self.config.gate_d2
         self._new_d2 = self.config.new_landmark_d2
         self._jt = twist_jacobian(self.config.wheel_radius_m, self.config.half_track_m)
+        c = self.config
+        sb = np.square(np.array([*c.range_bias_std, c.wheel_bias_std[0], c.wheel_bias_std[0], c.wheel_bias_std[1]]))
+        self._Sb: FloatArray | None = np.diag(sb) if sb.any() else None  # consider covariance of beta
+        self._lever = float(self.config.range_bias_lever_m)
         self.reset(start_pose, start_cov)
 
     # ---- state ---------------------------------------------------------------------------------
@@ -135,6 +165,7 @@ class EKFSLAM:
         self._x = np.zeros(3 + 2 * cap)
         self._P = np.zeros((3 + 2 * cap, 3 + 2 * cap))
         self._work = np.zeros_like(self._P)
+        self._C = np.zeros((3 + 2 * cap, N_BIAS))  # cov(error, beta); stays 0 without biases
         self._x[:3] = pose
         self._x[2] = wrap_angle(pose[2])
         self._P[:3, :3] = cov
@@ -190,6 +221,11 @@ class EKFSLAM:
         return out
 
     @property
+    def bias_cross_cov(self) -> FloatArray:
+        """cov(state error, beta) (3+2N, 5), beta = (range scale, offset, wheel radii L/R, track), a copy."""
+        return self._C[: self.state_dim].copy()
+
+    @property
     def known_ids(self) -> dict[int, int]:
         """Known-correspondence mode: external landmark id -> landmark index."""
         return dict(self._ids)
@@ -218,12 +254,23 @@ class EKFSLAM:
         Q = wheel_process_noise(d, self.config.motion_noise)
         x[:3] = motion_model(pose, u)  # eq. 3.20/3.21
         p_rr = A @ P[:3, :3] @ A.T + W @ Q @ W.T  # eq. 3.8 on the pose block
+        if self._Sb is not None:
+            # e+ = A e + G beta + w: the wheel radii scale the increments, the track divides dtheta
+            G = np.zeros((3, N_BIAS))
+            G[:, 2:4] = W * d[None, :]  # dg/d(dphi) diag(dphi)
+            G[:, 4] = -motion_jacobian_control(pose, u)[:, 0] * u[0]
+            ac_g = A @ self._C[:3] @ G.T
+            p_rr += ac_g + ac_g.T + G @ self._Sb @ G.T
         P[:3, :3] = 0.5 * (p_rr + p_rr.T)
         if n > 3:
             # A P_rm with A = I + e0 a + e1 b on column theta: O(N); landmark blocks untouched.
             P[0, 3:n] += A[0, 2] * P[2, 3:n]
             P[1, 3:n] += A[1, 2] * P[2, 3:n]
+            if self._Sb is not None:
+                P[:3, 3:n] += G @ self._C[3:n].T  # cov(e_pose+, e_m) = A P_rm + G cov(beta, e_m)
             P[3:n, :3] = P[:3, 3:n].T
+        if self._Sb is not None:
+            self._C[:3] = A @ self._C[:3] + G @ self._Sb
 
     # ---- update --------------------------------------------------------------------------------
     def update(self, detections: Sequence[Detection], *, new_allowed: Sequence[bool] | None = None) -> UpdateStats:
@@ -246,7 +293,7 @@ class EKFSLAM:
             n = self.state_dim
             z = np.array([d[0] for d in dets])
             R = np.array([d[1] for d in dets])
-            d2 = mahalanobis_all(self._x[:n], self._P[:n, :n], self._n_lm, z, R)  # (D, N)
+            d2 = self._d2(n, z, R)  # (D, N)
             cand = np.argwhere(d2 < self._gate)
             taken: set[int] = set()
             for i, j in cand[np.argsort(d2[cand[:, 0], cand[:, 1]], kind="stable")].tolist():
@@ -277,7 +324,7 @@ class EKFSLAM:
             if is_new[i]:
                 if self._n_lm > n_before:  # two new detections of one object in a scan must not both start one
                     n = self.state_dim
-                    d2_new = mahalanobis_all(self._x[:n], self._P[:n, :n], self._n_lm, z_i, R_i)[n_before:]
+                    d2_new = self._d2(n, z_i, R_i)[n_before:]
                     if float(d2_new.min()) <= self._new_d2:
                         rejected += 1
                         continue
@@ -355,6 +402,9 @@ class EKFSLAM:
         x -= K @ d  # eq. 3.11 with z = 0
         x[2] = wrap_scalar(float(x[2]))
         P -= K @ L.T  # eq. 3.12: (I - K H) P
+        if self._Sb is not None:
+            C = self._C[:n]
+            C -= K @ (C[a : a + 2] - C[b : b + 2])
         symmetrize_inplace(P, self._work[:n, :n])
         self.remove_landmarks([k])
 
@@ -377,6 +427,9 @@ class EKFSLAM:
         self._P[:m, :m] = P_new
         self._P[m:n, :n] = 0.0
         self._P[:n, m:n] = 0.0
+        c_new = self._C[:n][rows]
+        self._C[:m] = c_new
+        self._C[m:n] = 0.0
         new_index = {old: new for new, old in enumerate(keep_lm)}
         self._ids = {key: new_index[j] for key, j in self._ids.items() if j in new_index}
         self._n_lm = len(keep_lm)
@@ -402,6 +455,8 @@ class EKFSLAM:
         x += K @ nu  # eq. 3.11
         x[2] = wrap_scalar(float(x[2]))
         P += K @ S @ K.T - K @ L.T - L @ K.T  # expanded Joseph form of eq. 3.12
+        if self._Sb is not None:  # a pose measurement does not depend on the range bias: C -= K H C
+            self._C[:n] -= K @ self._C[:3].copy()
         symmetrize_inplace(P, self._work[:n, :n])
         return nis
 
@@ -445,9 +500,19 @@ class EKFSLAM:
             raise ValueError(f"detection R must be symmetric positive definite, got {R.tolist()}")
         return np.array([z[0], wrap_scalar(z[1])]), np.array([[r00, off], [off, r11]])
 
+    def _d2(self, n: int, z: FloatArray, R: FloatArray) -> FloatArray:
+        if self._Sb is None:
+            return mahalanobis_all(self._x[:n], self._P[:n, :n], self._n_lm, z, R)
+        return mahalanobis_all(
+            self._x[:n], self._P[:n, :n], self._n_lm, z, R, C=self._C[:n], Sb=self._Sb, lever_m=self._lever
+        )
+
     def _correct(self, j: int, z: FloatArray, R: FloatArray) -> float | None:
         n = self.state_dim
-        return joseph_update_inplace(self._x[:n], self._P[:n, :n], j, z, R, self._work[:n, :n], symmetrize=False)
+        x, P, work = self._x[:n], self._P[:n, :n], self._work[:n, :n]
+        if self._Sb is None:
+            return joseph_update_inplace(x, P, j, z, R, work, symmetrize=False)
+        return joseph_update_inplace(x, P, j, z, R, work, False, C=self._C[:n], Sb=self._Sb, lever_m=self._lever)
 
     def _grow(self) -> None:
         cap = 2 * ((self._x.size - 3) // 2)
@@ -457,7 +522,9 @@ class EKFSLAM:
         P = np.zeros((size, size))
         x[:n] = self._x[:n]
         P[:n, :n] = self._P[:n, :n]
-        self._x, self._P, self._work = x, P, np.zeros_like(P)
+        C = np.zeros((size, N_BIAS))
+        C[:n] = self._C[:n]
+        self._x, self._P, self._work, self._C = x, P, np.zeros_like(P), C
 
     def _add_landmark(self, z: FloatArray, R: FloatArray) -> bool:
         """Initialise a landmark by inverting h (Algorithm 1 line 11), covariance via G_x, G_z. O(N)."""
@@ -473,6 +540,15 @@ class EKFSLAM:
         m, g_x, g_z = inverse_measurement(x[:3], z)
         cross = g_x @ P[:3, :n]  # cov(m_new, xi) = G_x cov(pose, xi)
         p_mm = cross[:, :3] @ g_x.T + g_z @ R @ g_z.T  # G_x P_rr G_x^T + G_z R G_z^T
+        if self._Sb is not None:
+            # e_m = G_x e_pose - G_z (D beta + v): the bias terms of cov(m, xi), cov(m) and cov(m, beta)
+            C = self._C
+            gd = g_z[:, 0:1] * bias_row(float(z[0]), self._lever)[None, :]  # G_z D (D's bearing row is 0)
+            cross -= gd @ C[:n].T
+            gx_c = g_x @ C[:3]
+            p_mm += gd @ self._Sb @ gd.T - gx_c @ gd.T - gd @ gx_c.T
+            C[n] = gx_c[0] - (gd @ self._Sb)[0]
+            C[n + 1] = gx_c[1] - (gd @ self._Sb)[1]
         x[n : n + 2] = m
         P[n : n + 2, :n] = cross
         P[:n, n : n + 2] = cross.T

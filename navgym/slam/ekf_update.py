@@ -4,6 +4,20 @@ Pure functions over the EKF arrays (design document eq. 3.23-3.24, 4.3, Algorith
 The state is xi = [x, y, theta, m1x, m1y, ...] (eq. 4.1); landmark j occupies rows 3+2j, 4+2j.
 Nothing here forms the full 2x(3+2N) Jacobian or inverts anything larger than 2x2: an observation
 touches the pose and one landmark (a 2x5 block), and the covariance update is a rank-4 product.
+
+Biases as consider parameters (Schmidt-Kalman filter; beyond the design document). A lidar's range scale
+s and offset b, each wheel's effective radius and the track are fixed for a run, so every range and every
+odometry step carries the same error: treated as white noise they average away over repeated
+observations and the filter becomes over-confident. beta = (s, b, k_l, k_r, k_track) ~ N(0, Sb). The
+range biases enter as z_r = d + s (d - lever) + b (lever: the landmark radius, since a pillar's range is
+its surface range plus the radius), i.e. z = h(xi) + D beta + v with D's range row ``bias_row`` and a
+zero bearing row; the wheel biases enter the prediction (:meth:`navgym.slam.ekf.EKFSLAM.predict_wheels`).
+beta is not estimated; the filter carries C = cov(e, beta) (e = xi - xi_hat) beside P, and
+
+    S = H P H^T + H C D^T + D C^T H^T + D Sb D^T + R,   L = P H^T + C D^T,   K = L S^-1
+    x += K nu,   P <- P - K L^T - L K^T + K S K^T,   C <- C - K (H C + D Sb)
+
+(the Joseph form of P holds for any K; with C = 0 and Sb = 0 this is the plain update).
 """
 
 from __future__ import annotations
@@ -18,6 +32,8 @@ from navgym.geometry import FloatArray
 from navgym.slam.motion import TWO_PI, wrap_scalar
 
 __all__ = [
+    "N_BIAS",
+    "bias_row",
     "inverse_measurement",
     "joseph_update_inplace",
     "landmark_index",
@@ -30,6 +46,14 @@ __all__ = [
 # Landmarks closer to the robot than this give an undefined bearing (q -> 0 in eq. 3.24).
 MIN_LANDMARK_DISTANCE_M = 1e-6
 _ROW_BLOCK = 64
+N_BIAS = 5  # consider parameters: range scale, range offset, left / right wheel radius, track
+
+
+def bias_row(z_range_m: float, lever_m: float) -> FloatArray:
+    """dz_r / d beta (N_BIAS,): the range scale acts on the range beyond the lever, the offset adds."""
+    row = np.zeros(N_BIAS)
+    row[0], row[1] = z_range_m - lever_m, 1.0
+    return row
 
 
 def landmark_index(j: int) -> int:
@@ -67,12 +91,23 @@ def inverse_measurement(pose: FloatArray, z: FloatArray) -> tuple[FloatArray, Fl
     return m, g_x, g_z
 
 
-def mahalanobis_all(x: FloatArray, P: FloatArray, n_landmarks: int, z: FloatArray, R: FloatArray) -> FloatArray:
+def mahalanobis_all(
+    x: FloatArray,
+    P: FloatArray,
+    n_landmarks: int,
+    z: FloatArray,
+    R: FloatArray,
+    *,
+    C: FloatArray | None = None,
+    Sb: FloatArray | None = None,
+    lever_m: float = 0.0,
+) -> FloatArray:
     """Squared Mahalanobis distance (eq. 4.3) of each detection to each landmark, vectorised.
 
     x (3+2N,), P (3+2N, 3+2N) the active state; z (D, 2) or (2,), R (D, 2, 2) or (2, 2). Returns
     D^2 (D, N) (or (N,) for one detection), inf where undefined. Psi_j = H_j P H_j^T + R is built
     from the 2x5 block H_s of each landmark and the 5x5 block of P on [pose, landmark j] only. O(D N).
+    ``C`` (3+2N, 2), ``Sb`` (2, 2), ``lever_m``: the range-bias consider terms (module docstring).
     """
     zz = np.asarray(z, dtype=np.float64)
     rr = np.asarray(R, dtype=np.float64)
@@ -103,6 +138,13 @@ def mahalanobis_all(x: FloatArray, P: FloatArray, n_landmarks: int, z: FloatArra
     a = hph[:, 0, 0] + rr[:, 0, 0:1]  # Psi = H P H^T + R
     b = hph[:, 0, 1] + 0.5 * (rr[:, 0, 1:2] + rr[:, 1, 0:1])
     d = hph[:, 1, 1] + rr[:, 1, 1:2]
+    if C is not None and Sb is not None:  # + H C D^T + D C^T H^T + D Sb D^T (D's bearing row is zero)
+        dvec = np.zeros((zz.shape[0], C.shape[1]))
+        dvec[:, 0], dvec[:, 1] = zz[:, 0] - lever_m, 1.0  # bias_row of each detection
+        M = h @ C[idx]  # H_j C (N, 2, p)
+        md = np.einsum("nab,ib->ina", M, dvec)  # (D, N, 2)
+        a = a + 2.0 * md[..., 0] + np.einsum("ia,ab,ib->i", dvec, Sb, dvec)[:, None]
+        b = b + md[..., 1]
     det = a * d - b * b
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         d2 = (nu_r * nu_r * d - 2.0 * nu_r * nu_b * b + nu_b * nu_b * a) / det
@@ -127,9 +169,21 @@ def _block_index(n_landmarks: int) -> NDArray[np.intp]:
 
 
 def joseph_update_inplace(
-    x: FloatArray, P: FloatArray, j: int, z: FloatArray, R: FloatArray, work: FloatArray, symmetrize: bool = True
+    x: FloatArray,
+    P: FloatArray,
+    j: int,
+    z: FloatArray,
+    R: FloatArray,
+    work: FloatArray,
+    symmetrize: bool = True,
+    *,
+    C: FloatArray | None = None,
+    Sb: FloatArray | None = None,
+    lever_m: float = 0.0,
 ) -> float | None:
     """One sequential EKF correction with landmark j (Algorithm 1 lines 14-18), in place; returns NIS.
+    With ``C`` (n, 2) and ``Sb`` (2, 2) the range bias is a consider parameter (module docstring): L and
+    Psi gain its terms and C is updated in place.
 
     x (n,), P (n, n) are the active state (views are fine) and work an (n, n) scratch buffer. With
     the 2x5 block H_s on columns idx = [x, y, theta, m_jx, m_jy]:
@@ -153,6 +207,14 @@ def joseph_update_inplace(
     idx = [0, 1, 2, k, k + 1]
     L = P[:, idx] @ h_s.T  # P H^T
     (a, b), (c, d) = (h_s @ L[idx]).tolist()  # H P H^T
+    if C is not None and Sb is not None:
+        dvec = bias_row(float(z[0]), lever_m)  # the bearing does not depend on beta
+        M = h_s @ C[idx]  # H C (2 x p)
+        md = M @ dvec  # H C D^T's first column
+        L[:, 0] += C @ dvec  # L = P H^T + C D^T
+        a += 2.0 * float(md[0]) + float(dvec @ Sb @ dvec)
+        b += float(md[1])
+        c += float(md[1])
     a += float(R[0, 0])
     d += float(R[1, 1])
     b = 0.5 * (b + c) + 0.5 * float(R[0, 1] + R[1, 0])  # Psi, eq. 4.3, symmetric
@@ -175,6 +237,10 @@ def joseph_update_inplace(
     for r0 in range(0, n, _ROW_BLOCK):
         np.matmul(left[r0 : r0 + _ROW_BLOCK], right_t, out=work[r0 : r0 + _ROW_BLOCK])
     P += work
+    if C is not None and Sb is not None:
+        hc_dsb = M.copy()
+        hc_dsb[0] += dvec @ Sb  # H C + D Sb
+        C -= K @ hc_dsb
     if symmetrize:
         symmetrize_inplace(P, work)
     return float(nis)

@@ -254,14 +254,14 @@ class SlamPipeline:
         if self._mmap is None or self._frames_since_map >= s.scan_match_rebuild_steps:
             self._mmap = MatchMap(self.grid)
             self._frames_since_map = 0
-        self._frames_since_map += 1
         if self._mmap.n_occupied == 0:
             return False
         pts = scan_points(scan, valid, self.angles_rad, sensor_offset_xy=self.landmark_config.sensor_offset_xy)
         res = match_scan(self._mmap, pts, self.ekf.pose)
         if not res.ok:
             return False
-        nis = self.ekf.pose_measurement_update(res.pose, res.cov, gate_d2=self._match_gate)
+        floor = np.diag([s.scan_match_floor_xy_m**2] * 2 + [s.scan_match_floor_rad**2])
+        nis = self.ekf.pose_measurement_update(res.pose, res.cov + floor, gate_d2=self._match_gate)
         return nis <= self._match_gate
 
     def _new_grid(self, start: FloatArray, bounds: Bounds | None) -> None:
@@ -321,7 +321,11 @@ class SlamPipeline:
         self.book.record(stats, n_before)
         merged, pruned = self.book.maintain(self.ekf)
         matched = False
-        if st_.scan_match and predicted and not searching:
+        self._frames_since_map += 1  # frames mapped since the matcher's table was built
+        wanted = st_.scan_match == "on" or (
+            st_.scan_match == "auto" and stats.associated < st_.scan_match_min_landmarks
+        )  # "auto": only where the landmarks do not localise (a match is not independent of them: same map)
+        if wanted and predicted and not searching:
             matched = self._scan_match(scan, valid)
         localised = stats.associated > 0 or matched
         has_map = bool(self.book.confirmed.any())

@@ -29,7 +29,10 @@ from navgym.slam.motion import MotionNoiseConfig
 __all__ = [
     "NOISE_MODELS",
     "POSE_SOURCES",
+    "SCAN_MATCH_MODES",
     "SlamSettings",
+    "nominal_ekf_config",
+    "nominal_landmark_config",
     "nominal_motion_noise",
     "oracle_landmark_config",
     "oracle_motion_noise",
@@ -37,12 +40,15 @@ __all__ = [
 
 POSE_SOURCES = ("ekf", "odom", "gt")
 NOISE_MODELS = ("nominal", "oracle")
+SCAN_MATCH_MODES = ("auto", "on", "off")
 
 # Nominal tolerances of the estimator's odometry model, stated here (the TurtleBot3 publishes none):
 # each wheel's effective radius within +-1 % of nominal (tyre, wear, load), read as a uniform bound
 # (1-sigma = 1 % / sqrt(3)); per-step slip 2 % 1-sigma. (Issue 11's datasheet-level profile.)
 NOMINAL_WHEEL_RADIUS_TOL = 0.01
 NOMINAL_SLIP_STD = 0.02
+NOMINAL_RANGE_SCALE_TOL = 0.01  # LDS-01 range scale within +-1 % (issue 11's datasheet-level bound)
+NOMINAL_RANGE_OFFSET_TOL_M = 0.010  # and offset within +-10 mm (datasheet accuracy +-15 mm below 0.5 m)
 FIT_RANGE_FLOOR_M = 0.002  # R's floor for what the circle fit does not model, before any range bias
 
 
@@ -57,6 +63,27 @@ def _wheel_space_noise(scale_std: float, slip_std: float) -> MotionNoiseConfig:
 def nominal_motion_noise() -> MotionNoiseConfig:
     """The filter's Q from the stated nominal tolerances (no simulator setting is read)."""
     return _wheel_space_noise(NOMINAL_WHEEL_RADIUS_TOL / math.sqrt(3.0), NOMINAL_SLIP_STD)
+
+
+def nominal_ekf_config() -> EKFConfig:
+    """The filter from nominal values: Q from the wheel tolerances (``nominal_motion_noise``); the LDS-01's
+    range scale (+-1 %) and offset (+-10 mm), read as uniform bounds, as consider parameters (constant over
+    a run, so they are not averaged away as white noise would be), acting about the nominal pillar radius.
+    The wheel radii and track can be consider parameters too (``EKFConfig.wheel_bias_std``), but on the
+    5-minute turtlebot3_world tour under datasheet sensing that doubled the ATE (0.017-0.024 m against
+    0.005-0.012 m, 5 seeds, kinematic) with no better NEES, so the random-walk Q stays the default."""
+    k = math.sqrt(3.0)
+    return EKFConfig(
+        motion_noise=nominal_motion_noise(),
+        range_bias_std=(NOMINAL_RANGE_SCALE_TOL / k, NOMINAL_RANGE_OFFSET_TOL_M / k),
+        range_bias_lever_m=LandmarkConfig().expected_radius_m,
+    )
+
+
+def nominal_landmark_config() -> LandmarkConfig:
+    """The detector's R with the fit floor only: the range scale and offset are the filter's consider
+    parameters (``nominal_ekf_config``), not white noise in R."""
+    return replace(LandmarkConfig(), range_floor_m=FIT_RANGE_FLOOR_M, range_floor_frac=0.0)
 
 
 def oracle_motion_noise(odometry: OdometryNoiseConfig, sensing: SensingProfile | None = None) -> MotionNoiseConfig:
@@ -143,7 +170,11 @@ class SlamSettings:
     | ``relocalise_std_xy_m`` / ``_rad`` | 0.1 / 0.05 | 1-sigma of a re-localisation applied as a pose measurement |
     | ``deskew`` | "auto" | de-skew scans ("on", "off"; "auto": unless ``extras["scan_deskewed"]`` is True) |
     | ``scan_period_s`` | 0.2 | nominal lidar revolution (LDS-01 at 300 rpm) for the beam times |
-    | ``scan_match`` | False | fuse a scan-to-grid match (navgym.slam.scan_match) as a pose measurement |
+    | ``scan_match`` | "auto" | fuse a scan-to-grid match (navgym.slam.scan_match) as a pose measurement: "on" every |
+    | | | step, "auto" in steps where fewer than ``scan_match_min_landmarks`` landmarks were associated, "off" |
+    | ``scan_match_min_landmarks`` | 1 | "auto": landmark associations that make a scan match unnecessary |
+    | ``scan_match_floor_xy_m`` / ``_rad`` | 0.0144 / 0.0087 | 1-sigma added to a match's covariance: the map |
+    | | | holds walls at 5 cm cell centres (0.05 / sqrt(12) m; 0.5 deg), an error shared by consecutive matches |
     | ``scan_match_rebuild_steps`` | 5 | frames between rebuilds of the matcher's distance table |
     | ``scan_match_gate_prob`` | 0.999 | a match whose NIS exceeds chi2.ppf(prob, 3) is not fused |
     """
@@ -170,7 +201,10 @@ class SlamSettings:
     relocalise_std_xy_m: float = 0.1
     relocalise_std_rad: float = 0.05
     deskew: str = "auto"
-    scan_match: bool = False
+    scan_match: str = "auto"
+    scan_match_min_landmarks: int = 1
+    scan_match_floor_xy_m: float = 0.05 / math.sqrt(12.0)
+    scan_match_floor_rad: float = math.radians(0.5)
     scan_match_rebuild_steps: int = 5
     scan_match_gate_prob: float = 0.999
     scan_period_s: float = LIDAR_SCAN_PERIOD_S
@@ -178,8 +212,10 @@ class SlamSettings:
     def __post_init__(self) -> None:
         if self.pose_source not in POSE_SOURCES:
             raise ValueError(f"pose_source must be one of {POSE_SOURCES}, got {self.pose_source!r}")
-        if not isinstance(self.scan_match, bool):
-            raise ValueError(f"scan_match must be a bool, got {self.scan_match!r}")
+        if isinstance(self.scan_match, bool):  # the older boolean form: True = "on", False = "off"
+            object.__setattr__(self, "scan_match", "on" if self.scan_match else "off")
+        if self.scan_match not in SCAN_MATCH_MODES:
+            raise ValueError(f"scan_match must be one of {SCAN_MATCH_MODES} (or a bool), got {self.scan_match!r}")
         if self.deskew not in ("auto", "on", "off"):
             raise ValueError(f"deskew must be 'auto', 'on' or 'off', got {self.deskew!r}")
         if self.noise_model not in NOISE_MODELS:
@@ -199,7 +235,13 @@ class SlamSettings:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        for name in ("grid_margin_m", "lost_inflation_xy_m", "lost_inflation_rad"):
+        for name in (
+            "grid_margin_m",
+            "lost_inflation_xy_m",
+            "lost_inflation_rad",
+            "scan_match_floor_xy_m",
+            "scan_match_floor_rad",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
@@ -210,6 +252,7 @@ class SlamSettings:
             "lost_after_steps",
             "relocalise_steps",
             "scan_match_rebuild_steps",
+            "scan_match_min_landmarks",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -261,7 +304,7 @@ class SlamSettings:
         simulator's error models (``sensing`` None: the ideal profile) and matches Q and R to them."""
         ekf, lm = self.ekf_config, self.landmark_config
         if self.noise_model == "nominal":
-            return ekf or EKFConfig(motion_noise=nominal_motion_noise()), lm or LandmarkConfig()
+            return ekf or nominal_ekf_config(), lm or nominal_landmark_config()
         if odometry is None or lidar is None:
             raise ValueError("noise_model='oracle' needs the simulator's odometry and lidar error models")
         prof = None if sensing is None else resolve_sensing(sensing)

@@ -120,7 +120,7 @@ def test_matrix_has_every_combination_in_backend_order() -> None:
 def _run(**kw: object) -> StressRun:
     base = dict(
         backend="pybullet", world="turtlebot3_world", sensing="datasheet", seed=0, minutes=5.0, noise_model="nominal",
-        scan_match=False, steps=1500, distance_m=40.0, ate_slam_m=0.01, ate_slam_unaligned_m=0.012, ate_odom_m=0.2,
+        scan_match="off", steps=1500, distance_m=40.0, ate_slam_m=0.01, ate_slam_unaligned_m=0.012, ate_odom_m=0.2,
         ate_odom_unaligned_m=0.3, ate_ratio=20.0, nees_mean=3.2, nees_ratio=3.2 / 3, nees_steps_in_band=0.9,
         nees_tau=20.0, nees_n_eff=75.0, nees_band_lo=2.2, nees_band_hi=4.0, nees_in_band=True, true_landmarks=9,
         landmarks=9, landmarks_matched=9, duplicates=0, spurious=0, landmark_rmse_m=0.01, iou_occupied=0.8,
@@ -202,8 +202,8 @@ def test_short_runs_end_to_end_are_scored_against_the_drawn_world() -> None:
     assert tb3.steps == 60 and office.steps == 30 and tb3.sensing == "harsh"
     assert tb3.true_landmarks == 9 and office.true_landmarks == 0 and office.landmarks == 0
     assert not tb3.collided and tb3.ended == "time" and tb3.ate_slam_m < 0.05 and tb3.distance_m > 1.0
-    assert tb3.noise_model == "nominal" and not tb3.scan_match
-    assert office.scan_match is False
+    assert tb3.noise_model == "nominal" and tb3.scan_match == "auto" and office.scan_match == "auto"
+    assert office.scan_match_updates > 0  # no pillars: "auto" localises against the walls
 
 
 def test_score_uses_the_backends_true_world(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -227,7 +227,7 @@ def test_score_uses_the_backends_true_world(monkeypatch: pytest.MonkeyPatch) -> 
 def test_process_pool_returns_runs_in_case_order() -> None:
     cases = [StressCase("kinematic", "random-0-p0", "datasheet", s, 0.05, (("scan_match", True),)) for s in (4, 5)]
     runs = run_matrix(cases, jobs=2)
-    assert [r.seed for r in runs] == [4, 5] and all(r.scan_match and r.steps == 15 for r in runs)
+    assert [r.seed for r in runs] == [4, 5] and all(r.scan_match == "on" and r.steps == 15 for r in runs)
     assert all(r.scan_match_updates > 0 for r in runs)
 
 

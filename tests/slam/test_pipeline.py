@@ -223,6 +223,10 @@ def test_settings_round_trip_through_json_and_reject_unknown_fields() -> None:
         SlamSettings(noise_model="truth")
     with pytest.raises(ValueError, match="range_floorr_m"):
         SlamSettings(landmark_config={"range_floorr_m": 0.0})
+    assert SlamSettings().scan_match == "auto"
+    assert SlamSettings(scan_match=True).scan_match == "on" and SlamSettings(scan_match=False).scan_match == "off"
+    with pytest.raises(ValueError, match=r"scan_match.*'always'"):
+        SlamSettings(scan_match="always")
 
 
 def test_nominal_never_reads_the_simulator_and_oracle_matches_it() -> None:
@@ -255,14 +259,18 @@ def _skewed_frames(n: int, seed: int = 0) -> list[SensorFrame]:
 
 def test_deskew_removes_the_rotating_scan_skew() -> None:
     """Datasheet sensing (each beam at its own time over the revolution): with de-skew the estimate stays
-    within 2 cm on this drive; the same frames without it drift several times more."""
+    within 2 cm on this drive; the same frames without it drift several times more. The filter is fixed
+    here (white-noise R with range floors, no consider parameters) so that the test measures the de-skew;
+    with the default consider filter the same drive gives 0.024 m with and 0.040 m without de-skew, and
+    heading errors of 0.012 and 0.062 rad."""
     frames = _skewed_frames(120)
+    fixed = {"ekf_config": EKFConfig(motion_noise=nominal_motion_noise()), "landmark_config": LandmarkConfig()}
     worst = {}
     for mode in ("on", "off"):
-        pipe = SlamPipeline(SlamSettings(deskew=mode))
+        pipe = SlamPipeline(SlamSettings(deskew=mode, scan_match="off", **fixed))
         pipe.reset(frames[0], (-2.0, -0.5, 0.0), bounds=(-2.5, -2.5, 2.5, 2.5))
         worst[mode] = max(np.hypot(*(pipe.step(f).pose[:2] - f.pose_true[:2])) for f in frames[1:])  # type: ignore[index]
-    assert worst["on"] < 0.02 and worst["off"] > 3 * worst["on"]
+    assert worst["on"] < 0.02 and worst["off"] > 3 * worst["on"], worst
 
 
 def _frames(n: int, seed: int = 0) -> list[SensorFrame]:
@@ -369,6 +377,28 @@ def test_scan_matching_localises_without_pillars() -> None:
         err[sm] = float(np.sqrt(np.mean(np.square(e))))
         assert (used > 100) if sm else (used == 0)
     assert err[True] < 0.05 and err[True] < err[False] / 2, err
+
+
+def test_auto_scan_match_runs_only_where_landmarks_do_not_localise() -> None:
+    """ "auto" (the default): with pillars in view (>= 2 associations a step) no scan match is fused; the
+    same drive with the pillars removed is localised by scan matching on most steps."""
+    from navgym.sim.kinematic import KinematicBackend
+    from navgym.worlds import make_world
+
+    used = {}
+    for world in ("turtlebot3_world", "turtlebot3_world-nopillars"):
+        b = KinematicBackend(make_world(world), sensing="datasheet")
+        pipe = SlamPipeline(SlamSettings())
+        pipe.reset(b.reset(seed=4, options={"start": (-2.0, -0.5, 0.0)}), (-2.0, -0.5, 0.0), (-2.5, -2.5, 2.5, 2.5))
+        n = 0
+        for k in range(60):
+            est = pipe.step(b.step(Twist(0.15, 0.5 * math.sin(0.05 * k)), 0.2))
+            matched = "scan_match" in est.sources
+            assert not (matched and est.stats.associated >= 1)  # never on top of a landmark update
+            n += matched
+        b.close()
+        used[world] = n
+    assert used["turtlebot3_world"] < 10 and used["turtlebot3_world-nopillars"] > 40, used
 
 
 def test_relocalise_refuses_a_shift_that_only_a_partial_map_prefers() -> None:
