@@ -188,6 +188,7 @@ class ScenarioCurriculum(gym.Wrapper):
         self.last_key = ""
         self._max_steps, self._steps, self._return = 0, 0, 0.0
         self._cache: dict[tuple[str, int], Any] = {}
+        self._bad: set[tuple[str, int]] = set()  # seeds whose generation failed
         self._rng = np.random.default_rng()
 
     def set_weights(self, weights: Mapping[str, float]) -> None:
@@ -219,16 +220,31 @@ class ScenarioCurriculum(gym.Wrapper):
             others = [f for f in self.scenarios if f != self.base]
             if others and self._rng.random() < self.p_mix:
                 fam = others[int(self._rng.integers(len(others)))]
-        sc = self.scenarios[fam]
-        s = self.seed_range[0] + int(self._rng.integers(self.pool_seeds))
-        if (fam, s) not in self._cache:
-            self._cache[(fam, s)] = sc.episode(s, split="train")
-        ep = self._cache[(fam, s)]
+        ep = self._draw_episode(fam)
         self.episodes += 1
         self.last_key = ep.key
         self._max_steps, self._steps, self._return = int(ep.settings.max_steps), 0, 0.0
         opts = {"world": ep.world, "start": tuple(ep.start), "goal": tuple(ep.goal), **(options or {})}
         return self.env.reset(seed=seed, options=opts)
+
+    def _draw_episode(self, fam: str, tries: int = 20) -> Any:
+        """A cached or newly generated training episode of ``fam``; a seed the generator cannot build (it raises
+        RuntimeError after its own retries) is skipped, logged and never drawn again. RuntimeError when
+        ``tries`` draws in a row fail."""
+        sc = self.scenarios[fam]
+        for _ in range(tries):
+            s = self.seed_range[0] + int(self._rng.integers(self.pool_seeds))
+            if (fam, s) in self._bad:
+                continue
+            if (fam, s) not in self._cache:
+                try:
+                    self._cache[(fam, s)] = sc.episode(s, split="train")
+                except RuntimeError as e:
+                    log.warning("skipping training seed %d of %r: %s", s, fam, e)
+                    self._bad.add((fam, s))
+                    continue
+            return self._cache[(fam, s)]
+        raise RuntimeError(f"{tries} draws of {fam!r} training seeds in {self.seed_range} gave no episode")
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """The env's step, truncated at the episode's own budget (``settings.max_steps``: 600 in tb3, 2500 in

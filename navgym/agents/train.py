@@ -251,11 +251,14 @@ def train_map_policy(
     subproc: bool = False,
     time_limit_s: float | None = None,
     progress: bool = False,
+    resume: str | Path | None = None,
 ) -> MapTrainSummary:
     """PPO with the map features extractor (``ppo_map.yml``) under the YAML's ``curriculum_stages`` over the
     suite's training seeds (``train_seeds``: a range inside every family's training seeds; the held-out
     [9000, 10000) is refused). Writes model.zip, vecnormalize.pkl, meta.json (the config), curve.csv and
-    learning_curve.png to ``out``; ``time_limit_s`` stops the run early (the model is saved either way)."""
+    learning_curve.png to ``out``; ``time_limit_s`` stops the run early (the model is saved either way).
+    ``resume``: a ``checkpoint`` folder of an earlier run (model.zip, vecnormalize.pkl, curve.csv) to continue
+    from, at its step count (so the schedule goes on where it was); ``timesteps`` is then the new total."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     from navgym.agents.map_policy import PPO_MAP_YAML, _curriculum_kwargs, build_map_ppo, check_train_seeds
@@ -278,11 +281,24 @@ def train_map_policy(
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)
     model, venv = build_map_ppo(env_id, n_envs=n_envs, seed=seed, hyperparams=yml, subproc=subproc, curriculum=over)
+    rows: list[dict[str, Any]] = []
+    if resume is not None:
+        model, venv, rows = _resume(Path(resume), venv, seed)
+    start_steps = int(model.num_timesteps)
+    if start_steps >= timesteps:
+        venv.close()
+        raise ValueError(f"the resumed run has {start_steps} steps already; timesteps must exceed it, got {timesteps}")
     deadline = None if time_limit_s is None else time.time() + time_limit_s
     cb = _CurriculumCallback(stages, deadline, checkpoint_dir=outp / "checkpoint")
+    cb.rows = rows
     t0 = time.perf_counter()
     try:
-        model.learn(total_timesteps=int(timesteps), callback=cb, progress_bar=progress)
+        model.learn(
+            total_timesteps=int(timesteps) - start_steps,
+            callback=cb,
+            progress_bar=progress,
+            reset_num_timesteps=resume is None,
+        )
         wall = time.perf_counter() - t0
         model.save(outp / "model.zip")
         if isinstance(venv, VecNormalize):
@@ -291,7 +307,8 @@ def train_map_policy(
         venv.close()
     done = int(model.num_timesteps)
     csv_path = write_curve_csv(cb.rows, outp / "curve.csv")
-    png = episode_curve_png(cb.rows, [s for s, _k in cb.switches[1:]], outp / "learning_curve.png")
+    switch_steps = [st.at_step for st in stages[1:] if st.at_step <= done]  # a resumed run missed the earlier ones
+    png = episode_curve_png(cb.rows, switch_steps, outp / "learning_curve.png")
     meta = {
         "env_id": env_id,
         "algo": "ppo",
@@ -301,7 +318,8 @@ def train_map_policy(
         "timesteps": done,
         "stopped_by_deadline": cb.stopped_by_deadline,
         "wall_s": round(wall, 1),
-        "steps_per_s": round(done / wall, 2),
+        "steps_per_s": round((done - start_steps) / wall, 2),
+        "resumed_from": None if resume is None else {"path": str(resume), "step": start_steps},
         "n_envs": n_envs,
         "subproc": subproc,
         "train_seeds": list(train_seeds) if train_seeds else None,
@@ -312,4 +330,32 @@ def train_map_policy(
         "env_kwargs": dict(hp.get("env_kwargs") or {}),
     }
     (outp / "meta.json").write_text(json.dumps(meta, indent=2), encoding="utf-8")
-    return MapTrainSummary(outp / "model.zip", csv_path, png, done, done / wall, len(cb.rows))
+    return MapTrainSummary(outp / "model.zip", csv_path, png, done, (done - start_steps) / wall, len(cb.rows))
+
+
+def _resume(ckpt: Path, venv: Any, seed: int) -> tuple[Any, Any, list[dict[str, Any]]]:
+    """The checkpoint's PPO and VecNormalize statistics on the freshly built envs, and its episode rows."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    missing = [n for n in ("model.zip", "vecnormalize.pkl", "curve.csv") if not (ckpt / n).exists()]
+    if missing:
+        venv.close()
+        raise FileNotFoundError(f"resume folder {ckpt} lacks {missing}")
+    inner = venv.venv if isinstance(venv, VecNormalize) else venv
+    vn = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), inner)
+    model = PPO.load(ckpt / "model.zip", env=vn, device="cpu", seed=seed)
+    with open(ckpt / "curve.csv", encoding="utf-8") as f:
+        rows: list[dict[str, Any]] = [
+            {
+                **r,
+                "step": int(r["step"]),
+                "stage": int(r["stage"]),
+                "return": float(r["return"]),
+                "length": int(r["length"]),
+                "is_success": r["is_success"] == "True",
+            }
+            for r in csv.DictReader(f)
+        ]
+    log.info("resumed from %s at step %d (%d episodes)", ckpt, model.num_timesteps, len(rows))
+    return model, vn, rows

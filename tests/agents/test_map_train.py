@@ -147,3 +147,28 @@ def _one_env(env_kwargs: dict[str, Any]) -> Any:
     from navgym.agents.map_policy import wrap_map_env
 
     return DummyVecEnv([lambda: wrap_map_env(gym.make("EKFNavFast-v0", **env_kwargs))])
+
+
+def test_a_seed_the_generator_cannot_build_is_skipped_and_never_drawn_again() -> None:
+    import dataclasses
+
+    cur = ScenarioCurriculum(_EndlessEnv(), families=("tb3",), seeds=(0, 2))
+    real = cur.scenarios["tb3"]
+    calls: list[int] = []
+
+    def flaky(seed: int) -> Any:
+        calls.append(seed)
+        if seed == 1:
+            raise RuntimeError("tb3: no episode satisfied the constraints")
+        return real.generate(seed)
+
+    cur.scenarios["tb3"] = dataclasses.replace(real, generate=flaky)
+    cur.reset(seed=0)
+    for _ in range(8):
+        cur.reset()
+        assert cur.last_key.endswith("/0")
+    assert calls.count(1) == 1 and calls.count(0) == 1  # the bad seed tried once, the good one generated once
+    cur.scenarios["tb3"] = dataclasses.replace(real, generate=lambda s: flaky(1))
+    cur._cache.clear()
+    with pytest.raises(RuntimeError, match="gave no episode"):
+        cur.reset()
