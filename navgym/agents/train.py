@@ -160,6 +160,8 @@ class _CurriculumCallback(BaseCallback):
             log.info("curriculum stage %d at step %d: weights %s", k, self.num_timesteps, self.stages[k].weights)
 
     def _on_training_start(self) -> None:
+        every = self.checkpoint_every  # the next multiple of it (a resumed run starts past zero)
+        self._next_checkpoint = (self.num_timesteps // every + 1) * every
         self._apply()
 
     def _on_step(self) -> bool:
