@@ -16,13 +16,12 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import chi2
 
-from navgym.constants import HALF_TRACK_M, WHEEL_RADIUS_M
 from navgym.geometry import FloatArray, as_pose, wrap_angle
+from navgym.slam.ekf_config import EKFConfig, UpdateStats
+from navgym.slam.ekf_maintenance import LandmarkMaintenance
 from navgym.slam.ekf_update import (
     N_BIAS,
     bias_row,
@@ -32,7 +31,6 @@ from navgym.slam.ekf_update import (
     symmetrize_inplace,
 )
 from navgym.slam.motion import (
-    MotionNoiseConfig,
     motion_jacobian,
     motion_jacobian_control,
     motion_model,
@@ -48,88 +46,7 @@ __all__ = ["EKFSLAM", "EKFConfig", "UpdateStats"]
 logger = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True, slots=True)
-class EKFConfig:
-    """EKF-SLAM settings.
-
-    ``gate_prob``: chi-square (2 dof) probability of the association gate (0.99 -> D^2 < 9.21).
-    ``new_landmark_prob``: larger probability whose quantile a detection must exceed for every
-    landmark to start a new one (0.9999 -> D^2 > 18.42). ``max_wheel_increment_rad`` and
-    ``max_range_m`` bound what ``predict``/``update`` accept (larger values are glitches and raise).
-    Biases constant over a run, carried as consider parameters (not estimated; Schmidt-Kalman, see
-    :mod:`navgym.slam.ekf_update`), beta = (range scale, range offset, left wheel radius, right wheel
-    radius, track), each a fraction of nominal except the offset [m]: ``range_bias_std`` 1-sigma of the
-    lidar's (scale, offset), ``range_bias_lever_m`` the range at which the scale acts on nothing (the
-    landmark radius), ``wheel_bias_std`` 1-sigma of each wheel's effective radius and of the track.
-    All zero (the default): the plain EKF.
-    """
-
-    gate_prob: float = 0.99
-    new_landmark_prob: float = 0.9999
-    wheel_radius_m: float = WHEEL_RADIUS_M
-    half_track_m: float = HALF_TRACK_M
-    motion_noise: MotionNoiseConfig = field(default_factory=MotionNoiseConfig)
-    max_landmarks: int = 1000
-    initial_capacity: int = 16
-    max_wheel_increment_rad: float = 1.0e4
-    min_range_m: float = 1.0e-3
-    max_range_m: float = 1.0e4
-    range_bias_std: tuple[float, float] = (0.0, 0.0)
-    range_bias_lever_m: float = 0.0
-    wheel_bias_std: tuple[float, float] = (0.0, 0.0)  # (each wheel's radius, track), fractions
-
-    def __post_init__(self) -> None:
-        if not 0.0 < self.gate_prob < 1.0:
-            raise ValueError(f"gate_prob must be in (0, 1), got {self.gate_prob}")
-        if not self.gate_prob <= self.new_landmark_prob < 1.0:
-            raise ValueError(
-                f"new_landmark_prob must be in [gate_prob, 1) = [{self.gate_prob}, 1), got {self.new_landmark_prob}"
-            )
-        for name in ("wheel_radius_m", "half_track_m", "max_wheel_increment_rad", "min_range_m", "max_range_m"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"{name} must be finite and > 0, got {v}")
-        if self.min_range_m >= self.max_range_m:
-            raise ValueError(f"min_range_m must be < max_range_m, got {self.min_range_m}, {self.max_range_m}")
-        if not isinstance(self.motion_noise, MotionNoiseConfig):
-            raise ValueError(f"motion_noise must be a MotionNoiseConfig, got {self.motion_noise!r}")
-        rb = tuple(self.range_bias_std)
-        if len(rb) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) and v >= 0.0 for v in rb):
-            raise ValueError(f"range_bias_std must be two finite stds >= 0 (scale, offset [m]), got {rb!r}")
-        object.__setattr__(self, "range_bias_std", (float(rb[0]), float(rb[1])))
-        wb = tuple(self.wheel_bias_std)
-        if len(wb) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) and 0.0 <= v < 0.5 for v in wb):
-            raise ValueError(f"wheel_bias_std must be two stds in [0, 0.5) (wheel radius, track), got {wb!r}")
-        object.__setattr__(self, "wheel_bias_std", (float(wb[0]), float(wb[1])))
-        if not (math.isfinite(self.range_bias_lever_m) and self.range_bias_lever_m >= 0.0):
-            raise ValueError(f"range_bias_lever_m must be finite and >= 0, got {self.range_bias_lever_m}")
-        if self.max_landmarks < 0 or self.initial_capacity < 1:
-            raise ValueError(
-                f"need max_landmarks >= 0 and initial_capacity >= 1, got {self.max_landmarks}, {self.initial_capacity}"
-            )
-
-    @property
-    def gate_d2(self) -> float:
-        return float(chi2.ppf(self.gate_prob, 2))
-
-    @property
-    def new_landmark_d2(self) -> float:
-        return float(chi2.ppf(self.new_landmark_prob, 2))
-
-
-@dataclass(frozen=True, slots=True)
-class UpdateStats:
-    """Outcome of one ``update`` call. ``nis``: NIS (nu^T Psi^-1 nu) of each associated correction, in
-    order; ``assignments``: per detection the landmark index it updated or created, -1 if dropped."""
-
-    associated: int = 0
-    new: int = 0
-    rejected: int = 0
-    nis: tuple[float, ...] = ()
-    assignments: tuple[int, ...] = ()
-
-
-class EKFSLAM:
+class EKFSLAM(LandmarkMaintenance):
     """EKF-SLAM (Algorithm 1): ``predict`` with wheel odometry, ``update`` with landmark detections.
 
     >>> slam = EKFSLAM(start_pose=(0.0, 0.0, 0.0))
@@ -180,10 +97,6 @@ class EKFSLAM:
     @property
     def n_landmarks(self) -> int:
         return self._n_lm
-
-    @property
-    def state_dim(self) -> int:
-        return 3 + 2 * self._n_lm
 
     @property
     def mean(self) -> FloatArray:
@@ -367,73 +280,6 @@ class EKFSLAM:
                 rejected += 1
         return self._finish(len(nis), new, rejected, nis, assign)
 
-    # ---- landmark management ------------------------------------------------------------------
-    def landmark_pair_d2(self, j: int, k: int) -> float:
-        """Squared Mahalanobis distance between landmarks j and k: the test of H0 "they are one point",
-        d = m_j - m_k, S = P_jj + P_kk - P_jk - P_kj (the covariance of d), D^2 = d^T S^-1 d."""
-        self._check_landmark(j)
-        self._check_landmark(k)
-        if j == k:
-            raise ValueError(f"landmark_pair_d2 needs two different landmarks, got {j} twice")
-        a, b = 3 + 2 * j, 3 + 2 * k
-        d = self._x[a : a + 2] - self._x[b : b + 2]
-        P = self._P
-        S = P[a : a + 2, a : a + 2] + P[b : b + 2, b : b + 2] - P[a : a + 2, b : b + 2] - P[b : b + 2, a : a + 2]
-        S = 0.5 * (S + S.T)
-        det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
-        if not det > 0.0:
-            return math.inf
-        return float((d[0] * d[0] * S[1, 1] - 2.0 * d[0] * d[1] * S[0, 1] + d[1] * d[1] * S[0, 0]) / det)
-
-    def merge_landmarks(self, j: int, k: int) -> None:
-        """Fuse landmark k into landmark j and remove k: condition the state on m_j - m_k = 0 (an exact
-        pseudo-measurement h(xi) = m_j - m_k, H = [.. I_j .. -I_k ..], R = 0: K = P H^T S^-1,
-        xi <- xi - K d, P <- P - K S K^T, eq. 3.10-3.12 with R = 0), then marginalise k out. O(N^2)."""
-        if self.landmark_pair_d2(j, k) == math.inf:
-            raise ValueError(f"landmarks {j} and {k} have a singular difference covariance: cannot merge")
-        n = self.state_dim
-        a, b = 3 + 2 * j, 3 + 2 * k
-        x, P = self._x[:n], self._P[:n, :n]
-        L = P[:, a : a + 2] - P[:, b : b + 2]  # P H^T
-        S = L[a : a + 2] - L[b : b + 2]  # H P H^T
-        S = 0.5 * (S + S.T)
-        K = np.linalg.solve(S, L.T).T  # eq. 3.10 (S symmetric)
-        d = x[a : a + 2] - x[b : b + 2]
-        x -= K @ d  # eq. 3.11 with z = 0
-        x[2] = wrap_scalar(float(x[2]))
-        P -= K @ L.T  # eq. 3.12: (I - K H) P
-        if self._Sb is not None:
-            C = self._C[:n]
-            C -= K @ (C[a : a + 2] - C[b : b + 2])
-        symmetrize_inplace(P, self._work[:n, :n])
-        self.remove_landmarks([k])
-
-    def remove_landmarks(self, indices: Sequence[int]) -> None:
-        """Marginalise landmarks out of the state (delete their rows and columns); the others keep their
-        order. Known-correspondence ids of removed landmarks are forgotten, the rest re-indexed."""
-        drop = sorted({int(i) for i in indices})
-        for i in drop:
-            self._check_landmark(i)
-        if not drop:
-            return
-        n = self.state_dim
-        keep_lm = [i for i in range(self._n_lm) if i not in set(drop)]
-        rows = np.r_[0:3, np.array([[3 + 2 * i, 4 + 2 * i] for i in keep_lm], dtype=np.intp).reshape(-1)]
-        m = rows.size
-        x_new = self._x[:n][rows]
-        P_new = self._P[:n, :n][np.ix_(rows, rows)]
-        self._x[:m] = x_new
-        self._x[m:n] = 0.0
-        self._P[:m, :m] = P_new
-        self._P[m:n, :n] = 0.0
-        self._P[:n, m:n] = 0.0
-        c_new = self._C[:n][rows]
-        self._C[:m] = c_new
-        self._C[m:n] = 0.0
-        new_index = {old: new for new, old in enumerate(keep_lm)}
-        self._ids = {key: new_index[j] for key, j in self._ids.items() if j in new_index}
-        self._n_lm = len(keep_lm)
-
     def pose_measurement_update(self, z: FloatArray, R: FloatArray, gate_d2: float = math.inf) -> float:
         """Correct with a direct measurement of the pose z = (x, y, theta) + N(0, R): h(xi) = xi[:3],
         H = [I_3 0] (eq. 3.9-3.12; heading innovation wrapped). Returns the NIS; a NIS above ``gate_d2``
@@ -466,10 +312,6 @@ class EKFSLAM:
         if q.shape != (3, 3) or not np.all(np.isfinite(q)) or np.linalg.eigvalsh(0.5 * (q + q.T))[0] < 0.0:
             raise ValueError(f"extra must be a finite positive semi-definite 3x3 matrix, got {extra!r}")
         self._P[:3, :3] += 0.5 * (q + q.T)
-
-    def _check_landmark(self, j: int) -> None:
-        if not (isinstance(j, int | np.integer) and 0 <= j < self._n_lm):
-            raise ValueError(f"landmark index must be an integer in [0, {self._n_lm}), got {j!r}")
 
     # ---- internals -----------------------------------------------------------------------------
     def _finish(self, assoc: int, new: int, rejected: int, nis: list[float], assign: list[int]) -> UpdateStats:
