@@ -34,6 +34,7 @@ from collections import deque
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from navgym.geometry import FloatArray, wrap_angle
@@ -188,6 +189,7 @@ def relocalise(
     inlier_m: float = 0.15,
     min_inliers: int = 3,
     distinct_m: float = 0.3,
+    use_prior: bool = True,
 ) -> FloatArray | None:
     """A pose (x, y, theta) that puts at least ``min_inliers`` detections within ``inlier_m`` of
     confirmed ``landmarks`` (M, 2), or None when there is none or it is ambiguous.
@@ -199,7 +201,9 @@ def relocalise(
     one spacing can explain more detections with a partial map. It is ambiguous, and rejected, if another
     hypothesis farther than ``distinct_m`` from it explains as many detections with D^2 within
     chi2.ppf(0.99, 2) = 9.21 of it, or one fewer with a smaller D^2; or if its own D^2 exceeds
-    chi2.ppf(0.999, 3).
+    chi2.ppf(0.999, 3). ``use_prior`` False (lost for so long that the estimate says nothing): the
+    hypothesis with the most inliers, rejected if any other farther than ``distinct_m`` explains as many
+    (a symmetric map, such as a pillar grid, then never re-localises: the robot stays lost).
     """
     if len(dets) < 2 or len(landmarks) < 2:
         return None
@@ -230,12 +234,19 @@ def relocalise(
     ok = count >= min_inliers
     if not ok.any():
         return None
+
+    def far_of(k: int) -> NDArray[np.bool_]:
+        return np.asarray(np.hypot(*(hyp[:, :2] - hyp[k, :2]).T) > distinct_m)
+
+    if not use_prior:
+        best = int(np.argmax(np.where(ok, count, -1)))
+        return None if np.any(far_of(best) & (count >= count[best])) else np.asarray(hyp[best], dtype=np.float64)
     best = int(np.flatnonzero(ok)[np.argmin(d2[ok])])
     if d2[best] > chi2.ppf(0.999, 3):
         return None
     # vetoed by another alignment that explains as many detections and is about as close to the estimate,
     # or explains one fewer (with a partial map the true pose may) and is closer to it
-    far = np.hypot(*(hyp[:, :2] - hyp[best, :2]).T) > distinct_m
+    far = far_of(best)
     rival = (count >= count[best]) & (d2 < d2[best] + chi2.ppf(0.99, 2))
     rival |= (count == count[best] - 1) & (d2 < d2[best])
     if np.any(far & rival):

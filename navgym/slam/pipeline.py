@@ -297,7 +297,10 @@ class SlamPipeline:
         relocalised = False
         if mon.lost and not mon.fixed:  # search a pose against the map instead of trusting the gates
             lm = self.landmarks
-            hyp = relocalise(self.ekf.pose, self.ekf.pose_cov, dets, lm, min_inliers=min(3, max(2, len(lm))))
+            prior = mon.steps_since_localised <= st_.relocalise_prior_steps
+            hyp = relocalise(
+                self.ekf.pose, self.ekf.pose_cov, dets, lm, min_inliers=min(3, max(2, len(lm))), use_prior=prior
+            )
             if hyp is not None:
                 r = np.diag([st_.relocalise_std_xy_m**2] * 2 + [st_.relocalise_std_rad**2])
                 self.ekf.pose_measurement_update(hyp, r)
@@ -305,16 +308,8 @@ class SlamPipeline:
                 log.info("SLAM re-localised at %s", np.round(hyp, 3).tolist())
         searching = mon.lost and not mon.fixed
         n_before = self.ekf.n_landmarks
-        if searching:  # no association with the map from a pose known to be wrong; new territory is mapped
-            far = self.book.new_allowed(self.ekf, dets, lost=True)
-            keep = [i for i in range(len(dets)) if far is None or far[i]]
-            st_far = self.ekf.update([dets[i] for i in keep]) if keep else UpdateStats()
-            assign = [-1] * len(dets)
-            for i, j in zip(keep, st_far.assignments, strict=True):
-                assign[i] = j
-            stats = UpdateStats(
-                st_far.associated, st_far.new, st_far.rejected + len(dets) - len(keep), st_far.nis, tuple(assign)
-            )
+        if searching:  # from a pose known to be wrong: no association with the map and no new landmark
+            stats = UpdateStats(0, 0, len(dets), (), (-1,) * len(dets))
         else:
             allowed = self.book.new_allowed(self.ekf, dets, lost=mon.lost)
             stats = self.ekf.update(dets, new_allowed=allowed)  # Algorithm 1 lines 6-18

@@ -166,6 +166,8 @@ class SlamSettings:
     | ``lost_after_steps`` | 150 | lost after this many steps without a localising update (map not empty) |
     | ``lost_inflation_xy_m`` / ``lost_inflation_rad`` | 0.25 / 0.1 | 1-sigma added to the pose when lost |
     | ``relocalise_radius_m`` | 0.8 | while lost, no new landmark within this distance of a confirmed one |
+    | ``relocalise_prior_steps`` | 300 | lost longer than this (60 s) without a localising update: the estimate is |
+    | | | no prior for re-localisation, a hypothesis must be unique over the whole map |
     | ``relocalise_steps`` | 3 | consecutive consistent localising steps that clear the lost flag |
     | ``relocalise_std_xy_m`` / ``_rad`` | 0.1 / 0.05 | 1-sigma of a re-localisation applied as a pose measurement |
     | ``deskew`` | "auto" | de-skew scans ("on", "off"; "auto": unless ``extras["scan_deskewed"]`` is True) |
@@ -198,6 +200,7 @@ class SlamSettings:
     lost_inflation_rad: float = 0.1
     relocalise_radius_m: float = 0.8
     relocalise_steps: int = 3
+    relocalise_prior_steps: int = 300
     relocalise_std_xy_m: float = 0.1
     relocalise_std_rad: float = 0.05
     deskew: str = "auto"
@@ -251,6 +254,7 @@ class SlamSettings:
             "lost_nis_window",
             "lost_after_steps",
             "relocalise_steps",
+            "relocalise_prior_steps",
             "scan_match_rebuild_steps",
             "scan_match_min_landmarks",
         ):

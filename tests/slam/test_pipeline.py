@@ -401,6 +401,20 @@ def test_auto_scan_match_runs_only_where_landmarks_do_not_localise() -> None:
     assert used["turtlebot3_world"] < 10 and used["turtlebot3_world-nopillars"] > 40, used
 
 
+def test_relocalise_without_prior_needs_a_unique_alignment() -> None:
+    """Lost too long for the estimate to be a prior: on the symmetric 3 x 3 pillar grid every alignment
+    has a rotated twin that explains as many detections, so none is taken (the robot stays lost); an
+    asymmetric map has one, found from a guess metres and radians away."""
+    true = np.array([0.3, -0.4, 0.7])
+    far_guess, cov = np.array([-1.5, 1.0, -2.0]), np.diag([0.01, 0.01, 0.01])
+    assert relocalise(far_guess, cov, _dets_from(true, GRID_3X3), GRID_3X3, use_prior=False) is None
+    odd = np.array([[0.0, 0.0], [1.3, 0.2], [-0.4, 1.7], [0.9, -1.2]])
+    hyp = relocalise(far_guess, cov, _dets_from(true, odd), odd, use_prior=False)
+    assert hyp is not None
+    np.testing.assert_allclose(hyp, true, atol=1e-9)
+    assert relocalise(far_guess, cov, _dets_from(true, odd), odd) is None  # the prior rules it out
+
+
 def test_relocalise_refuses_a_shift_that_only_a_partial_map_prefers() -> None:
     """The map lacks the x = 1.1 column; from the true pose one of three detections is of an unmapped
     pillar (2 inliers), while the pose shifted by one spacing puts all three on mapped ones (3 inliers).
