@@ -44,6 +44,7 @@ class ReplayResult:
     elapsed_s: float
     log_duration_s: float
     pipeline: str = ""
+    n_closures: int = 0  # loop closures accepted (scan-matching SLAM with loop closure)
 
     @property
     def speedup(self) -> float:
@@ -130,13 +131,27 @@ def replay_log(
 
     def step(i: int) -> tuple[FloatArray, FloatArray, FloatArray, OccupancyGrid]:
         sc = log_.scans[i]
-        st = slam.step(sc.odom_pose, sc.ranges_m, sc.valid)
+        st = slam.step(sc.odom_pose, sc.ranges_m, sc.valid, sc.stamp_s)
         return st.pose, st.cov, sc.odom_pose, slam.grid
 
-    result = _drive(
-        log_, step, pipeline="scan-matching SLAM (landmark-free)", rate=rate, progress=progress, on_step=on_step
+    pipeline = "scan-matching SLAM (landmark-free" + (", loop closure)" if slam.closer is not None else ")")
+    result = _drive(log_, step, pipeline=pipeline, rate=rate, progress=progress, on_step=on_step)
+    smoothed = slam.trajectory()
+    if smoothed is None:
+        return dataclasses.replace(result, n_fused=slam.n_fused, n_rejected=slam.n_rejected)
+    # the reported trajectory and map are the final pose graph's (every scan moved with its keyframe); the
+    # final map is ray-cast once more from them, and that pass counts in the replay time
+    t0 = time.perf_counter()
+    slam.rebuild_grid()
+    return dataclasses.replace(
+        result,
+        slam_poses=smoothed,
+        grid=slam.grid,
+        n_fused=slam.n_fused,
+        n_rejected=slam.n_rejected,
+        n_closures=slam.closer.n_closures if slam.closer is not None else 0,
+        elapsed_s=result.elapsed_s + time.perf_counter() - t0,
     )
-    return dataclasses.replace(result, n_fused=slam.n_fused, n_rejected=slam.n_rejected)
 
 
 def replay_turtlebot3(
@@ -262,6 +277,7 @@ def write_replay_report(out: str | Path, log_: RobotLog, result: ReplayResult) -
         "speedup": round(result.speedup, 1),
         "matches_fused": result.n_fused,
         "matches_rejected": result.n_rejected,
+        "loop_closures": result.n_closures,
         "residual_slam_m": None if scores is None else round(scores[0].mean_m, 4),
         "residual_odometry_m": None if scores is None else round(scores[1].mean_m, 4),
         "residual_ratio": None if scores is None else round(scores[0].mean_m / max(scores[1].mean_m, 1e-12), 3),

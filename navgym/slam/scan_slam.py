@@ -7,6 +7,14 @@ poses), matches each scan to the grid built so far (:func:`navgym.slam.scan_matc
 pose measurement with its covariance), fuses it (Joseph form, gated on the NIS), and ray-casts the scan
 into the grid from the corrected pose (eq. 4.6-4.7). It takes any planar lidar (:class:`LidarGeometry`).
 
+With ``loop_closure`` set (the default), the filtered poses also feed a keyframe pose graph
+(:mod:`navgym.slam.loop_closure`): a keyframe that comes back to a place seen at least ``min_age_s`` earlier
+is matched against a submap of that place over a wide window, an accepted match becomes a loop edge, the
+graph is solved (sparse Levenberg-Marquardt, Huber-robust; :mod:`navgym.slam.pose_graph`), the filter
+continues from the corrected pose, and the grid is ray-cast again from the corrected poses when the
+correction is large enough to matter (``rebuild_min_m`` / ``rebuild_min_rad``). :meth:`ScanSlam.trajectory`
+gives every scan's pose from the final graph (the smoothed trajectory); ``step`` returns the online one.
+
 Process noise is stated as an owner would state odometry quality, not tuned to a log: the translation
 error grows with distance (``trans_noise_frac``), the heading error with the turn (``rot_noise_frac``)
 and with distance (``rot_per_m_rad``), plus a floor.
@@ -23,6 +31,7 @@ from scipy.stats import chi2
 from navgym.geometry import FloatArray, se2_compose, se2_inverse, wrap_angle
 from navgym.robot.description import LidarGeometry
 from navgym.slam.grid import GridConfig, OccupancyGrid
+from navgym.slam.loop_closure import LoopCloser, LoopClosureSettings
 from navgym.slam.scan_match import MatchMap, MatchResult, ScanMatchConfig, match_scan, scan_points
 
 __all__ = ["ScanSlam", "ScanSlamSettings", "ScanSlamStep"]
@@ -49,9 +58,23 @@ class ScanSlamSettings:
     match: ScanMatchConfig = field(
         default_factory=lambda: ScanMatchConfig(sigma_m=0.05, window_xy_m=0.3, window_theta_rad=math.radians(8.0))
     )
+    loop_closure: LoopClosureSettings | None = field(default_factory=LoopClosureSettings)  # None: filter only
+    # after a loop closure, the grid is ray-cast again from the corrected poses only if the newest pose moved
+    # by more than this (a small correction leaves the map as it is: the rebuild costs a pass over all scans)
+    rebuild_min_m: float = 0.05
+    rebuild_min_rad: float = math.radians(1.0)
 
     def __post_init__(self) -> None:
-        for name in ("resolution_m", "max_range_m", "floor_m", "floor_rad", "map_floor_m", "map_floor_rad"):
+        for name in (
+            "resolution_m",
+            "max_range_m",
+            "floor_m",
+            "floor_rad",
+            "map_floor_m",
+            "map_floor_rad",
+            "rebuild_min_m",
+            "rebuild_min_rad",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
@@ -72,6 +95,7 @@ class ScanSlamStep:
     match: MatchResult | None  # None on the first scan (nothing to match against yet)
     fused: bool
     nis: float | None
+    loop_closed: bool = False  # this scan closed a loop (the pose is the graph's corrected one)
 
 
 class ScanSlam:
@@ -103,6 +127,10 @@ class ScanSlam:
         self._since_rebuild = 0
         self.n_fused = 0
         self.n_rejected = 0
+        self.n_rebuilds = 0
+        self._n_steps = 0
+        lc = s.loop_closure
+        self.closer = None if lc is None else LoopCloser(lidar, self.lidar_x_m, r, s.resolution_m, s.match, lc)
 
     def reset(self, start_pose: FloatArray, odom_pose: FloatArray) -> None:
         self.pose = np.asarray(start_pose, dtype=np.float64).reshape(3).copy()
@@ -132,8 +160,17 @@ class ScanSlam:
         q[2, 2] = sr**2
         self.cov = a @ self.cov @ a.T + q
 
-    def step(self, odom_pose: FloatArray, ranges_m: FloatArray, valid: np.ndarray) -> ScanSlamStep:
-        """One scan with the odometry pose at its time: predict, match + fuse, map."""
+    def step(
+        self, odom_pose: FloatArray, ranges_m: FloatArray, valid: np.ndarray, stamp_s: float | None = None
+    ) -> ScanSlamStep:
+        """One scan with the odometry pose at its time: predict, match + fuse, map (+ keyframe / loop closure).
+        ``stamp_s``: the scan's time (loop candidates must be ``min_age_s`` older); None counts scans at the
+        lidar's ``scan_period_s`` (0.1 s if it has none)."""
+        if stamp_s is None:
+            stamp_s = self._n_steps * (self.lidar.scan_period_s or 0.1)
+        elif not math.isfinite(stamp_s):
+            raise ValueError(f"stamp_s must be finite or None, got {stamp_s}")
+        self._n_steps += 1
         self._predict(np.asarray(odom_pose, dtype=np.float64).reshape(3))
         lid = self.lidar
         pts = scan_points(
@@ -157,7 +194,31 @@ class ScanSlam:
             if result.ok:
                 fused, nis = self._fuse(result)
         self.grid.update(self.pose, ranges_m, valid, self._angles, (self.lidar_x_m, 0.0))
-        return ScanSlamStep(self.pose.copy(), self.cov.copy(), result, fused, nis)
+        closed = False
+        if self.closer is not None:
+            _kf, closed = self.closer.add_scan(self.pose, stamp_s, np.asarray(ranges_m), np.asarray(valid, dtype=bool))
+            if closed:
+                new = self.closer.current_pose()
+                moved = math.hypot(*(new[:2] - self.pose[:2]))
+                turned = abs(float(wrap_angle(new[2] - self.pose[2])))
+                self.pose = new
+                self.closer.sync_front()
+                if moved > self.settings.rebuild_min_m or turned > self.settings.rebuild_min_rad:
+                    self.grid = self.closer.rebuild_grid(self.grid)
+                    self._mmap = None
+                    self.n_rebuilds += 1
+        return ScanSlamStep(self.pose.copy(), self.cov.copy(), result, fused, nis, closed)
+
+    def trajectory(self) -> FloatArray | None:
+        """(N, 3) every scan's pose from the final pose graph (smoothed), or None without loop closure."""
+        return None if self.closer is None or not self.closer.n_keyframes else self.closer.scan_poses()
+
+    def rebuild_grid(self) -> None:
+        """Ray-cast the grid again from the graph's poses (e.g. once at the end of a log)."""
+        if self.closer is not None and self.closer.n_keyframes:
+            self.grid = self.closer.rebuild_grid(self.grid)
+            self._mmap = None
+            self.n_rebuilds += 1
 
     def _fuse(self, m: MatchResult) -> tuple[bool, float]:
         innov = m.pose - self.pose
