@@ -33,6 +33,7 @@ from scipy.stats import chi2
 
 from navgym.geometry import FloatArray, as_pose
 from navgym.robot.backend import SensorFrame
+from navgym.robot.description import LidarGeometry
 from navgym.robot.sensing import SensingProfile
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.slam.deskew import beam_times, deskew_scan
@@ -98,7 +99,8 @@ class SlamPipeline:
 
     ``settings`` decide everything (:class:`~navgym.slam.settings.SlamSettings`); ``odometry`` / ``lidar`` /
     ``sensing`` (the simulator's error models) are read only for the ``noise_model="oracle"`` ablation.
-    ``angles_rad``: beam angles (default i degrees CCW for 360 beams).
+    ``angles_rad``: beam angles (default i degrees CCW for 360 beams), or ``geometry``: the scanner as a
+    :class:`~navgym.robot.description.LidarGeometry` (any beam count and field of view).
     """
 
     def __init__(
@@ -109,6 +111,7 @@ class SlamPipeline:
         lidar: LidarConfig | None = None,
         sensing: str | SensingProfile | None = None,
         angles_rad: Sequence[float] | FloatArray | None = None,
+        geometry: LidarGeometry | None = None,
     ) -> None:
         self.settings = settings or SlamSettings()
         if not isinstance(self.settings, SlamSettings):
@@ -118,6 +121,11 @@ class SlamPipeline:
         self._match_gate = float(chi2.ppf(self.settings.scan_match_gate_prob, 3))
         self._mmap: MatchMap | None = None
         self._frames_since_map = 0
+        if geometry is not None and angles_rad is not None:
+            raise ValueError("give the scanner as geometry or as angles_rad, not both")
+        self.geometry = geometry
+        if geometry is not None:
+            angles_rad = geometry.angles_rad
         n = 360 if angles_rad is None else len(angles_rad)
         self.angles_rad: FloatArray = (
             np.arange(n, dtype=np.float64) * (2.0 * np.pi / n)
@@ -193,7 +201,10 @@ class SlamPipeline:
         """Landmark detections (section 4.2) whose centre is within ``landmark_max_range_m``. Far clusters
         are few points on a wall cut by the 3.5 m range limit and can pass the circle test. (Masking the
         far beams before extraction instead cuts walls into new fragments, so the whole scan is used.)"""
-        dets = extract_landmarks(scan, valid, self.landmark_config, angles_rad=self.angles_rad)
+        if self.geometry is not None:  # its angles, range window and whether the scan wraps around
+            dets = extract_landmarks(scan, valid, self.landmark_config, lidar=self.geometry)
+        else:
+            dets = extract_landmarks(scan, valid, self.landmark_config, angles_rad=self.angles_rad)
         return [d for d in dets if d.z[0] <= self.settings.landmark_max_range_m]
 
     # ------------------------------------------------------------------ state out
