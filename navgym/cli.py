@@ -83,6 +83,9 @@ def _parser() -> argparse.ArgumentParser:
         help="fuse scan-to-map matches (SlamSettings.scan_match; default: auto, where landmarks do not localise)",
     )
     se.add_argument("--matrix", action="store_true", help="stress matrix: sensing x worlds x backends x seeds")
+    se.add_argument(
+        "--blackout", type=float, default=None, metavar="MIN", help="blackout test: MIN minutes without scans"
+    )
     se.add_argument("--worlds", default=None, help="matrix worlds, comma list (default: with and without pillars)")
     se.add_argument("--backends", default=None, help="matrix backends, comma list (default: kinematic,pybullet)")
     se.add_argument("--jobs", type=int, default=2, help="matrix worker processes (default: %(default)s)")
@@ -212,6 +215,16 @@ def _slam_eval(args: argparse.Namespace) -> tuple[str, int]:
     from navgym.eval.acceptance import slam_eval_report, stress_matrix_report
 
     slam = {"scan_match": args.scan_match} if args.scan_match else {}
+    if args.blackout is not None:
+        from navgym.eval.blackout import blackout_report
+
+        if args.matrix:
+            raise UsageError("--blackout and --matrix are separate tests")
+        env = slam | ({"sensing": args.sensing} if args.sensing else {})
+        text, ok = blackout_report(
+            args.seeds, args.blackout, first_seed=args.seed, **_kw(args, "backend", "world"), **env
+        )
+        return text, 0 if ok else 1
     if args.matrix:
         opt = {k: _list(getattr(args, k), k) for k in ("sensing", "worlds", "backends") if getattr(args, k)}
         rep = stress_matrix_report(

@@ -132,7 +132,7 @@ def run_blackout(
         blind.close()
         raise
     try:
-        obs, info = env.reset(seed=seed, options={"start": tuple(w.default_start), "goal": tour_goal(world, w)})
+        _, info = env.reset(seed=seed, options={"start": tuple(w.default_start), "goal": tour_goal(world, w)})
         follower = WaypointFollower(tour_waypoints(world))
         follower.reset(np.asarray(info["pose_true"]))
         dt = LIDAR_SCAN_PERIOD_S
@@ -141,7 +141,7 @@ def run_blackout(
         err, lost, reloc, t = [], [], 0, []
         collided = False
         for k in range(n):
-            obs, _, terminated, truncated, info = env.step(follower.act(np.asarray(info["pose_true"])))
+            _obs, _, terminated, truncated, info = env.step(follower.act(np.asarray(info["pose_true"])))
             tk = (k + 1) * dt
             t.append(tk)
             err.append(float(np.hypot(*(np.asarray(info["pose_est"])[:2] - np.asarray(info["pose_true"])[:2]))))
@@ -186,3 +186,41 @@ def run_blackout(
         )
     finally:
         env.close()
+
+
+def blackout_report(
+    seeds: int,
+    blackout_min: float,
+    *,
+    first_seed: int = 0,
+    backend: str = "kinematic",
+    world: str = "turtlebot3_world",
+    **env_kwargs: Any,
+) -> tuple[str, bool]:
+    """Markdown table of ``seeds`` blackout runs (``blackout_min`` minutes without scans, 1 minute before and
+    after) and whether every run passed (:meth:`BlackoutResult.passed`)."""
+    if not (isinstance(seeds, int) and seeds >= 1):
+        raise ValueError(f"seeds must be an integer >= 1, got {seeds!r}")
+    if not (math.isfinite(blackout_min) and blackout_min > 0):
+        raise ValueError(f"blackout minutes must be finite and > 0, got {blackout_min!r}")
+    rows = [
+        "| seed | error at blackout start / end [m] | final error [m] | re-localised after [s] | lost flag | "
+        "re-localisations | landmarks (dup, spur) | collided | passed |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    env_kwargs.pop("progress", None)  # the CLI's progress flag: a run is minutes of simulated time, not shown
+    ok = True
+    for s in range(first_seed, first_seed + seeds):
+        r = run_blackout(s, world=world, backend=backend, blackout_s=60.0 * blackout_min, **dict(env_kwargs))
+        ok &= r.passed()
+        rows.append(
+            f"| {s} | {r.error_before_m:.3f} / {r.error_end_blackout_m:.3f} | {r.error_final_m:.3f} | "
+            f"{r.recovered_after_s:.1f} | {'raised' if r.lost_raised else 'no'} | {r.relocalisations} | "
+            f"{r.landmarks} ({r.duplicates}, {r.spurious}) | {r.collided} | {r.passed()} |"
+        )
+    head = (
+        f"Blackout: {blackout_min:g} min without scans on the {world} tour ({backend}), driven on ground truth; "
+        "passed = no duplicate or spurious landmark and (error < 0.05 m within 30 s after the scans return, "
+        "or the lost flag raised)."
+    )
+    return head + "\n\n" + "\n".join(rows) + "\n", ok
