@@ -11,8 +11,10 @@ from __future__ import annotations
 import functools
 import gc
 import logging
+import math
 import os
 import threading
+import time
 import tracemalloc
 import types
 import weakref
@@ -215,3 +217,22 @@ def test_the_lds_emulators_records_stay_bounded() -> None:
         assert emu.revolutions_sent > SENT_KEPT + 20 and len(emu.sent) == SENT_KEPT
         assert emu.sent[-1][0] == emu.revolutions_sent - 1  # the newest kept
         assert len(emu.commands) == COMMANDS_KEPT
+
+
+def test_emulator_process_reports_a_child_that_fails_to_start() -> None:
+    fds0 = _fds()
+    bad = functools.partial(EmulatedTurtleBot3, FixedScanPlant(), start=(0.0, 0.0, 0.0))  # ValueError in the child
+    with pytest.raises(RuntimeError, match="did not start its emulators"):
+        EmulatorProcess(bad, rate=RATE, start_timeout_s=60.0).start()
+    assert _fds() == fds0
+
+
+def test_clocks_built_on_one_epoch_read_the_same_time() -> None:
+    a = ScaledClock(RATE)
+    b = ScaledClock(RATE, epoch_s=a.epoch_s)
+    t_a, t_b, t_a2 = a.now(), b.now(), a.now()
+    assert t_a <= t_b <= t_a2
+    with pytest.raises(ValueError, match="epoch_s"):
+        ScaledClock(RATE, epoch_s=time.monotonic() + 10.0)  # a clock that would start in the future
+    with pytest.raises(ValueError, match="epoch_s"):
+        ScaledClock(RATE, epoch_s=math.nan)
