@@ -3,7 +3,9 @@
 Each env replays the same recorded tour actions from the default start in turtlebot3_world (the tour
 sees 4-9 landmarks per scan, so association and updates run as in real use). Table 1: steps per second
 unwrapped and wrapped, the wrapper's own cost per step and its ratio to the unwrapped PyBullet step
-(issue 4: the SLAM wrapper should cost no more than the PyBullet step itself). Table 2: the wrapper's
+(issue 4: the SLAM wrapper should cost no more than the PyBullet step itself), in turtlebot3_world and in
+the same world without its pillars (where the default scan_match="auto" matches every scan against the
+grid). Table 2: the wrapper's
 pipeline split into its stages, timed on recorded frames.
 
 Run: ``.venv/bin/python -m benchmarks slam_env``.
@@ -24,8 +26,11 @@ N_STEPS = 300
 OPTIONS = {"start": (-2.0, -0.5, 0.0), "goal": TOUR_GOALS["turtlebot3_world"]}
 
 
-def _record_actions(n: int) -> list[np.ndarray]:
-    env = make_ekf_nav(backend="kinematic")
+WORLDS = ("turtlebot3_world", "turtlebot3_world-nopillars")
+
+
+def _record_actions(n: int, world: str = "turtlebot3_world") -> list[np.ndarray]:
+    env = make_ekf_nav(backend="kinematic", world=world)
     obs, _ = env.reset(seed=0, options=OPTIONS)
     f = WaypointFollower(tour_waypoints("turtlebot3_world"))
     f.reset(obs["pose"])
@@ -87,23 +92,25 @@ def _stages(actions: list[np.ndarray]) -> dict[str, float]:
 def main() -> None:
     actions = _record_actions(N_STEPS)
     rows = []
-    pybullet_step_ms = float("nan")
-    for backend, env_id in (("kinematic", "EKFNavFast-v0"), ("pybullet", "EKFNav-v0")):
-        bare = NavEnv(backend=backend)
-        wrapped = make_ekf_nav(backend=backend)
-        r_bare, r_wrapped = _rate(bare, actions), _rate(wrapped, actions)
-        bare.close()
-        wrapped.close()
-        overhead_ms = 1e3 * (1.0 / r_wrapped - 1.0 / r_bare)
-        if backend == "pybullet":
-            pybullet_step_ms = 1e3 / r_bare
-        rows.append((env_id, backend, r_bare, r_wrapped, overhead_ms))
-    print(f"{N_STEPS} tour steps in turtlebot3_world, best of 2\n")
-    print("| env | backend | unwrapped NavEnv [steps/s] | wrapped [steps/s] | wrapper cost [ms/step] | "
+    for world in WORLDS:
+        acts = actions if world == WORLDS[0] else _record_actions(N_STEPS, world)
+        pybullet_step_ms = float("nan")
+        for backend, env_id in (("pybullet", "EKFNav-v0"), ("kinematic", "EKFNavFast-v0")):
+            bare = NavEnv(backend=backend, world=world)
+            wrapped = make_ekf_nav(backend=backend, world=world)
+            r_bare, r_wrapped = _rate(bare, acts), _rate(wrapped, acts)
+            bare.close()
+            wrapped.close()
+            overhead_ms = 1e3 * (1.0 / r_wrapped - 1.0 / r_bare)
+            if backend == "pybullet":
+                pybullet_step_ms = 1e3 / r_bare
+            rows.append((world, env_id, backend, r_bare, r_wrapped, overhead_ms, overhead_ms / pybullet_step_ms))
+    print(f"{N_STEPS} tour steps, best of 2\n")
+    print("| world | env | backend | unwrapped NavEnv [steps/s] | wrapped [steps/s] | wrapper cost [ms/step] | "
           "wrapper cost / unwrapped PyBullet step |")  # fmt: skip
-    print("|---|---|---|---|---|---|")
-    for env_id, backend, rb, rw, oh in rows:
-        print(f"| {env_id} | {backend} | {rb:.0f} | {rw:.0f} | {oh:.2f} | {oh / pybullet_step_ms:.2f} (target <= 1) |")
+    print("|---|---|---|---|---|---|---|")
+    for world, env_id, backend, rb, rw, oh, ratio in rows:
+        print(f"| {world} | {env_id} | {backend} | {rb:.0f} | {rw:.0f} | {oh:.2f} | {ratio:.2f} (target <= 1) |")
     st = _stages(actions)
     print(f"\nWrapper stages on recorded frames (kinematic run, {st.pop('landmarks'):.0f} landmarks in the map)\n")
     print("| stage | ms/step |")
