@@ -245,7 +245,7 @@ class LoopCloser:
         z = se2_compose(se2_inverse(g[j]), m.pose)  # keyframe k's matched pose in keyframe j's frame
         z[2] = wrap_angle(z[2])
         floor = np.diag([self._res**2, self._res**2, math.radians(0.5) ** 2])  # the map's own discretisation
-        info = np.linalg.inv(m.cov + floor)
+        info: FloatArray = np.asarray(np.linalg.inv(m.cov + floor), dtype=np.float64)
         self.graph.add_edge(j, k, z, info, kind="loop")
         self.graph.optimize()
         r = self.graph.residuals()

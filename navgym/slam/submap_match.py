@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from navgym.geometry import FloatArray
 from navgym.slam.grid import OccupancyGrid
@@ -40,7 +41,7 @@ def pooled_grid(grid: OccupancyGrid, factor: int) -> OccupancyGrid:
     lo[:h, :w] = np.where(grid.observed, grid.log_odds, -np.inf)
     obs[:h, :w] = grid.observed
     lo_c = lo.reshape(hp // factor, factor, wp // factor, factor).max(axis=(1, 3))
-    obs_c = obs.reshape(hp // factor, factor, wp // factor, factor).any(axis=(1, 3))
+    obs_c: NDArray[np.bool_] = np.asarray(obs.reshape(hp // factor, factor, wp // factor, factor).any(axis=(1, 3)))
     out = grid.copy()
     out.resolution_m = grid.resolution_m * factor
     out.log_odds = np.where(obs_c, lo_c, 0.0)
