@@ -57,6 +57,9 @@ class LoopClosureSettings:
     odo_rot_frac: float = 0.05
     odo_rot_per_m_rad: float = 0.01
     huber_k: float = 3.0
+    # added to a closure match's covariance: the submap's own error (cell size, the old keyframes' poses)
+    closure_floor_m: float = 0.05
+    closure_floor_rad: float = math.radians(0.5)
 
     def __post_init__(self) -> None:
         for name in (
@@ -71,6 +74,8 @@ class LoopClosureSettings:
             "odo_floor_m",
             "odo_floor_rad",
             "huber_k",
+            "closure_floor_m",
+            "closure_floor_rad",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -244,7 +249,7 @@ class LoopCloser:
             return False
         z = se2_compose(se2_inverse(g[j]), m.pose)  # keyframe k's matched pose in keyframe j's frame
         z[2] = wrap_angle(z[2])
-        floor = np.diag([self._res**2, self._res**2, math.radians(0.5) ** 2])  # the map's own discretisation
+        floor = np.diag([s.closure_floor_m**2, s.closure_floor_m**2, s.closure_floor_rad**2])
         info: FloatArray = np.asarray(np.linalg.inv(m.cov + floor), dtype=np.float64)
         self.graph.add_edge(j, k, z, info, kind="loop")
         self.graph.optimize()
