@@ -121,6 +121,7 @@ class SlamPipeline:
         self._match_gate = float(chi2.ppf(self.settings.scan_match_gate_prob, 3))
         self._mmap: MatchMap | None = None
         self._frames_since_map = 0
+        self._no_landmark_steps = 0  # steps in a row without a landmark association
         if geometry is not None and angles_rad is not None:
             raise ValueError("give the scanner as geometry or as angles_rad, not both")
         self.geometry = geometry
@@ -155,6 +156,7 @@ class SlamPipeline:
         self._odom, self._odom_cov = start.copy(), np.zeros((3, 3))
         self._new_grid(start, bounds)
         self._mmap = None
+        self._no_landmark_steps = 0
         return self.resume(frame)
 
     def resume(self, frame: SensorFrame) -> SlamEstimate:
@@ -328,8 +330,10 @@ class SlamPipeline:
         merged, pruned = self.book.maintain(self.ekf)
         matched = False
         self._frames_since_map += 1  # frames mapped since the matcher's table was built
+        self._no_landmark_steps = 0 if stats.associated else self._no_landmark_steps + 1
         wanted = st_.scan_match == "on" or (
-            st_.scan_match == "auto" and stats.associated < st_.scan_match_min_landmarks
+            st_.scan_match == "auto"
+            and (not self.book.confirmed.any() or self._no_landmark_steps >= st_.scan_match_after_steps)
         )  # "auto": only where the landmarks do not localise (a match is not independent of them: same map)
         if wanted and predicted and not searching:
             matched = self._scan_match(scan, valid)

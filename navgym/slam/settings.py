@@ -81,9 +81,13 @@ def nominal_ekf_config() -> EKFConfig:
 
 
 def nominal_landmark_config() -> LandmarkConfig:
-    """The detector's R with the fit floor only: the range scale and offset are the filter's consider
-    parameters (``nominal_ekf_config``), not white noise in R."""
-    return replace(LandmarkConfig(), range_floor_m=FIT_RANGE_FLOOR_M, range_floor_frac=0.0)
+    """The detector's R with its model-error floors (:class:`LandmarkConfig`'s defaults: the range scale and
+    offset tolerances read as white noise as well). With the consider parameters this counts the range
+    tolerances twice, which is conservative; measured on the 5-minute turtlebot3_world tour (kinematic, 5
+    seeds, scan matching off), the fit floor alone collided in 2 of 5 harsh tours (range errors beyond
+    the stated +-1 % the consider terms cannot cover), the floors kept all 5 clear (max ATE 0.043 m)
+    at about the same datasheet NEES."""
+    return LandmarkConfig()
 
 
 def oracle_motion_noise(odometry: OdometryNoiseConfig, sensing: SensingProfile | None = None) -> MotionNoiseConfig:
@@ -173,8 +177,9 @@ class SlamSettings:
     | ``deskew`` | "auto" | de-skew scans ("on", "off"; "auto": unless ``extras["scan_deskewed"]`` is True) |
     | ``scan_period_s`` | 0.2 | nominal lidar revolution (LDS-01 at 300 rpm) for the beam times |
     | ``scan_match`` | "auto" | fuse a scan-to-grid match (navgym.slam.scan_match) as a pose measurement: "on" every |
-    | | | step, "auto" in steps where fewer than ``scan_match_min_landmarks`` landmarks were associated, "off" |
-    | ``scan_match_min_landmarks`` | 1 | "auto": landmark associations that make a scan match unnecessary |
+    | | | step; "auto" while the map has no confirmed landmark, or after ``scan_match_after_steps`` steps in a |
+    | | | row without a landmark association (1 s; under harsh errors matches beside pillars did harm); "off" |
+    | ``scan_match_after_steps`` | 5 | "auto": steps in a row without a landmark association before matching |
     | ``scan_match_floor_xy_m`` / ``_rad`` | 0.0144 / 0.0087 | 1-sigma added to a match's covariance: the map |
     | | | holds walls at 5 cm cell centres (0.05 / sqrt(12) m; 0.5 deg), an error shared by consecutive matches |
     | ``scan_match_rebuild_steps`` | 5 | frames between rebuilds of the matcher's distance table |
@@ -205,7 +210,7 @@ class SlamSettings:
     relocalise_std_rad: float = 0.05
     deskew: str = "auto"
     scan_match: str = "auto"
-    scan_match_min_landmarks: int = 1
+    scan_match_after_steps: int = 5
     scan_match_floor_xy_m: float = 0.05 / math.sqrt(12.0)
     scan_match_floor_rad: float = math.radians(0.5)
     scan_match_rebuild_steps: int = 5
@@ -256,7 +261,7 @@ class SlamSettings:
             "relocalise_steps",
             "relocalise_prior_steps",
             "scan_match_rebuild_steps",
-            "scan_match_min_landmarks",
+            "scan_match_after_steps",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:

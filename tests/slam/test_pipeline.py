@@ -394,7 +394,8 @@ def test_auto_scan_match_runs_only_where_landmarks_do_not_localise() -> None:
         for k in range(60):
             est = pipe.step(b.step(Twist(0.15, 0.5 * math.sin(0.05 * k)), 0.2))
             matched = "scan_match" in est.sources
-            assert not (matched and est.stats.associated >= 1)  # never on top of a landmark update
+            if est.n_confirmed:  # once the map has a landmark: never on top of a landmark update
+                assert not (matched and est.stats.associated >= 1)
             n += matched
         b.close()
         used[world] = n
