@@ -39,6 +39,7 @@ SMALL_FLAGS: dict[str, list[str]] = {
     "train": ["--timesteps", "64", "--n-envs", "1"],
     "evaluate": ["--episodes", "1"],
     "replay": [],
+    "scenarios": [],
 }
 OUT_FLAG = {"demo", "planners", "compare", "train", "replay"}  # commands that write a folder: into tmp_path
 NOT_RUN = {"real"}  # needs the robot: parsed only
@@ -81,7 +82,7 @@ def test_readme_cli_lines_parse_and_run_small(tmp_path: Path, capsys: pytest.Cap
             continue
         parser.parse_args(argv)  # SystemExit(2) names the unknown option if the README drifted
         first.setdefault(argv[0], argv)
-    order = ["demo", "slam-eval", "navigate", "planners", "train", "evaluate", "compare", "replay"]
+    order = ["demo", "slam-eval", "navigate", "planners", "train", "evaluate", "compare", "replay", "scenarios"]
     for cmd in [c for c in order if c in first]:
         argv = first[cmd] + SMALL_FLAGS[cmd] + (["--out", str(tmp_path / cmd)] if cmd in OUT_FLAG else [])
         if cmd == "train":
