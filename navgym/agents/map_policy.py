@@ -10,8 +10,8 @@ Pieces (torch is imported here, in ``navgym.agents``, with the ``rl`` extra):
   from ``tb3`` only towards a mix of families over ``ramp_episodes`` resets;
 * :func:`make_map_vec_env` / :func:`build_map_ppo`: the vectorised env and the PPO model of ``ppo_map.yml``.
 
-``navgym train`` (``navgym.agents.sb3.train``) does not know these wrappers yet; :func:`build_map_ppo` is the
-entry point until it does.
+``navgym train --algo ppo-map`` (``navgym.agents.train.train_map_policy``) trains it with the YAML's curriculum
+stages; :class:`navgym.agents.map_agent.MapSB3Agent` plays a saved model.
 """
 
 from __future__ import annotations
