@@ -48,13 +48,11 @@ def test_one_minute_tour_meets_the_slam_criteria_on_the_model_the_filter_assumes
     _one_minute_tour_checks("ideal")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 11, open: under datasheet errors the filter is over-confident (ANEES 18.7 > 9.35 here, ~61 over "
-    "5-minute tours): per-episode range and wheel biases are not white noise; bias states are not built",
-)
 def test_one_minute_tour_meets_the_slam_criteria_under_datasheet_errors() -> None:
-    _one_minute_tour_checks("datasheet")  # strict: passing (a consistent filter) turns this red to be updated
+    """Datasheet sensing with the nominal estimator (range bias as consider parameters): the same criteria
+    as the ideal tour, ANEES in its band included (an over-confident white-noise filter fails this: ANEES
+    18.7 against the band's 9.35 before the consider terms)."""
+    _one_minute_tour_checks("datasheet")
 
 
 def test_evaluate_slam_reports_checks() -> None:
