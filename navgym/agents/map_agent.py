@@ -8,9 +8,7 @@ model's env settings and the family's own step budget, one record per episode.
 
 from __future__ import annotations
 
-import json
 import logging
-import pickle
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,21 +34,10 @@ class MapSB3Agent(SB3Agent):
 
     @classmethod
     def load(cls, model_dir: str | Path, name: str | None = None) -> MapSB3Agent:
-        d = Path(model_dir)
-        if d.suffix == ".zip":
-            d = d.parent
-        meta_path = d / "meta.json"
-        if not meta_path.exists():
-            raise FileNotFoundError(f"{meta_path} not found: {d} is not a `navgym train --algo ppo-map` output")
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        d, meta, obs_rms, clip = cls.read_model_folder(model_dir, "a `navgym train --algo ppo-map` output")
         if meta.get("policy") != "map":
             raise ValueError(f"{d} holds a {meta.get('policy', 'vector')!r} policy, not 'map' (use SB3Agent)")
         model = PPO.load(d / "model.zip", device="cpu")
-        obs_rms, clip = None, 10.0
-        if (d / "vecnormalize.pkl").exists():
-            with open(d / "vecnormalize.pkl", "rb") as f:
-                vn = pickle.load(f)  # written by our own trainer
-            obs_rms, clip = vn.obs_rms, vn.clip_obs
         agent = cls(
             model,
             n_sectors=int(meta["wrapper"].get("n_sectors", 36)),

@@ -239,23 +239,32 @@ class SB3Agent:
         self.name = name
         self._space: gym.spaces.Box | None = None
 
-    @classmethod
-    def load(cls, model_dir: str | Path, name: str | None = None) -> SB3Agent:
+    @staticmethod
+    def read_model_folder(
+        model_dir: str | Path, what: str = "a navgym training output folder"
+    ) -> tuple[Path, dict[str, Any], Any, float]:
+        """(folder, meta.json, VecNormalize obs_rms or None, clip_obs) of a saved model (its folder or its
+        model.zip); ``what`` names the expected kind of folder in the error."""
         d = Path(model_dir)
         if d.suffix == ".zip":
             d = d.parent
         meta_path = d / "meta.json"
         if not meta_path.exists():
-            raise FileNotFoundError(f"{meta_path} not found: {d} is not a navgym training output folder")
+            raise FileNotFoundError(f"{meta_path} not found: {d} is not {what}")
         meta = json.loads(meta_path.read_text(encoding="utf-8"))
-        model = ALGOS[meta["algo"]].load(d / "model.zip", device="cpu")
         obs_rms, clip = None, 10.0
         if (d / "vecnormalize.pkl").exists():
             import pickle
 
             with open(d / "vecnormalize.pkl", "rb") as f:
-                vn = pickle.load(f)
+                vn = pickle.load(f)  # written by our own trainer
             obs_rms, clip = vn.obs_rms, vn.clip_obs
+        return d, meta, obs_rms, float(clip)
+
+    @classmethod
+    def load(cls, model_dir: str | Path, name: str | None = None) -> SB3Agent:
+        d, meta, obs_rms, clip = cls.read_model_folder(model_dir)
+        model = ALGOS[meta["algo"]].load(d / "model.zip", device="cpu")
         return cls(
             model,
             n_sectors=int(meta["wrapper"].get("n_sectors", 36)),
