@@ -76,7 +76,9 @@ def _type_cache_entry(o: object) -> bool:
     first warning with a float argument adds float to ~25 Mapping subclasses' caches. Once per (ABC, type)."""
     if type(o) is types.BuiltinMethodType:
         o = getattr(o, "__self__", None)
-    return isinstance(o, weakref.ref) and isinstance(o(), type)
+    # type() only: isinstance() reads __class__, which some live objects turn into a deprecation warning
+    # (torch.distributed's reduce_op, once torch is imported in the same test process)
+    return issubclass(type(o), weakref.ref) and issubclass(type(o()), type)  # type: ignore[operator]
 
 
 def _types() -> Counter[str]:
