@@ -98,9 +98,9 @@ class BlackoutResult:
     spurious: int
     collided: bool
 
-    def passed(self, recovered_m: float = 0.05, recover_within_s: float = 30.0) -> bool:
-        """No duplicate or spurious landmark, and re-localised in time or flagged lost."""
-        del recovered_m  # recovered_after_s was measured against it
+    def passed(self, recover_within_s: float = 30.0) -> bool:
+        """No duplicate or spurious landmark, no collision, and re-localised in time (``recovered_after_s``,
+        measured against run_blackout's ``recovered_m``) or flagged lost."""
         no_dup = self.duplicates == 0 and self.spurious == 0
         return no_dup and not self.collided and (self.recovered_after_s <= recover_within_s or self.lost_raised)
 

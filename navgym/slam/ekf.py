@@ -163,7 +163,8 @@ class EKFSLAM(LandmarkMaintenance):
         pose = x[:3].copy()
         u = self._jt @ d  # eq. 3.19: u = V_b dt = (dtheta, dx)
         A = motion_jacobian(pose, u)  # eq. 3.22
-        W = motion_jacobian_control(pose, u) @ self._jt  # dg/d(dphi)
+        mu = motion_jacobian_control(pose, u)  # dg/du
+        W = mu @ self._jt  # dg/d(dphi)
         Q = wheel_process_noise(d, self.config.motion_noise)
         x[:3] = motion_model(pose, u)  # eq. 3.20/3.21
         p_rr = A @ P[:3, :3] @ A.T + W @ Q @ W.T  # eq. 3.8 on the pose block
@@ -171,7 +172,7 @@ class EKFSLAM(LandmarkMaintenance):
             # e+ = A e + G beta + w: the wheel radii scale the increments, the track divides dtheta
             G = np.zeros((3, N_BIAS))
             G[:, 2:4] = W * d[None, :]  # dg/d(dphi) diag(dphi)
-            G[:, 4] = -motion_jacobian_control(pose, u)[:, 0] * u[0]
+            G[:, 4] = -mu[:, 0] * u[0]
             ac_g = A @ self._C[:3] @ G.T
             p_rr += ac_g + ac_g.T + G @ self._Sb @ G.T
         P[:3, :3] = 0.5 * (p_rr + p_rr.T)
