@@ -3,13 +3,19 @@ validated settings object (split from ``planner_agent.py``, which re-exports it)
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from navgym.checks import check_fields, finite_nonnegative, finite_positive
 from navgym.constants import ROBOT_RADIUS_M
 from navgym.control import PurePursuitConfig
 
 __all__ = ["PlannerAgentConfig"]
+
+
+def _whole(v: object) -> bool:
+    return isinstance(v, int | np.integer) and not isinstance(v, bool)
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,7 +52,7 @@ class PlannerAgentConfig:
     follower: PurePursuitConfig = field(default_factory=PurePursuitConfig)
 
     def __post_init__(self) -> None:
-        for name in (
+        nonnegative = (
             "inflation_radius_m",
             "gradient_radius_m",
             "cost_scaling_per_m",
@@ -61,11 +67,9 @@ class PlannerAgentConfig:
             "predict_horizon_s",
             "walker_mark_radius_m",
             "evade_search_radius_m",
-        ):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {v}")
-        for name in (
+        )
+        check_fields(self, nonnegative, finite_nonnegative, "finite and >= 0")
+        positive = (
             "max_cross_track_m",
             "goal_tolerance_m",
             "stuck_progress_m",
@@ -73,19 +77,11 @@ class PlannerAgentConfig:
             "rotate_speed_radps",
             "local_horizon_m",
             "local_check_ahead_m",
-        ):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {v}")
-        for name in ("local_check", "predict_walkers"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
-        for name in ("replan_period_steps", "stuck_window_steps"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("backoff_steps", "rotate_steps"):
-            if int(getattr(self, name)) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        )
+        check_fields(self, positive, finite_positive, "finite and > 0")
+        check_fields(self, ("local_check", "predict_walkers"), lambda v: isinstance(v, bool), "a bool")
+        check_fields(self, ("replan_period_steps", "stuck_window_steps"), lambda v: _whole(v) and v >= 1, "an int >= 1")
+        check_fields(self, ("backoff_steps", "rotate_steps"), lambda v: _whole(v) and v >= 0, "an int >= 0")
         if self.backoff_speed_mps > self.follower.max_linear_mps:
             raise ValueError(
                 f"backoff_speed_mps must be <= {self.follower.max_linear_mps}, got {self.backoff_speed_mps}"

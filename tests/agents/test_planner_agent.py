@@ -287,9 +287,21 @@ def test_act_before_reset_raises() -> None:
         PlannerAgent().act({})
 
 
-@pytest.mark.parametrize("kw", [{"replan_period_steps": 0}, {"max_cross_track_m": 0.0}, {"inflation_radius_m": -1.0}])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"replan_period_steps": 0},
+        {"replan_period_steps": 2.5},  # a step count is a whole number (int(2.5) used to pass as 2)
+        {"backoff_steps": -1},
+        {"max_cross_track_m": 0.0},
+        {"inflation_radius_m": -1.0},
+        {"inflation_radius_m": math.nan},
+        {"predict_walkers": 1},
+    ],
+)
 def test_config_rejects_bad_values(kw: dict[str, Any]) -> None:
-    with pytest.raises(ValueError):
+    name, value = next(iter(kw.items()))
+    with pytest.raises(ValueError, match=f"{name} must be .*, got {value!r}"):
         PlannerAgentConfig(**kw)
 
 
