@@ -11,27 +11,42 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 log = logging.getLogger(__name__)
 
 __all__ = ["TrainSummary", "learning_curve_png", "train_baseline"]
 
 
-def learning_curve_png(eval_npz: Path, out_png: Path) -> Path:
-    """Mean evaluation return and success rate against training steps, from EvalCallback's log. Drawn on an
-    Agg canvas through the object API: the caller's matplotlib backend and pyplot figures are untouched."""
+def _agg_figure(figsize: tuple[float, float]) -> Figure:
+    """A figure on its own Agg canvas (object API: the caller's matplotlib backend and pyplot are untouched)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save_png(fig: Figure, out_png: Path, *, dpi: int) -> Path:
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=dpi)
+    return out_png
+
+
+def learning_curve_png(eval_npz: Path, out_png: Path) -> Path:
+    """Mean evaluation return and success rate against training steps, from EvalCallback's log. Drawn on an
+    Agg canvas through the object API: the caller's matplotlib backend and pyplot figures are untouched."""
     data = np.load(eval_npz)
     steps, results = data["timesteps"], data["results"]
-    fig = Figure(figsize=(7, 4))
-    FigureCanvasAgg(fig)
+    fig = _agg_figure((7, 4))
     ax = fig.add_subplot(1, 1, 1)
     ax.plot(steps, results.mean(axis=1), "o-", color="tab:blue", label="mean return")
     ax.fill_between(steps, results.min(axis=1), results.max(axis=1), color="tab:blue", alpha=0.15)
@@ -44,9 +59,7 @@ def learning_curve_png(eval_npz: Path, out_png: Path) -> Path:
         ax2.set_ylabel("success rate", color="tab:green")
     ax.set_title("SB3 baseline learning curve")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out_png, dpi=120)
-    return out_png
+    return _save_png(fig, out_png, dpi=120)
 
 
 @dataclass(frozen=True)
@@ -202,11 +215,7 @@ def episode_curve_png(
 ) -> Path:
     """Training-episode success rate and return (moving mean over ``window`` episodes of each family) against
     env steps, with the curriculum's stage switches as vertical lines. Agg canvas, object API."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8, 5))
-    FigureCanvasAgg(fig)
+    fig = _agg_figure((8, 5))
     ax, ax2 = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
     for fam in sorted({str(r["family"]) for r in rows}):
         sel = [r for r in rows if r["family"] == fam]
@@ -226,9 +235,7 @@ def episode_curve_png(
     ax2.set_ylabel("episode return")
     ax2.set_xlabel("environment steps (dotted: curriculum stage switch)")
     ax.set_title("map policy (PPO + CNN): training episodes")
-    fig.tight_layout()
-    fig.savefig(out_png, dpi=110)
-    return out_png
+    return _save_png(fig, out_png, dpi=110)
 
 
 @dataclass(frozen=True)
