@@ -8,32 +8,26 @@ and the scan, what a real robot has) and only builds the observation and ``info`
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
-import math
 import operator
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any, Literal, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from numpy.typing import NDArray
 
-from navgym.constants import LIDAR_MAX_RANGE_M
-from navgym.envs.nav_env import GOAL_BOUND_M, NavConfig
+from navgym.envs.nav_env import NavConfig
 from navgym.envs.render import TopDownRenderer
-from navgym.envs.slam_support import local_map_patch
-from navgym.geometry import FloatArray, wrap_angle
+from navgym.envs.slam_observation import ObservationSettings, build_info, build_observation, observation_space
+from navgym.geometry import FloatArray
 from navgym.robot.backend import RobotBackend, SensorFrame
 from navgym.robot.sensing import SensingProfile, resolve_sensing
 from navgym.slam.ekf import EKFSLAM, EKFConfig
 from navgym.slam.grid import OccupancyGrid
 from navgym.slam.landmarks import LandmarkConfig
-from navgym.slam.pipeline import SlamEstimate, SlamPipeline
+from navgym.slam.pipeline import SlamPipeline
 from navgym.slam.settings import POSE_SOURCES, SlamSettings
-from navgym.slam.stats import nees
 from navgym.slam.types import Detection
 from navgym.worlds import World
 
@@ -42,58 +36,6 @@ __all__ = ["POSE_SOURCES", "EKFSLAMWrapper", "ObservationSettings", "make_ekf_na
 log = logging.getLogger(__name__)
 
 PoseSource = Literal["ekf", "odom", "gt"]
-_XY_BOUND_M = GOAL_BOUND_M  # |x|, |y| of any indoor pose (NavEnv's goal bound); values are clipped to it
-_COV_BOUND = 1.0e4  # |covariance entries| in the observation, clipped (100 m / 100 rad 1-sigma)
-
-
-@dataclass(frozen=True, slots=True)
-class ObservationSettings:
-    """What the wrapper's observation contains (see the wrapper's table); SLAM settings are SlamSettings."""
-
-    local_map_size: int = 0
-    local_map_resolution_m: float = 0.05
-    scan_downsample: int = 1
-    flat_cov: bool = False
-
-    def __post_init__(self) -> None:
-        for name in ("local_map_size", "scan_downsample"):
-            v = getattr(self, name)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, int | np.integer)
-                or v < (1 if name == "scan_downsample" else 0)
-            ):
-                raise ValueError(f"{name} must be an integer >= {1 if name == 'scan_downsample' else 0}, got {v!r}")
-        v = self.local_map_resolution_m
-        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-            raise ValueError(f"local_map_resolution_m must be finite and > 0, got {v!r}")
-        if not isinstance(self.flat_cov, bool | np.bool_):
-            raise ValueError(f"flat_cov must be a bool, got {self.flat_cov!r}")
-
-    @classmethod
-    def field_names(cls) -> frozenset[str]:
-        return frozenset(f.name for f in dataclasses.fields(cls))
-
-    @classmethod
-    def from_mapping(
-        cls, base: ObservationSettings | Mapping[str, Any] | None = None, **overrides: Any
-    ) -> ObservationSettings:
-        if base is None:
-            kw: dict[str, Any] = {}
-        elif isinstance(base, cls):
-            kw = dataclasses.asdict(base)
-        elif isinstance(base, Mapping):
-            kw = dict(base)
-        else:
-            raise ValueError(f"observation must be an ObservationSettings, a mapping or None, got {base!r}")
-        kw.update(overrides)
-        bad = sorted(set(kw) - cls.field_names())
-        if bad:
-            raise ValueError(f"unknown observation setting(s) {bad}; allowed: {sorted(cls.field_names())}")
-        return cls(**kw)
-
-    def to_dict(self) -> dict[str, Any]:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
 
 
 def _rotating_scan(sensing: str | SensingProfile) -> bool:
@@ -109,10 +51,6 @@ def _split_options(options: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str
     obs = {k: v for k, v in options.items() if k in obs_f}
     rest = {k: v for k, v in options.items() if k not in slam_f and k not in obs_f}
     return slam, obs, rest
-
-
-def _f32(*v: float) -> NDArray[np.float32]:
-    return np.array(v, dtype=np.float32)
 
 
 def _copy_of(path: str, doc: str) -> Any:  # a property (typed Any: agents read it via get_wrapper_attr)
@@ -236,9 +174,8 @@ class EKFSLAMWrapper(
         )
         gym.Wrapper.__init__(self, env)
         n_beams = int(env.observation_space["scan"].shape[0])  # type: ignore[index]
-        k = self.observation_settings.scan_downsample
-        if n_beams % k:
-            raise ValueError(f"scan_downsample must divide the {n_beams} beams, got {k}")
+        # checks scan_downsample against the beam count before the pipeline is built
+        self.observation_space = observation_space(self.observation_settings, n_beams, env.action_space)  # type: ignore[arg-type]
         odometry = lidar = sensing = None
         cfg = env.get_wrapper_attr("config")
         if self.settings.noise_model == "oracle":  # the explicit ablation: told the simulator's error models
@@ -256,31 +193,13 @@ class EKFSLAMWrapper(
             odometry=odometry,
             lidar=lidar,
             sensing=sensing,
-            angles_rad=np.arange(n_beams) * (2.0 * np.pi / n_beams),
+            angles_rad=np.asarray(np.arange(n_beams) * (2.0 * np.pi / n_beams), dtype=np.float64),
         )
         try:
             register = env.get_wrapper_attr("set_pose_estimator")
         except AttributeError as e:
             raise ValueError(f"EKFSLAMWrapper needs a NavEnv underneath (set_pose_estimator), got {env!r}") from e
         register(self)
-
-        act = env.action_space
-        b = n_beams // k
-        obs: dict[str, spaces.Space[Any]] = {
-            "scan": spaces.Box(0.0, LIDAR_MAX_RANGE_M, (b,), np.float32),
-            "valid": spaces.MultiBinary(b),
-            "pose": spaces.Box(
-                _f32(-_XY_BOUND_M, -_XY_BOUND_M, -np.pi), _f32(_XY_BOUND_M, _XY_BOUND_M, np.pi), (3,), np.float32
-            ),
-            "pose_cov": spaces.Box(-_COV_BOUND, _COV_BOUND, (9,) if self.flat_cov else (3, 3), np.float32),
-            "goal_polar": spaces.Box(
-                _f32(0.0, -np.pi), _f32(2.0 * np.hypot(_XY_BOUND_M, _XY_BOUND_M), np.pi), (2,), np.float32
-            ),
-            "last_action": spaces.Box(act.low, act.high, (2,), np.float32),  # type: ignore[attr-defined]
-        }
-        if self.local_map_size > 0:
-            obs["local_map"] = spaces.Box(0, 255, (self.local_map_size, self.local_map_size), np.uint8)
-        self.observation_space = spaces.Dict(obs)
 
         self._true: FloatArray | None = None
         self._goal = np.zeros(2)
@@ -417,64 +336,12 @@ class EKFSLAMWrapper(
 
     def _observation(self, obs: Mapping[str, Any]) -> dict[str, Any]:
         pose, cov = self.obs_pose
-        scan = np.asarray(obs["scan"], dtype=np.float32)
-        valid = np.asarray(obs["valid"], dtype=bool)
-        k = self.scan_downsample
-        if k > 1:
-            s, v = scan.reshape(-1, k), valid.reshape(-1, k)
-            scan = np.where(v, s, np.inf).min(axis=1)
-            valid = np.asarray(v.any(axis=1))
-            scan = np.where(valid, scan, 0.0).astype(np.float32)
-        d = self._goal - pose[:2]
-        bearing = wrap_angle(np.arctan2(d[1], d[0]) - pose[2])
-        xy = np.clip(pose[:2], -_XY_BOUND_M, _XY_BOUND_M)
-        c = np.clip(cov, -_COV_BOUND, _COV_BOUND)
-        out: dict[str, Any] = {
-            "scan": scan,
-            "valid": valid.astype(np.int8),
-            "pose": np.array([xy[0], xy[1], wrap_angle(pose[2])], dtype=np.float32),
-            "pose_cov": (c.reshape(9) if self.flat_cov else c).astype(np.float32),
-            "goal_polar": np.array([np.hypot(*d), bearing], dtype=np.float32),
-            "last_action": self._last_action.copy(),
-        }
-        if self.local_map_size > 0:
-            out["local_map"] = local_map_patch(
-                self.occupancy_grid, pose, self.local_map_size, self.local_map_resolution_m
-            )
-        return out
+        return build_observation(
+            self.observation_settings, obs, pose, cov, self._goal, self._last_action, self.occupancy_grid
+        )
 
     def _info(self, info: Mapping[str, Any]) -> dict[str, Any]:
-        out = dict(info)
-        est: SlamEstimate = self.pipeline.last
-        st = est.stats
-        out.update(
-            pose_est=est.pose.copy(),
-            pose_est_cov=est.pose_cov.copy(),
-            pose_odom=est.odom_pose.copy(),
-            pose_obs=est.map_pose.copy(),
-            nis=[float(v) for v in st.nis],
-            n_landmarks=int(self.slam.n_landmarks),
-            n_confirmed=est.n_confirmed,
-            n_tentative=est.n_tentative,
-            merged=est.merged,
-            pruned=est.pruned,
-            associated=int(st.associated),
-            new=int(st.new),
-            rejected=int(st.rejected),
-            n_detections=int(est.n_detections),
-            pose_sources=list(est.sources),
-            lost=bool(est.lost),
-            steps_since_localised=int(est.steps_since_localised),
-            noise_model=self.settings.noise_model,
-        )
-        if self._true is not None:
-            e = self._true - est.pose
-            e[2] = wrap_angle(e[2])
-            out["pose_error_m"] = float(np.hypot(e[0], e[1]))
-            v = float(nees(e, est.pose_cov))
-            if math.isfinite(v):  # undefined while the covariance is singular (the known start): left out
-                out["nees"] = v
-        return out
+        return build_info(info, self.pipeline.last, int(self.slam.n_landmarks), self.settings.noise_model, self._true)
 
 
 def make_ekf_nav(
