@@ -17,6 +17,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from navgym.checks import field_names, from_mapping
 from navgym.constants import LIDAR_MAX_RANGE_M
 from navgym.envs.nav_inputs import GOAL_BOUND_M
 from navgym.envs.slam_support import local_map_patch
@@ -64,25 +65,14 @@ class ObservationSettings:
 
     @classmethod
     def field_names(cls) -> frozenset[str]:
-        return frozenset(f.name for f in dataclasses.fields(cls))
+        return field_names(cls)
 
     @classmethod
     def from_mapping(
         cls, base: ObservationSettings | Mapping[str, Any] | None = None, **overrides: Any
     ) -> ObservationSettings:
-        if base is None:
-            kw: dict[str, Any] = {}
-        elif isinstance(base, cls):
-            kw = dataclasses.asdict(base)
-        elif isinstance(base, Mapping):
-            kw = dict(base)
-        else:
-            raise ValueError(f"observation must be an ObservationSettings, a mapping or None, got {base!r}")
-        kw.update(overrides)
-        bad = sorted(set(kw) - cls.field_names())
-        if bad:
-            raise ValueError(f"unknown observation setting(s) {bad}; allowed: {sorted(cls.field_names())}")
-        return cls(**kw)
+        """``base`` (settings, a mapping of fields, or None for the defaults) with ``overrides``."""
+        return from_mapping(cls, base, overrides, arg="observation", label="observation")
 
     def to_dict(self) -> dict[str, Any]:
         return json.loads(json.dumps(dataclasses.asdict(self)))
