@@ -19,17 +19,17 @@ from navgym.envs.nav_inputs import (
     ACTION_LOW,
     GOAL_BOUND_M,
     NavConfig,
-    as_goal,
     clipped_action,
     nav_config,
+    pick_start_goal,
     reset_options,
+    sanitised_scan,
 )
 from navgym.envs.render import TopDownRenderer
 from navgym.envs.reward import goal_distance, reward_terms
-from navgym.geometry import as_pose
 from navgym.robot.backend import RobotBackend, SensorFrame, Twist
 from navgym.sim.factory import make_backend
-from navgym.worlds import World, check_reachable, make_world, sample_start_goal
+from navgym.worlds import World, make_world
 
 # NavConfig and the bounds live in nav_inputs, PoseEstimator in judge; importable from here as before
 __all__ = ["ACTION_HIGH", "ACTION_LOW", "FAULT_EXTRAS", "GOAL_BOUND_M", "NavConfig", "NavEnv", "PoseEstimator"]
@@ -277,7 +277,7 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             backend_opts["world"] = self.world
         start = options.get("start", self.config.start)
         goal = options.get("goal", self.config.goal)
-        start_pose, goal_xy = self._pick_start_goal(start, goal)
+        start_pose, goal_xy = pick_start_goal(self.world, self.config, self.np_random, start, goal)
         if self.world is not None:  # a real robot starts where it stands: start_pose is only our origin
             backend_opts["start"] = tuple(start_pose)
         frame = backend.reset(seed=int(self.np_random.integers(2**63 - 1)), options=backend_opts)
@@ -353,41 +353,8 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._needs_reset = True
 
     # ------------------------------------------------------------------ internals
-    def _pick_start_goal(self, start: Any, goal: Any) -> tuple[FloatArray, FloatArray]:
-        c = self.config
-        s = None if start is None else as_pose(start)
-        g = None if goal is None else as_goal(goal)
-        if s is not None and g is not None:
-            if self.world is not None:
-                check_reachable(self.world, s, g, tolerance_m=c.goal_tolerance_m)
-            return s, g
-        if self.world is None:
-            if g is None:
-                raise ValueError("a backend without a world (real robot) needs a goal: config.goal or options['goal']")
-            return (np.zeros(3) if s is None else s), g
-        kw = {"min_distance_m": c.min_start_goal_distance_m, "margin_m": c.start_margin_m}
-        if s is not None:  # fixed start: sample a goal reachable from it (a start outside the world is an error)
-            _, g = sample_start_goal(self.world, self.np_random, start=tuple(s), **kw)  # type: ignore[arg-type]
-            return s, g
-        if g is not None:  # fixed goal: a start reachable from the goal, with a random heading
-            check_reachable(self.world, g, g, tolerance_m=c.goal_tolerance_m)  # inside the world, not in a wall
-            _, s_xy = sample_start_goal(self.world, self.np_random, start=(g[0], g[1], 0.0), **kw)
-            return np.array([s_xy[0], s_xy[1], self.np_random.uniform(-np.pi, np.pi)]), g
-        return sample_start_goal(self.world, self.np_random, **kw)  # type: ignore[arg-type]
-
-    def _sanitised_scan(self, frame: SensorFrame) -> tuple[NDArray[np.float32], NDArray[np.bool_], int]:
-        """The frame's scan inside the observation space: a NaN, infinite, negative or beyond-max range (a
-        backend fault) reads as no return (0.0, not valid); returns how many beams were changed."""
-        r = np.asarray(frame.scan, dtype=np.float32)
-        v = np.asarray(frame.valid, dtype=bool)
-        with np.errstate(invalid="ignore"):
-            bad = ~np.isfinite(r) | (r < 0) | (r > self.config.lidar.max_range_m)
-        if not bad.any():
-            return r.copy(), v.copy(), 0
-        return np.where(bad, np.float32(0.0), r), v & ~bad, int(bad.sum())
-
     def _obs(self, frame: SensorFrame) -> dict[str, np.ndarray]:
-        scan, valid, _ = self._sanitised_scan(frame)
+        scan, valid, _ = sanitised_scan(frame.scan, frame.valid, self.config.lidar.max_range_m)
         return {
             "scan": scan,
             "valid": valid.astype(np.int8),
@@ -405,7 +372,8 @@ class NavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "collision_judge": str(frame.extras.get("collision_source", "contacts")),
             "goal_distance_m": self._distance,
             "action_clipped": False,
-            "scan_beams_sanitised": self._sanitised_scan(frame)[2],  # NaN/inf/negative ranges a backend sent
+            # NaN/inf/negative ranges a backend sent
+            "scan_beams_sanitised": sanitised_scan(frame.scan, frame.valid, self.config.lidar.max_range_m)[2],
         }
         if "collision_with" in frame.extras:  # what a simulated backend's robot hit: "obstacle" or "pedestrian"
             info["collision_with"] = str(frame.extras["collision_with"])

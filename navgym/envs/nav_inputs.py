@@ -1,6 +1,7 @@
 """What ``NavEnv`` accepts, checked before it touches the backend: its config (``NavConfig`` and keyword
-overrides), actions, goals and reset options. Every refusal is a ValueError naming the bad value and what is
-allowed (inputs fail closed)."""
+overrides), actions, goals and reset options, and the episode's start and goal drawn from them; and what a
+backend hands back, made to fit the observation space (``sanitised_scan``). Every refusal is a ValueError
+naming the bad value and what is allowed (inputs fail closed)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from navgym.constants import LIDAR_SCAN_PERIOD_S, MAX_ANGULAR_RADPS, MAX_LINEAR_
 from navgym.envs.reward import RewardWeights
 from navgym.geometry import as_pose
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
+from navgym.worlds import World, check_reachable, sample_start_goal
 
 FloatArray = NDArray[np.float64]
 
@@ -117,3 +119,45 @@ def as_goal(g: Any) -> FloatArray:
     if a.shape != (2,) or not np.all(np.isfinite(a)) or np.any(np.abs(a) > GOAL_BOUND_M):
         raise ValueError(f"goal must be a finite (x, y) with |x|, |y| <= {GOAL_BOUND_M} m, got {g!r}")
     return a
+
+
+def pick_start_goal(
+    world: World | None, config: NavConfig, rng: np.random.Generator, start: Any, goal: Any
+) -> tuple[FloatArray, FloatArray]:
+    """The episode's start pose and goal: each given one is checked (reachable in ``world``), a missing one
+    drawn with ``rng`` (a goal reachable from a fixed start, a start with a random heading reachable from a
+    fixed goal). Without a world (real robot) a goal is required and the start defaults to the origin."""
+    c = config
+    s = None if start is None else as_pose(start)
+    g = None if goal is None else as_goal(goal)
+    if s is not None and g is not None:
+        if world is not None:
+            check_reachable(world, s, g, tolerance_m=c.goal_tolerance_m)
+        return s, g
+    if world is None:
+        if g is None:
+            raise ValueError("a backend without a world (real robot) needs a goal: config.goal or options['goal']")
+        return (np.zeros(3) if s is None else s), g
+    kw = {"min_distance_m": c.min_start_goal_distance_m, "margin_m": c.start_margin_m}
+    if s is not None:  # fixed start: sample a goal reachable from it (a start outside the world is an error)
+        _, g = sample_start_goal(world, rng, start=tuple(s), **kw)  # type: ignore[arg-type]
+        return s, g
+    if g is not None:  # fixed goal: a start reachable from the goal, with a random heading
+        check_reachable(world, g, g, tolerance_m=c.goal_tolerance_m)  # inside the world, not in a wall
+        _, s_xy = sample_start_goal(world, rng, start=(g[0], g[1], 0.0), **kw)
+        return np.array([s_xy[0], s_xy[1], rng.uniform(-np.pi, np.pi)]), g
+    return sample_start_goal(world, rng, **kw)  # type: ignore[arg-type]
+
+
+def sanitised_scan(
+    scan: NDArray[np.floating[Any]], valid: NDArray[np.bool_], max_range_m: float
+) -> tuple[NDArray[np.float32], NDArray[np.bool_], int]:
+    """A backend's scan inside the observation space: a NaN, infinite, negative or beyond-max range (a
+    backend fault) reads as no return (0.0, not valid); returns how many beams were changed."""
+    r = np.asarray(scan, dtype=np.float32)
+    v = np.asarray(valid, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(r) | (r < 0) | (r > max_range_m)
+    if not bad.any():
+        return r.copy(), v.copy(), 0
+    return np.where(bad, np.float32(0.0), r), v & ~bad, int(bad.sum())
