@@ -141,6 +141,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--families", default=None, help="with --suite: comma list (default: all; see navgym scenarios)")
     c.add_argument("--episodes-per-family", type=int, default=None, help="with --suite (default: 10)")
     c.add_argument("--reference", default=None, help="with --suite: agent the paired tests compare against (astar)")
+    c.add_argument("--model", default=None, metavar="DIR", help="with --suite: the ppo-map agent's model folder")
 
     sc = cmd("scenarios", "list the scenario suite's families; --family/--seed/--png: one episode", _scenarios)
     sc.add_argument("--family", default=None, help="describe one episode of this family")
@@ -297,6 +298,7 @@ def _compare(args: argparse.Namespace) -> tuple[str, int]:
     opts = _kw(args, "backend", "workers") | {"ray_address": args.ray}
     suite_only = {"families": args.families, "episodes-per-family": args.episodes_per_family}
     suite_only["reference"] = args.reference
+    suite_only["model"] = args.model
     if not args.suite:
         given = [f"--{k}" for k, v in suite_only.items() if v is not None]
         if given:
@@ -315,7 +317,7 @@ def _compare(args: argparse.Namespace) -> tuple[str, int]:
     n = 10 if args.episodes_per_family is None else args.episodes_per_family
     ref = "astar" if args.reference is None else args.reference
     return run_suite_compare(
-        args.out, agents, families=families, per_family=n, first=args.seed, reference=ref, **opts
+        args.out, agents, families=families, per_family=n, first=args.seed, reference=ref, model_dir=args.model, **opts
     ), 0
 
 
