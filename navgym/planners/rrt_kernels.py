@@ -5,10 +5,7 @@ steer / extend and the edge checks run in numba with no Python per sample.
   (``free_idx[floor(u n)]``) and a uniform point inside it, i.e. uniform over the free area. Every draw is
   ``rng.random()`` on the caller's ``np.random.Generator`` (numba shares its state), so the Python reference
   (``navgym.planners.rrt_reference``) consuming the same draws grows the same tree for the same seed.
-- Nearest neighbour (line 5): a bucket grid of square bins (side ``bin_m``) searched ring by ring around the
-  query; ring k is the last one needed once the best squared distance is below (k bin_m)^2, since every node
-  beyond it is at least that far. While the tree is small (fewer nodes than the bins of the next ring) a
-  linear scan is cheaper and is used instead. Ties go to the lowest node index, as a linear argmin does.
+- Nearest neighbour (line 5): the trees' bucket grid of square bins in ``navgym.planners.rrt_index``.
 - Steer (line 6, eq. 5.2): q_new = q_near + (q_rand - q_near) / ||q_rand - q_near|| eps, or q_rand when it is
   within eps; the edge is checked cell by cell on the costmap (``segment_free_cells``, line 7).
 - RRT* (Karaman & Frazzoli 2011): the cheapest collision-free parent within ``rewire_radius_m``, then every
@@ -27,6 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.planners.paths import segment_free_cells
+from navgym.planners.rrt_index import _bin_of, _insert, nearest, new_bins
+
+__all__ = ["ADVANCED", "REACHED", "TRAPPED", "_insert", "nearest", "rrt_connect_grow", "rrt_grow", "sample_free"]
 
 TRAPPED, ADVANCED, REACHED = 0, 1, 2  # RRT-Connect extend outcomes
 
@@ -55,91 +55,6 @@ def sample_free(
     x = ox + (cell % w + rng.random()) * res
     y = oy + (cell // w + rng.random()) * res
     return x, y
-
-
-@numba.njit(cache=True, nogil=True)
-def _bin_of(x: float, y: float, ox: float, oy: float, inv_bin: float, nbx: int, nby: int) -> tuple[int, int]:
-    bx = int((x - ox) * inv_bin)
-    by = int((y - oy) * inv_bin)
-    return min(max(bx, 0), nbx - 1), min(max(by, 0), nby - 1)
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _bin_counts(free: NDArray[np.bool_], res: float, bin_m: float) -> tuple[int, int]:
-    """(columns, rows) of the square bins of side ``bin_m`` covering the grid ``free`` of cell size ``res``."""
-    h, w = free.shape
-    return max(math.ceil(w * res / bin_m), 1), max(math.ceil(h * res / bin_m), 1)
-
-
-@numba.njit(cache=True, nogil=True)
-def _insert(
-    nodes: NDArray[np.float64],
-    i: int,
-    head: NDArray[np.int32],
-    nxt: NDArray[np.int32],
-    ox: float,
-    oy: float,
-    inv_bin: float,
-    nbx: int,
-    nby: int,
-) -> None:
-    bx, by = _bin_of(nodes[i, 0], nodes[i, 1], ox, oy, inv_bin, nbx, nby)
-    b = by * nbx + bx
-    nxt[i] = head[b]
-    head[b] = i
-
-
-@numba.njit(cache=True, nogil=True)
-def nearest(
-    nodes: NDArray[np.float64],
-    n: int,
-    qx: float,
-    qy: float,
-    head: NDArray[np.int32],
-    nxt: NDArray[np.int32],
-    ox: float,
-    oy: float,
-    bin_m: float,
-    nbx: int,
-    nby: int,
-) -> tuple[int, float]:
-    """(index, squared distance) of the node nearest to q among the first ``n`` (lowest index on ties)."""
-    best, bd2 = -1, np.inf
-    bx, by = _bin_of(qx, qy, ox, oy, 1.0 / bin_m, nbx, nby)
-    k = 0
-    kmax = max(nbx, nby)
-    while True:
-        if (2 * k + 1) * (2 * k + 1) > n:  # a linear scan is cheaper than the rest of the rings
-            best, bd2 = -1, np.inf
-            for i in range(n):
-                dx, dy = nodes[i, 0] - qx, nodes[i, 1] - qy
-                d2 = dx * dx + dy * dy
-                if d2 < bd2:
-                    best, bd2 = i, d2
-            return best, bd2
-        for yy in range(by - k, by + k + 1):
-            if yy < 0 or yy >= nby:
-                continue
-            edge = yy == by - k or yy == by + k
-            step = 1 if edge else 2 * k
-            xx = bx - k
-            while xx <= bx + k:
-                if 0 <= xx < nbx:
-                    i = head[yy * nbx + xx]
-                    while i >= 0:
-                        dx, dy = nodes[i, 0] - qx, nodes[i, 1] - qy
-                        d2 = dx * dx + dy * dy
-                        if d2 < bd2 or (d2 == bd2 and i < best):
-                            best, bd2 = i, d2
-                        i = nxt[i]
-                if step == 0:
-                    break
-                xx += step
-        if best >= 0 and bd2 < (k * bin_m) ** 2:
-            return best, bd2
-        if k > kmax:
-            return best, bd2
-        k += 1
 
 
 @numba.njit(cache=True, nogil=True)
@@ -193,10 +108,8 @@ def rrt_grow(
     step, tol, max_it, goal_bias, refine, rewire_r = params
     w = free.shape[1]
     gx, gy = goal
-    nbx, nby = _bin_counts(free, res, bin_m)
     cap = nodes.shape[0]
-    head = np.full(nbx * nby, -1, dtype=np.int32)
-    nxt = np.empty(cap, dtype=np.int32)
+    nbx, nby, head, nxt = new_bins(free, res, bin_m, cap)
     first = np.full(cap, -1, dtype=np.int32)
     nsib = np.empty(cap, dtype=np.int32)
     psib = np.empty(cap, dtype=np.int32)
@@ -371,13 +284,10 @@ def rrt_connect_grow(
     meeting node's index in a, in b); the meeting nodes are at the same point."""
     ox, oy, res = grid
     w = free.shape[1]
-    nbx, nby = _bin_counts(free, res, bin_m)
-    bins = (bin_m, nbx, nby)
     cap = nodes_a.shape[0]
-    head_a = np.full(nbx * nby, -1, dtype=np.int32)
-    head_b = np.full(nbx * nby, -1, dtype=np.int32)
-    nxt_a = np.empty(cap, dtype=np.int32)
-    nxt_b = np.empty(cap, dtype=np.int32)
+    nbx, nby, head_a, nxt_a = new_bins(free, res, bin_m, cap)
+    _, _, head_b, nxt_b = new_bins(free, res, bin_m, cap)
+    bins = (bin_m, nbx, nby)
     inv_bin = 1.0 / bin_m
     nodes_a[0, 0], nodes_a[0, 1] = start
     nodes_b[0, 0], nodes_b[0, 1] = goal
