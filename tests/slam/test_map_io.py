@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from navgym.slam import map_io
+from navgym.slam import map_image, map_io
 from navgym.slam.grid import OccupancyGrid
 from navgym.slam.map_io import load_map, read_pgm, save_map
 
@@ -350,7 +350,7 @@ def test_save_map_leaves_no_partial_files_and_keeps_the_old_map(
         real_fsync(fd)
 
     with monkeypatch.context() as m:
-        m.setattr(map_io.os, "fsync", fsync_fails_second)
+        m.setattr(map_image.os, "fsync", fsync_fails_second)  # the atomic writes live in map_image
         with pytest.raises(OSError, match="No space left"):
             save_map(g, tmp_path / "a.yaml")
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # old map intact, no temporaries
