@@ -6,8 +6,9 @@ Pieces (torch is imported here, in ``navgym.agents``, with the ``rl`` extra):
 * :class:`MapObservation`: EKFNav observation -> ``RLObservation``'s keys + ``local_map`` as a (1, N, N) uint8
   image (SB3 scales image spaces to [0, 1] before the extractor; 128 = never observed becomes ~0.5);
 * :class:`MapFeaturesExtractor`: CNN(local_map) ++ MLP(scan, goal, last_action, pose_std) -> features;
-* :class:`ScenarioCurriculum`: each reset draws a training-seed episode of the suite (``navgym.scenarios``),
-  from ``tb3`` only towards a mix of families over ``ramp_episodes`` resets;
+* :class:`ScenarioCurriculum` (in ``navgym.agents.curriculum``, importable from here): each reset draws a
+  training-seed episode of the suite (``navgym.scenarios``), from ``tb3`` only towards a mix of families over
+  ``ramp_episodes`` resets;
 * :func:`make_map_vec_env` / :func:`build_map_ppo`: the vectorised env and the PPO model of ``ppo_map.yml``.
 
 ``navgym train --algo ppo-map`` (``navgym.agents.train.train_map_policy``) trains it with the YAML's curriculum
@@ -16,7 +17,6 @@ stages; :class:`navgym.agents.map_agent.MapSB3Agent` plays a saved model.
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -34,11 +34,23 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 from torch import nn
 
 import navgym  # noqa: F401  (registers the env ids in worker processes)
+from navgym.agents.curriculum import ScenarioCurriculum, check_train_seeds  # importable from here (the YAML)
 from navgym.agents.rl_obs import RLObservation, transform_observation
 from navgym.agents.sb3 import HYPERPARAMS_DIR, load_hyperparams
-from navgym.scenarios import get_scenario
 
-log = logging.getLogger(__name__)
+__all__ = [
+    "MAP_KEY",
+    "PPO_MAP_YAML",
+    "VECTOR_KEYS",
+    "MapFeaturesExtractor",
+    "MapObservation",
+    "ScenarioCurriculum",
+    "build_map_ppo",
+    "check_train_seeds",
+    "make_map_vec_env",
+    "map_observation",
+    "wrap_map_env",
+]
 
 MAP_KEY = "local_map"
 VECTOR_KEYS = ("scan", "goal", "last_action", "pose_std")  # RLObservation's keys, in the MLP's input order
@@ -141,151 +153,6 @@ class MapFeaturesExtractor(BaseFeaturesExtractor):
             m = m.unsqueeze(1)
         vec = torch.cat([observations[k].float().flatten(1) for k in self.vector_keys], dim=1)
         return torch.cat([self.map_head(self.cnn(m - 0.5)), self.mlp(vec)], dim=1)
-
-
-class ScenarioCurriculum(gym.Wrapper):
-    """Each reset plays a training-seed episode of the suite: its world, start and goal as reset options.
-
-    The share of the ``families`` other than ``base`` grows linearly from 0 to ``p_mix_max`` over
-    ``ramp_episodes`` resets (split evenly among them). Seeds are drawn from the first ``pool_seeds`` training
-    seeds of each family, and generated episodes are kept (an office floor takes ~1 s to generate and check).
-    Held-out seeds (9000 on) are never drawn. Seeded by the first ``reset(seed=...)``."""
-
-    def __init__(
-        self,
-        env: gym.Env,
-        families: Sequence[str] = ("tb3", "clutter", "office"),
-        base: str = "tb3",
-        p_mix_max: float = 0.6,
-        ramp_episodes: int = 200,
-        pool_seeds: int = 200,
-        seeds: Sequence[int] | None = None,
-        weights: Mapping[str, float] | None = None,
-    ) -> None:
-        super().__init__(env)
-        fams = tuple(families)
-        if base not in fams:
-            raise ValueError(f"base family {base!r} must be one of families {fams}")
-        self.scenarios = {f: get_scenario(f) for f in fams}
-        bad = [f for f, s in self.scenarios.items() if not s.map_given]
-        if not (0.0 <= p_mix_max <= 1.0) or ramp_episodes < 0 or pool_seeds < 1 or bad:
-            raise ValueError(
-                f"need 0 <= p_mix_max <= 1, ramp_episodes >= 0, pool_seeds >= 1 and map-given families, got "
-                f"{p_mix_max}, {ramp_episodes}, {pool_seeds}, map-not-given {bad}"
-            )
-        self.base, self.p_mix_max, self.ramp_episodes = base, float(p_mix_max), int(ramp_episodes)
-        if seeds is None:
-            first = max(s.train_seeds.start for s in self.scenarios.values())
-            stop = first + min(int(pool_seeds), min(len(s.train_seeds) for s in self.scenarios.values()))
-        else:
-            first, stop = check_train_seeds(seeds, self.scenarios.values())
-        self.seed_range = (int(first), int(stop))
-        self.pool_seeds = stop - first
-        self.weights: dict[str, float] | None = None
-        if weights is not None:
-            self.set_weights(weights)
-        self.episodes = 0
-        self.last_key = ""
-        self._max_steps, self._steps, self._return = 0, 0, 0.0
-        self._cache: dict[tuple[str, int], Any] = {}
-        self._bad: set[tuple[str, int]] = set()  # seeds whose generation failed
-        self._rng = np.random.default_rng()
-
-    def set_weights(self, weights: Mapping[str, float]) -> None:
-        """Draw families with these relative weights from now on (a curriculum stage), instead of the ramp."""
-        w = {str(k): float(v) for k, v in weights.items()}
-        unknown = sorted(set(w) - set(self.scenarios))
-        if unknown or not w or any(not (np.isfinite(v) and v >= 0) for v in w.values()) or sum(w.values()) <= 0:
-            raise ValueError(
-                f"weights must map families of {sorted(self.scenarios)} to finite values >= 0 with a positive "
-                f"sum, got {weights} (unknown {unknown})"
-            )
-        self.weights = w
-
-    @property
-    def p_mix(self) -> float:
-        if self.ramp_episodes == 0:
-            return self.p_mix_max
-        return self.p_mix_max * min(1.0, self.episodes / self.ramp_episodes)
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        fam = self.base
-        if self.weights is not None:
-            names = list(self.weights)
-            p = np.array([self.weights[k] for k in names])
-            fam = names[int(self._rng.choice(len(names), p=p / p.sum()))]
-        else:
-            others = [f for f in self.scenarios if f != self.base]
-            if others and self._rng.random() < self.p_mix:
-                fam = others[int(self._rng.integers(len(others)))]
-        ep = self._draw_episode(fam)
-        self.episodes += 1
-        self.last_key = ep.key
-        self._max_steps, self._steps, self._return = int(ep.settings.max_steps), 0, 0.0
-        opts = {"world": ep.world, "start": tuple(ep.start), "goal": tuple(ep.goal), **(options or {})}
-        return self.env.reset(seed=seed, options=opts)
-
-    def _draw_episode(self, fam: str, tries: int = 20) -> Any:
-        """A cached or newly generated training episode of ``fam``; a seed the generator cannot build (it raises
-        RuntimeError after its own retries) is skipped, logged and never drawn again. RuntimeError when
-        ``tries`` draws in a row fail."""
-        sc = self.scenarios[fam]
-        for _ in range(tries):
-            s = self.seed_range[0] + int(self._rng.integers(self.pool_seeds))
-            if (fam, s) in self._bad:
-                continue
-            if (fam, s) not in self._cache:
-                try:
-                    self._cache[(fam, s)] = sc.episode(s, split="train")
-                except RuntimeError as e:
-                    log.warning("skipping training seed %d of %r: %s", s, fam, e)
-                    self._bad.add((fam, s))
-                    continue
-            return self._cache[(fam, s)]
-        raise RuntimeError(f"{tries} draws of {fam!r} training seeds in {self.seed_range} gave no episode")
-
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        """The env's step, truncated at the episode's own budget (``settings.max_steps``: 600 in tb3, 2500 in
-        office); the env's TimeLimit must be at least the longest budget (``max_episode_steps``)."""
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        self._steps += 1
-        self._return += float(reward)
-        if self._max_steps and self._steps >= self._max_steps:
-            truncated = True
-        if terminated or truncated:  # the episode as the learner saw it (the Monitor inside misses this cut)
-            info = {**info, "curriculum_episode": self._episode_record(info)}
-        return obs, float(reward), bool(terminated), bool(truncated), info
-
-    def _episode_record(self, info: Mapping[str, Any]) -> dict[str, Any]:
-        return {
-            "key": self.last_key,
-            "family": self.last_key.split("/", 1)[0],
-            "return": self._return,
-            "length": self._steps,
-            "is_success": bool(info.get("is_success", False)),
-        }
-
-
-def check_train_seeds(seeds: Sequence[int], scenarios: Any) -> tuple[int, int]:
-    """``(start, stop)`` of a training seed range, checked to lie inside every scenario's training seeds;
-    ValueError naming the range and the held-out seeds it must avoid otherwise."""
-    if len(seeds) != 2 or any(isinstance(v, bool) or not isinstance(v, int | np.integer) for v in seeds):
-        raise ValueError(f"seeds must be two integers (start, stop), got {seeds!r}")
-    first, stop = int(seeds[0]), int(seeds[1])
-    if stop <= first or first < 0:
-        raise ValueError(f"seeds must satisfy 0 <= start < stop, got [{first}, {stop})")
-    for sc in scenarios:
-        tr, te = sc.train_seeds, sc.test_seeds
-        if first < te.stop and te.start < stop:
-            raise ValueError(
-                f"training seeds [{first}, {stop}) overlap the held-out seeds [{te.start}, {te.stop}) of "
-                f"{sc.name!r}; allowed: inside [{tr.start}, {tr.stop})"
-            )
-        if first < tr.start or stop > tr.stop:
-            raise ValueError(f"training seeds [{first}, {stop}) of {sc.name!r} must lie inside [{tr.start}, {tr.stop})")
-    return first, stop
 
 
 def wrap_map_env(env: gym.Env, n_sectors: int = 36, curriculum: Mapping[str, Any] | None = None) -> gym.Env:

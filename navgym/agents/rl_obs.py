@@ -16,7 +16,17 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from navgym.agents.curriculum import WorldCurriculum  # lives with the other curriculum; importable from here
 from navgym.constants import LIDAR_MAX_RANGE_M, MAX_ANGULAR_RADPS, MAX_LINEAR_MPS
+
+__all__ = [
+    "GOAL_SCALE_M",
+    "RLObservation",
+    "WorldCurriculum",
+    "sector_min",
+    "transform_observation",
+    "unit_to_action",
+]
 
 GOAL_SCALE_M = 5.0
 
@@ -74,49 +84,3 @@ def unit_to_action(a: NDArray[np.floating], space: spaces.Box) -> NDArray[np.flo
     """[-1, 1] policy output -> env action within ``space`` (the inverse of RescaleAction)."""
     u = np.clip(np.asarray(a, dtype=np.float64).reshape(space.shape), -1.0, 1.0)
     return (space.low + (u + 1.0) * 0.5 * (space.high - space.low)).astype(np.float32)
-
-
-class WorldCurriculum(gym.Wrapper):
-    """Training-world curriculum: each reset picks the world, from turtlebot3_world towards random rooms.
-
-    The share of random worlds grows linearly from 0 to ``p_random_max`` over the first ``ramp_episodes``
-    resets; random worlds are ``random-<k>`` with k in [0, ``n_random_worlds``), disjoint from the
-    comparison's held-out worlds (``random-9000`` on). Seeded by the first ``reset(seed=...)``.
-    """
-
-    def __init__(
-        self,
-        env: gym.Env,
-        p_random_max: float = 0.5,
-        ramp_episodes: int = 300,
-        n_random_worlds: int = 1000,
-        base_world: str = "turtlebot3_world",
-    ) -> None:
-        super().__init__(env)
-        if not 0.0 <= p_random_max <= 1.0 or ramp_episodes < 0 or not 1 <= n_random_worlds <= 9000:
-            raise ValueError(
-                f"need 0 <= p_random_max <= 1, ramp_episodes >= 0, 1 <= n_random_worlds <= 9000, got "
-                f"{p_random_max}, {ramp_episodes}, {n_random_worlds}"
-            )
-        self.p_random_max = float(p_random_max)
-        self.ramp_episodes = int(ramp_episodes)
-        self.n_random_worlds = int(n_random_worlds)
-        self.base_world = base_world
-        self.episodes = 0
-        self._rng = np.random.default_rng()
-
-    @property
-    def p_random(self) -> float:
-        if self.ramp_episodes == 0:
-            return self.p_random_max
-        return self.p_random_max * min(1.0, self.episodes / self.ramp_episodes)
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        opts = dict(options or {})
-        if "world" not in opts:
-            use_random = self._rng.random() < self.p_random
-            opts["world"] = f"random-{self._rng.integers(self.n_random_worlds)}" if use_random else self.base_world
-        self.episodes += 1
-        return self.env.reset(seed=seed, options=opts)
