@@ -4,6 +4,13 @@ It acts on ``EKFNav-v0`` through the env API only: the estimated pose from ``obs
 from ``obs["scan"]``/``obs["valid"]``, and the live occupancy grid and goal from the wrapper
 (``env.get_wrapper_attr("occupancy_grid")``, ``"goal_xy"``). It never reads ``info["pose_true"]``.
 
+A map given in advance (``given_map=`` / :meth:`PlannerAgent.set_given_map`: an ``OccupancyGrid`` in the
+world frame, e.g. a scenario episode's :meth:`~navgym.scenarios.Episode.given_map`) is part of the task, as
+Nav2's static layer: every costmap is built on the live map fused with it -- a cell is the given map's
+value where the live map never observed it, and the larger occupancy of the two where it did (a static
+wall stays an obstacle, an obstacle the lidar sees on the given map's free space is added). So the first
+plan already runs around walls the robot has not seen yet. Without it unknown space is explored.
+
 Per step (:meth:`PlannerAgent.act`):
 
 1. Build the costmap of the current SLAM map (obstacles = occupancy >= 50, inflated, with a clearance
@@ -51,11 +58,13 @@ from navgym.agents.local_obstacles import (
     scan_points,
 )
 from navgym.agents.planner_config import PlannerAgentConfig
+from navgym.agents.static_map import StaticMapLayer
 from navgym.agents.walker_tracker import WalkerTracker
 from navgym.constants import LIDAR_SCAN_PERIOD_S, ROBOT_RADIUS_M
 from navgym.control import PurePursuit, project_onto_path
 from navgym.planners import Planner, PlanningError, make_planner, path_length
 from navgym.planners.costmap import Costmap, CostmapCache, CostmapConfig
+from navgym.slam.grid import OccupancyGrid
 
 __all__ = ["PlanRecord", "PlannerAgent", "PlannerAgentConfig", "nearest_free_cell", "path_blocked", "scan_points"]
 
@@ -83,7 +92,12 @@ class PlannerAgent:
     """
 
     def __init__(
-        self, planner: str | Planner = "astar", config: PlannerAgentConfig | None = None, **planner_kw: Any
+        self,
+        planner: str | Planner = "astar",
+        config: PlannerAgentConfig | None = None,
+        *,
+        given_map: OccupancyGrid | None = None,
+        **planner_kw: Any,
     ) -> None:
         self.config = config or PlannerAgentConfig()
         self.planner: Planner = make_planner(planner, **planner_kw) if isinstance(planner, str) else planner
@@ -100,6 +114,8 @@ class PlannerAgent:
         )
         self._cm_config_known = dataclasses.replace(self._cm_config, unknown_traversable=False)
         self._costmaps = CostmapCache()  # one costmap per map revision
+        self._static: StaticMapLayer | None = None
+        self.set_given_map(given_map)
         self._env: Any = None
         self.plan_times_s: list[float] = []
         self.plans: list[PlanRecord] = []
@@ -130,6 +146,16 @@ class PlannerAgent:
         self.plan_times_s, self.plans, self.replan_reasons, self.recoveries = [], [], Counter(), 0
         self._reset_state()
 
+    @property
+    def given_map(self) -> OccupancyGrid | None:
+        """The map given in advance (None: explore the unknown)."""
+        return None if self._static is None else self._static.grid
+
+    def set_given_map(self, grid: OccupancyGrid | None) -> None:
+        """Plan on ``grid`` (world frame) fused with the live SLAM map from the next step on; None: live map
+        only. TypeError for anything but an ``OccupancyGrid`` or None."""
+        self._static = None if grid is None else StaticMapLayer(grid)
+
     def _goal(self, obs: dict[str, Any]) -> FloatArray:
         try:
             g = self._env.get_wrapper_attr("goal_xy")
@@ -151,10 +177,16 @@ class PlannerAgent:
             cm = mark_points(cm, self._walkers, cfg.inflation_radius_m + cfg.walker_mark_radius_m)
         return cm
 
+    def _base_costmap(self, grid: OccupancyGrid) -> Costmap:
+        """The costmap (unknown traversable) of the live grid, fused with the given map when there is one."""
+        if self._static is None:
+            return self._costmaps.get(grid, self._cm_config)
+        return self._static.costmap(grid, self._cm_config)
+
     def _map_costmap(self, pose: FloatArray, unknown_traversable: bool) -> Costmap:
         cfg = self.config
         grid = self._env.get_wrapper_attr("occupancy_grid")
-        base = self._costmaps.get(grid, self._cm_config)
+        base = self._base_costmap(grid)
         if unknown_traversable:
             return base
         # unknown cells under and around the robot (never seen by the lidar) count as free

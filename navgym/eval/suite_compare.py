@@ -18,6 +18,11 @@ SPL follows Anderson et al. 2018 and SCT ("success weighted by completion time",
 S * t / max(T, t) with t the shortest path over the robot's top speed; both are computed per episode by
 :mod:`navgym.eval.episode`.
 
+Map given: in every family whose settings give the map (all but ``unknown``) the planner agents plan on the
+world's static occupancy grid fused with their live SLAM map from the first step
+(:meth:`navgym.scenarios.Episode.given_map`); in ``unknown`` they explore. The learned ``ppo-map`` agent
+(:mod:`navgym.eval.suite_agents`) runs on the same episodes with its local map only.
+
 Crowd episodes pass their ``extras["pedestrians"]`` to the env's reset: the simulator walks them with sim
 time, the lidar sees them and touching one is a collision. The minimum clearance is measured to the static
 world only (walls, furniture, pillars), not to the people.
@@ -31,9 +36,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from navgym.eval.compare import build_agent, run_suite, summarize
+from navgym.eval.compare import run_suite, summarize
 from navgym.eval.episode import EpisodeRecord, env_id_for, run_episode
 from navgym.eval.paired_stats import PairedComparison, compare_pair
+from navgym.eval.suite_agents import build_suite_agent, suite_agent_name
 from navgym.scenarios import get_scenario, list_scenarios
 
 log = logging.getLogger(__name__)
@@ -110,14 +116,16 @@ def run_suite_spec(
     spec: SuiteEpisodeSpec, agent_spec: str, backend: str = "kinematic"
 ) -> EpisodeRecord | RefusedEpisode:
     """Run one agent on one suite episode (safe in any process): the episode's world, start, goal, step
-    budget, sensing profile, goal tolerance and pedestrians (crowd), on ``backend``'s EKF-SLAM env."""
+    budget, sensing profile, goal tolerance and pedestrians (crowd), on ``backend``'s EKF-SLAM env; a
+    planner agent plans on the episode's given map where the family gives one
+    (:func:`navgym.eval.suite_agents.build_suite_agent`)."""
     import gymnasium as gym
 
     import navgym  # noqa: F401
 
     ep = get_scenario(spec.family).episode(spec.seed, "test")
     st = ep.settings
-    agent, env_kwargs = build_agent(agent_spec)
+    agent, env_kwargs = build_suite_agent(agent_spec, ep)  # planners get the family's given map (not unknown)
     env = gym.make(
         env_id_for(backend),
         world=ep.world,
@@ -162,6 +170,8 @@ def run_suite_episodes(
         progress=progress,
         runner=run_suite_spec,
     )
+    order = {suite_agent_name(a): i for i, a in enumerate(agents)}  # 'ppo-map:<folder>' is named 'ppo-map'
+    out = sorted(out, key=lambda r: (order.get(r.agent, len(order)), r.episode))
     return split_refused(out)
 
 

@@ -14,8 +14,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from navgym.eval.compare import BINARY_METRICS, CSV_COLUMNS, METRICS, check_agent_spec, record_value
+from navgym.eval.compare import BINARY_METRICS, CSV_COLUMNS, METRICS, record_value
 from navgym.eval.episode import EpisodeRecord, env_id_for
+from navgym.eval.suite_agents import resolve_agents, suite_agent_name
 from navgym.eval.suite_compare import (
     ALPHA,
     DEFAULT_REFERENCE,
@@ -26,6 +27,7 @@ from navgym.eval.suite_compare import (
     run_suite_episodes,
     suite_specs,
 )
+from navgym.scenarios import get_scenario
 
 __all__ = ["family_table", "run_suite_compare", "write_suite_outputs"]
 
@@ -161,21 +163,24 @@ def run_suite_compare(
     workers: int = 2,
     ray_address: str | None = None,
     progress: bool = True,
+    model_dir: str | Path | None = None,
 ) -> str:
     """``navgym compare --suite``: every agent spec on ``per_family`` held-out episodes of each family (seeds
     from the family's held-out start + ``first``); writes the outputs of :func:`write_suite_outputs` into
-    ``out`` and returns ``suite.md``'s text. Agents, the reference (one of them), families, counts, the
-    backend and ``out`` are checked before any episode runs."""
+    ``out`` and returns ``suite.md``'s text. Agents (``ppo-map`` resolved to ``model_dir`` or the default
+    model, or skipped with a line in the header: :func:`navgym.eval.suite_agents.resolve_agents`), the
+    reference (one of the agents that run), families, counts, the backend and ``out`` are checked before any
+    episode runs."""
     from navgym.eval.outputs import writable_dir
 
     if not agents:
         raise ValueError("agents is empty: name at least one agent")
     if len(set(agents)) != len(agents):
         raise ValueError(f"agent listed twice in {list(agents)}")
-    for a in agents:
-        check_agent_spec(a)
-    if reference not in agents:
-        raise ValueError(f"reference agent {reference!r} is not among the agents {list(agents)}")
+    resolved = resolve_agents(agents, model_dir)
+    names = [suite_agent_name(a) for a in resolved.specs]
+    if reference not in names:
+        raise ValueError(f"reference agent {reference!r} is not among the agents that run {names}")
     env_id_for(backend)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
@@ -183,18 +188,30 @@ def run_suite_compare(
     out_dir = writable_dir(out)
     t0 = time.perf_counter()
     records, refused = run_suite_episodes(
-        specs, agents, backend=backend, workers=workers, ray_address=ray_address, progress=progress
+        specs, resolved.specs, backend=backend, workers=workers, ray_address=ray_address, progress=progress
     )
     wall_s = time.perf_counter() - t0
     results = family_results(records, reference)
     fams = list(dict.fromkeys(s.family for s in specs))
     where = f"Ray ({ray_address})" if ray_address is not None else f"{workers} worker process(es)"
     header = (
-        f"{len(specs)} held-out episodes ({per_family} per family: {', '.join(fams)}) x {len(agents)} agents "
+        f"{len(specs)} held-out episodes ({per_family} per family: {', '.join(fams)}) x {len(names)} agents "
         f"on the {backend} backend, {where}: {wall_s / 60:.1f} min wall time.\n\n"
     )
+    given = [f for f in fams if get_scenario(f).map_given]
+    header += (
+        f"Map given in advance (planner agents plan on the world's static map from the first step): "
+        f"{', '.join(given) or 'none'}; explored: {', '.join(f for f in fams if f not in given) or 'none'}."
+    )
+    if resolved.models:
+        header += " Learned agents (local map only): " + ", ".join(f"{a} = {d}" for a, d in resolved.models.items())
+        header += "."
+    header += "\n\n" + "".join(f"{line}.\n\n" for line in resolved.skipped)
     meta = {
-        "agents": list(agents),
+        "agents": names,
+        "skipped": resolved.skipped,
+        "models": resolved.models,
+        "map_given": {f: get_scenario(f).map_given for f in fams},
         "families": fams,
         "per_family": per_family,
         "first": first,

@@ -15,6 +15,8 @@ from typing import Any, Literal
 import numpy as np
 
 from navgym.robot.sensing import SENSING_NAMES
+from navgym.slam.grid import OccupancyGrid
+from navgym.worlds.given_map import given_map
 from navgym.worlds.world import FloatArray, World
 
 Split = Literal["train", "test"]
@@ -93,6 +95,11 @@ class Episode:
     def key(self) -> str:
         """``<scenario>/v<version>/<seed>``: names the episode in tables and paired tests."""
         return f"{self.scenario}/v{self.version}/{self.seed}"
+
+    def given_map(self) -> OccupancyGrid | None:
+        """The map the task hands an agent in advance: the world's static occupancy grid
+        (:func:`navgym.worlds.given_map.given_map`) when ``settings.map_given``, else None (``unknown``)."""
+        return given_map(self.world) if self.settings.map_given else None
 
 
 EpisodeGenerator = Callable[[int], Episode]

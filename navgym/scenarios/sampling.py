@@ -4,6 +4,9 @@ A start is drawn among cells at least ``START_GOAL_MARGIN_M`` from every obstacl
 allows), the geodesic field from it picks goal candidates whose 8-connected length could fall in range
 (where ``goal_ok`` allows), and the drawn goal is kept only when its shortest path length (Dijkstra +
 shortcutting with the robot's inflation, :func:`navgym.scenarios.paths.shortest_path_m`) is in range.
+Start and goal are also checked against the exact geometry (:meth:`World.clearance` >= ``EXACT_MARGIN_M``,
+the robot's radius that NavEnv demands at reset), so a raster that misses an obstacle cannot hand the env
+a start it refuses.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from navgym.scenarios.paths import geodesic_from, shortest_path_m, world_costmap
 from navgym.worlds.world import FloatArray, World
 
 START_GOAL_MARGIN_M = ROBOT_RADIUS_M + 0.1  # start and goal cells keep 0.1 m beyond the footprint
+EXACT_MARGIN_M = ROBOT_RADIUS_M  # exact clearance of start and goal (NavEnv refuses a start below it)
 _OCTILE_OVERSTATEMENT = 1.0 / np.cos(np.pi / 8)  # 8-connected length <= 1.082 x any-angle length
 
 CellFilter = Callable[[FloatArray], NDArray[np.bool_]]  # cell centres (N, 2) -> allowed (N,)
@@ -64,11 +68,20 @@ def sample_start_goal(
         return None
     starts = np.ones(len(cells), dtype=bool) if start_ok is None else start_ok(xy)
     start_idx = np.flatnonzero(starts)
+    exact_ok: dict[int, bool] = {}  # candidate index -> exact clearance >= EXACT_MARGIN_M (checked lazily)
+
+    def clear(k: int) -> bool:
+        if k not in exact_ok:
+            exact_ok[k] = bool(world.clearance(xy[k][None, :])[0] >= EXACT_MARGIN_M)
+        return exact_ok[k]
+
     if len(start_idx) == 0:
         return None
     for _ in range(tries):
         i = int(start_idx[rng.integers(len(start_idx))])
         start = np.array([xy[i, 0], xy[i, 1], rng.uniform(-np.pi, np.pi)])
+        if not clear(i):  # the raster missed an obstacle within the robot's radius: draw another start
+            continue
         geo = geodesic_from(cm, start[:2])[cells[:, 0], cells[:, 1]]
         cand = (geo >= lo) & (geo <= hi * _OCTILE_OVERSTATEMENT)
         if goal_ok is not None and cand.any():
@@ -78,6 +91,8 @@ def sample_start_goal(
             if len(idx) == 0:
                 break
             j = int(idx[rng.integers(len(idx))])
+            if not clear(j):
+                continue
             length = shortest_path_m(cm, start[:2], xy[j])
             if lo <= length <= hi:
                 return Sampled(start, xy[j].copy(), float(length))

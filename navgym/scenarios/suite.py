@@ -16,11 +16,12 @@ collision-free length with the robot's 0.105 m inflation (:func:`navgym.scenario
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from navgym.constants import LANDMARK_RADIUS_M
+from navgym.planners import Costmap
 from navgym.scenarios.base import Episode, EpisodeSettings, Scenario, SeedRange, episode_rng
 from navgym.scenarios.clutter import clutter_room
 from navgym.scenarios.crowd import sample_pedestrians
@@ -113,23 +114,49 @@ def unknown_episode(seed: int) -> Episode:
 
 
 CLUTTER_SETTINGS = EpisodeSettings(max_steps=1500)
+# v2: the raster marks every cell a thin table leg touches (v1's cell-centre raster missed legs, so a start
+# could lie 0.08 m from one and NavEnv refused it, e.g. seed 9004) and start/goal keep the robot's radius of
+# exact clearance
+CLUTTER_VERSION = 2
 
 
 def clutter_episode(seed: int) -> Episode:
     for attempt in range(_ATTEMPTS):
         rng = episode_rng("clutter", seed, attempt)
-        world, parts = clutter_room(rng, f"clutter-v1-{seed}")
+        world, parts = clutter_room(rng, f"clutter-v{CLUTTER_VERSION}-{seed}")
 
         def goal_ok(start: FloatArray, xy: FloatArray) -> np.ndarray:
             return np.hypot(xy[:, 0] - start[0], xy[:, 1] - start[1]) >= CLUTTER_PATH_M[0]
 
         s = sample_start_goal(world, rng, CLUTTER_PATH_M, goal_ok=goal_ok)
         if s is not None:
-            return _episode("clutter", 1, seed, world, s, CLUTTER_SETTINGS, **parts)
+            return _episode("clutter", CLUTTER_VERSION, seed, world, s, CLUTTER_SETTINGS, **parts)
     raise _fail("clutter", seed)
 
 
 TB3_SETTINGS = EpisodeSettings(max_steps=600)
+ARENA_SEARCH_M = 0.5  # how far from the default start the arena's seed cell may lie
+
+
+def arena_seed_xy(cm: Costmap, xy: Sequence[float] | FloatArray) -> FloatArray:
+    """``xy`` when its costmap cell is free, else the centre of the nearest free cell within ``ARENA_SEARCH_M``.
+
+    A catalog room only guarantees its default start the robot's radius of exact clearance (``random-103``:
+    0.121 m from an interior wall), which the 5 cm raster's inflation can cover; the geodesic field from a
+    blocked cell is empty and every draw of that seed failed. ValueError when no free cell is that near."""
+    p = np.asarray(xy, dtype=np.float64)[:2]
+    rc = cm.world_to_cell(p)
+    if cm.in_bounds(rc) and cm.free[rc[0], rc[1]]:
+        return p
+    cells = np.argwhere(cm.free)
+    if len(cells) == 0:
+        raise ValueError("the costmap has no free cell")
+    centres = cm.cell_to_world(cells)
+    d = np.hypot(centres[:, 0] - p[0], centres[:, 1] - p[1])
+    k = int(np.argmin(d))
+    if d[k] > ARENA_SEARCH_M:
+        raise ValueError(f"no free cell within {ARENA_SEARCH_M} m of {tuple(p)} (nearest {d[k]:.2f} m)")
+    return np.asarray(centres[k], dtype=np.float64)
 
 
 def tb3_episode(seed: int) -> Episode:
@@ -140,7 +167,7 @@ def tb3_episode(seed: int) -> Episode:
     sampler over the whole raster can start the robot there, outside the arena."""
     world = make_world("turtlebot3_world") if seed % 2 == 0 else make_world(f"random-{seed}")
     cm = world_costmap(world)
-    arena = np.isfinite(geodesic_from(cm, world.default_start[:2]))
+    arena = np.isfinite(geodesic_from(cm, arena_seed_xy(cm, world.default_start[:2])))
 
     def start_ok(xy: FloatArray) -> np.ndarray:
         rc = cm.world_to_cell(xy)
@@ -213,8 +240,10 @@ def _size_text(name: str) -> str:
     return f"{w0:g}-{w1:g} x {h0:g}-{h1:g} m"
 
 
-def _scenario(name: str, desc: str, settings: EpisodeSettings, gen: Callable[[int], Episode]) -> Scenario:
-    return Scenario(name, 1, desc, settings, TEST_SEEDS, TRAIN_SEEDS, gen)
+def _scenario(
+    name: str, desc: str, settings: EpisodeSettings, gen: Callable[[int], Episode], version: int = 1
+) -> Scenario:
+    return Scenario(name, version, desc, settings, TEST_SEEDS, TRAIN_SEEDS, gen)
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -223,7 +252,13 @@ SCENARIOS: dict[str, Scenario] = {
         _scenario(
             "office", "multi-room floors >= 15 x 10 m, doors >= 0.6 m, paths 10-30 m", OFFICE_SETTINGS, office_episode
         ),
-        _scenario("clutter", "rooms of boxes, thin-legged tables, few pillars", CLUTTER_SETTINGS, clutter_episode),
+        _scenario(
+            "clutter",
+            "rooms of boxes, thin-legged tables, few pillars",
+            CLUTTER_SETTINGS,
+            clutter_episode,
+            CLUTTER_VERSION,
+        ),
         _scenario(
             "unknown", "office floors, no map given, goal occluded at the start", UNKNOWN_SETTINGS, unknown_episode
         ),

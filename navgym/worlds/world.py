@@ -124,6 +124,11 @@ class World:
     ) -> tuple[NDArray[np.bool_], tuple[float, float]]:
         """Ground-truth occupancy (rows = y, cols = x, row 0 at the bottom) of cell centres.
 
+        A cylinder thinner than half a cell diagonal (a 1-1.5 cm table leg on a 5 cm raster) can hold no
+        cell centre at all and would vanish from the raster; every cell its disc touches is marked instead,
+        so a costmap built on the raster inflates it like any obstacle. Thicker cylinders and polygons are
+        sampled at cell centres only.
+
         Returns (occupied[H, W], origin_xy). Defaults cover ``bounds`` plus one cell.
         """
         if resolution_m <= 0:
@@ -141,6 +146,18 @@ class World:
         ys = origin_xy[1] + (np.arange(h) + 0.5) * resolution_m
         gx, gy = np.meshgrid(xs, ys)
         occ = self.contains(np.stack([gx.ravel(), gy.ravel()], axis=1)).reshape(h, w)
+        thin = self.cylinders[self.cylinders[:, 2] < resolution_m * np.sqrt(0.5)]
+        for cx, cy, r in thin:  # cells whose square meets the disc: nearest point of the square within r
+            c0, c1 = np.floor((np.array([cx - r, cx + r]) - origin_xy[0]) / resolution_m).astype(int)
+            r0, r1 = np.floor((np.array([cy - r, cy + r]) - origin_xy[1]) / resolution_m).astype(int)
+            c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, w - 1), min(r1, h - 1)
+            if c0 > c1 or r0 > r1:
+                continue
+            x_lo = origin_xy[0] + np.arange(c0, c1 + 1) * resolution_m
+            y_lo = origin_xy[1] + np.arange(r0, r1 + 1) * resolution_m
+            dx = np.clip(cx, x_lo, x_lo + resolution_m) - cx
+            dy = np.clip(cy, y_lo, y_lo + resolution_m) - cy
+            occ[r0 : r1 + 1, c0 : c1 + 1] |= dy[:, None] ** 2 + dx[None, :] ** 2 <= r * r
         return occ, (float(origin_xy[0]), float(origin_xy[1]))
 
     def is_free(self, xy: Sequence[float], margin_m: float) -> bool:

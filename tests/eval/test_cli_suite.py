@@ -64,6 +64,9 @@ def test_scenarios_renders_one_episode_headless(tmp_path, capsys: pytest.Capture
         (["compare", "--suite", "--agents", "astar,teleporter"], ["unknown agent 'teleporter'"]),
         (["compare", "--suite", "--seed", "-2"], ["--seed must be >= 0"]),
         (["compare", "--suite", "--episodes-per-family", "1001"], ["1000 held-out seeds"]),
+        (["compare", "--model", "models/ppo_map"], ["--model: only with --suite"]),
+        (["compare", "--suite", "--agents", "astar,ppo-map", "--model", "/nonexistent/m"], ["meta.json and model.zip"]),
+        (["compare", "--suite", "--agents", "astar", "--model", "models/ppo_map"], ["'ppo-map' is not among"]),
     ],
 )
 def test_suite_user_errors_end_with_one_line_and_status_1(

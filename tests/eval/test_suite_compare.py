@@ -165,7 +165,7 @@ def test_every_agent_runs_the_scenario_episode_itself() -> None:
     recs, refused = run_suite_episodes(specs, ["astar", "gt-astar"], workers=1, progress=False)
     assert refused == []
     assert [(r.agent, r.world) for r in recs] == [
-        (a, w) for a in ("astar", "gt-astar") for w in ("tb3/v1/9001", "clutter/v1/9000")
+        (a, w) for a in ("astar", "gt-astar") for w in ("tb3/v1/9001", "clutter/v2/9000")
     ]
     for r in recs:
         ep = get_scenario(family_of(r)).episode(r.seed)

@@ -65,7 +65,7 @@ def test_episodes_are_deterministic_and_seeded(name: str) -> None:
     assert not np.array_equal(a[0].start, a[1].start)  # another seed, another episode
     world, start, goal, seed = a[0]  # unpacks as (world, start, goal, seed)
     assert isinstance(world, World) and start.shape == (3,) and goal.shape == (2,) and seed == 9000
-    assert a[0].key == f"{name}/v1/9000"
+    assert a[0].key == f"{name}/v{sc.version}/9000" and sc.version == (2 if name == "clutter" else 1)
     train = next(sc.episodes("train", 1))
     assert train.seed == 0 and train.seed in TRAIN_SEEDS and train.seed not in TEST_SEEDS
     assert world.default_start == tuple(start)  # a runner that reads the world's start gets the episode's
