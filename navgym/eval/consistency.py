@@ -1,13 +1,23 @@
 """Self-consistency of a trajectory over a real log that has no ground truth (leave-one-out map residual).
 
-For every scan, its points are registered at the trajectory's pose and compared with the map built from
-the *other* scans: the residual is the distance from each point to the nearest cell that at least
-``min_scans`` other scans saw as occupied. "Other" leaves out every scan within ``window_s`` of the scan
-(not only the scan itself): consecutive scans agree with each other whatever the drift, so the map it is
-held against comes from earlier and later passes through the same place, which is where drift shows.
-Poses that agree with each other give crisp, single walls and a small residual; drifting odometry doubles
-walls and the residual grows. Distances are capped at ``cap_m`` and the per-scan mean of the capped
-distances is averaged over the scans. Pure numpy + scipy's KD-tree.
+For every scan, its points are registered at the trajectory's pose and compared with the occupancy map built
+from the *other* scans: the residual is the exact distance from each point to the nearest cell centre that
+map holds occupied. "Other" leaves out every scan within ``window_s`` of the scan (not only the scan itself):
+consecutive scans agree with each other whatever the drift, so the map it is held against comes from earlier
+and later passes through the same place, which is where drift shows. Distances are capped at ``cap_m`` and
+the per-scan mean of the capped distances is averaged over the scans.
+
+"Occupied" is the counting model of an occupancy map (the reflection probability hits / (hits + misses),
+Burgard et al.; Thrun, Burgard and Fox, Probabilistic Robotics, sec. 9.2's frequency form): a cell is
+occupied when at least ``min_scans`` other scans ended a beam in it and more other scans ended a beam in it
+than passed a beam through it. The free-space half (``origins_xy``) is what keeps the metric honest under
+smear: drifting poses paint walls all over a room, and a point-to-nearest-hit distance then gets *smaller*
+as the smear gets denser (a room smeared by a 10 % turn over-read scores 0.05 m, the true poses 0.03 m); the
+other passes' beams cross the misplaced walls, so those are free in the counting map and the residual grows
+with the drift (0.40 m there). Poses that agree give single walls and a small residual; drift doubles walls
+(each point scores the offset to the other pass's wall) or smears them (free space where a wall was drawn).
+Exact nearest cell, not the nearest k of a KD-tree: the nearest cells of a point are mostly its own pass's,
+which do not count, so a truncated query scores the cap when another pass's wall is 0.3 m away.
 """
 
 from __future__ import annotations
@@ -15,11 +25,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
+from scipy.spatial import cKDTree  # map entropy's neighbourhoods
 
 from navgym.geometry import transform_points
+from navgym.slam.raycast import mark_scan_cells
 
 __all__ = ["ConsistencyResult", "leave_one_out_residual", "mean_map_entropy", "scan_points_world"]
 
@@ -51,60 +63,94 @@ def leave_one_out_residual(
     points: list[FloatArray],
     stamps_s: FloatArray | None = None,
     *,
+    origins_xy: FloatArray | None = None,
     window_s: float = 30.0,
     cell_m: float = 0.05,
     min_scans: int = 2,
     cap_m: float = 1.0,
-    k: int = 16,
     unmatched: str = "cap",
 ) -> ConsistencyResult:
     """The leave-one-out residual of scans already registered in the world (``points[i]`` is scan i's (K, 2)).
 
-    A cell is occupied for scan i when at least ``min_scans`` scans further than ``window_s`` from scan i in
-    time (``stamps_s``; without stamps only scan i itself is left out) put a point in it; each of scan i's
-    points scores its distance to the nearest such cell centre, capped at ``cap_m``. Scans whose whole view
-    no other pass saw within the cap (nothing to compare with) are left out of the means."""
+    "Other" scans of scan i are those further than ``window_s`` from it in time (``stamps_s``; without stamps
+    only scan i itself is left out). A cell is occupied for scan i when at least ``min_scans`` other scans put a
+    point in it and, with ``origins_xy`` (each scan's sensor position, (N, 2)), more other scans hit it than
+    looked through it (each beam frees the cells it crosses from the sensor to its point). Each of scan i's
+    points scores its exact distance to the nearest such cell centre, capped at ``cap_m`` (``unmatched="skip"``:
+    points with none within the cap are left out instead). Scans whose whole view no other pass saw within the
+    cap (nothing to compare with) are left out of the means."""
     if not points:
         raise ValueError("need at least one scan")
-    if not (cell_m > 0 and cap_m > 0 and min_scans >= 1 and k >= 1):
-        raise ValueError(f"need cell_m > 0, cap_m > 0, min_scans >= 1, k >= 1; got {cell_m}, {cap_m}, {min_scans}, {k}")
-    cells_per_scan = [np.unique(np.floor(p / cell_m).astype(np.int64), axis=0) for p in points]
-    every = np.concatenate([c for c in cells_per_scan if len(c)])
-    uniq, count = np.unique(every, axis=0, return_counts=True)  # count = how many scans saw the cell
-    tree = cKDTree((uniq + 0.5) * cell_m)
-    index = {tuple(c): i for i, c in enumerate(uniq)}
-    members = [np.fromiter((index[tuple(c)] for c in cs), dtype=np.int64, count=len(cs)) for cs in cells_per_scan]
-    t = np.arange(len(points), dtype=np.float64) if stamps_s is None else np.asarray(stamps_s, dtype=np.float64)
-    if t.shape != (len(points),) or np.any(np.diff(t) < 0):
-        raise ValueError(f"stamps_s must be {len(points)} non-decreasing times, got shape {t.shape}")
+    if not (cell_m > 0 and cap_m > 0 and min_scans >= 1):
+        raise ValueError(f"need cell_m > 0, cap_m > 0, min_scans >= 1; got {cell_m}, {cap_m}, {min_scans}")
+    if unmatched not in ("cap", "skip", "observed"):
+        raise ValueError(f"unmatched must be 'cap', 'skip' or 'observed', got {unmatched!r}")
+    pts_all = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in points]
+    t = np.arange(len(pts_all), dtype=np.float64) if stamps_s is None else np.asarray(stamps_s, dtype=np.float64)
+    if t.shape != (len(pts_all),) or np.any(np.diff(t) < 0):
+        raise ValueError(f"stamps_s must be {len(pts_all)} non-decreasing times, got shape {t.shape}")
+    org = None
+    if origins_xy is not None:
+        org = np.asarray(origins_xy, dtype=np.float64)
+        if org.shape != (len(pts_all), 2) or not np.all(np.isfinite(org)):
+            raise ValueError(f"origins_xy must be {len(pts_all)} finite (x, y) sensor positions, got shape {org.shape}")
+    nonempty = [p for p in pts_all if len(p)]
+    if not nonempty or not all(np.all(np.isfinite(p)) for p in nonempty):
+        raise ValueError("points must hold at least one point, all finite")
+    every = np.vstack(nonempty if org is None else [*nonempty, org])
+    lo_c = np.floor(every.min(axis=0) / cell_m).astype(np.int64) - 1
+    w_cells, h_cells = (int(v) for v in np.floor(every.max(axis=0) / cell_m).astype(np.int64) + 2 - lo_c)
+    origin = (float(lo_c[0] * cell_m), float(lo_c[1] * cell_m))
+
+    def cells_of(p: FloatArray) -> NDArray[np.int64]:
+        c = np.floor(p / cell_m).astype(np.int64) - lo_c
+        return np.unique(c[:, 1] * w_cells + c[:, 0])
+
+    hits = [cells_of(p) for p in pts_all]  # flat cell index = row * w + col
+    frees: list[NDArray[np.int64]] = []
+    if org is not None:
+        for p, o, hc in zip(pts_all, org, hits, strict=True):
+            free = np.zeros(0, dtype=np.int64)
+            if len(p):
+                free, _ = mark_scan_cells(
+                    np.broadcast_to(o, p.shape), p, np.ones(len(p), dtype=bool), origin, cell_m, (h_cells, w_cells)
+                )
+            frees.append(np.setdiff1d(free, hc))  # unique; a cell this scan hit is not also seen through by it
+    n = h_cells * w_cells
+    hit_n = np.bincount(np.concatenate(hits), minlength=n)  # how many scans hit each cell ...
+    free_n = np.zeros(n, dtype=np.int64)  # ... and how many saw through it
+    if frees:
+        free_n = np.bincount(np.concatenate(frees), minlength=n)
     w = 0.0 if stamps_s is None else float(window_s)
     lo_i = np.searchsorted(t, t - w, side="left")
     hi_i = np.searchsorted(t, t + w, side="right")
-    window = np.zeros_like(count)  # how many scans inside the current window saw each cell
-    a = b = 0  # the window holds scans a .. b-1
-    per_scan = np.full(len(points), np.nan)
-    for i, pts in enumerate(points):
+    a = b = 0  # the window holds scans a .. b-1; its counts are taken out of hit_n / free_n while it does
+    per_scan = np.full(len(pts_all), np.nan)
+    reach = math.ceil(cap_m / cell_m) + 1
+    for i, pts in enumerate(pts_all):
         while b < hi_i[i]:
-            window[members[b]] += 1
+            hit_n[hits[b]] -= 1
+            if frees:
+                free_n[frees[b]] -= 1
             b += 1
         while a < lo_i[i]:
-            window[members[a]] -= 1
+            hit_n[hits[a]] += 1
+            if frees:
+                free_n[frees[a]] += 1
             a += 1
         if len(pts) == 0:
             continue
-        others = count - window  # leave scan i and its time neighbours out
-        kk = min(k, len(uniq))
-        dist, idx = tree.query(pts, k=kk, distance_upper_bound=cap_m)
-        dist, idx = np.atleast_2d(dist), np.atleast_2d(idx)
-        if kk == 1:
-            dist, idx = dist.T, idx.T
-        found = idx < len(uniq)
-        ok = np.zeros_like(found)
-        ok[found] = others[idx[found]] >= min_scans
-        d = np.where(ok, dist, np.inf).min(axis=1)
+        u = (pts - np.asarray(origin)) / cell_m  # cell units
+        d = _nearest_occupied_nb(hit_n, free_n, h_cells, w_cells, u, min_scans, reach, cap_m / cell_m) * cell_m
         seen = np.isfinite(d)
+        if unmatched == "observed" and frees:
+            c = np.floor(u).astype(np.int64)
+            f = c[:, 1] * w_cells + c[:, 0]
+            use = seen | (hit_n[f] + free_n[f] > 0)  # no wall near, but the others saw this cell: it counts
+        else:
+            use = seen if unmatched == "skip" else np.ones(len(d), dtype=bool)
         if np.any(seen):  # some other pass saw this scan's surroundings
-            per_scan[i] = float(np.mean(np.minimum(d, cap_m) if unmatched == "cap" else d[seen]))
+            per_scan[i] = float(np.mean(np.minimum(d[use], cap_m)))
     scored = per_scan[np.isfinite(per_scan)]
     if scored.size == 0:
         raise ValueError(
@@ -112,6 +158,51 @@ def leave_one_out_residual(
             "window, or one that never revisits a place, has nothing to hold itself against)"
         )
     return ConsistencyResult(float(scored.mean()), float(np.median(scored)), per_scan, cell_m, min_scans, cap_m)
+
+
+@numba.njit(cache=True)
+def _nearest_occupied_nb(
+    hit_n: NDArray[np.int64],
+    free_n: NDArray[np.int64],
+    h: int,
+    w: int,
+    u: FloatArray,
+    min_scans: int,
+    reach: int,
+    cap: float,
+) -> FloatArray:  # pragma: no cover - compiled; checked against a brute-force KD-tree oracle in the tests
+    """Per point (cell units ``u``), the distance [cells] to the nearest occupied cell centre (hit_n >= min_scans
+    and hit_n > free_n), inf if none is closer than ``cap``: square rings outwards from the point's cell, until
+    the ring's nearest possible centre (r - 0.5 cells away: the point lies inside its cell) is beyond the best."""
+    out = np.full(u.shape[0], np.inf)
+    for p in range(u.shape[0]):
+        x, y = u[p, 0], u[p, 1]
+        cx, cy = math.floor(x), math.floor(y)  # numba: int
+        best2 = cap * cap
+        found = False
+        for r in range(reach + 1):
+            lb = r - 0.5
+            if r > 0 and lb * lb >= best2:
+                break
+            for dy in range(-r, r + 1):
+                row = cy + dy
+                if row < 0 or row >= h:
+                    continue
+                step = 1 if (dy == -r or dy == r) else 2 * r  # the ring only: full rows top and bottom
+                for dx in range(-r, r + 1, max(step, 1)):
+                    col = cx + dx
+                    if col < 0 or col >= w:
+                        continue
+                    f = row * w + col
+                    k = hit_n[f]
+                    if k >= min_scans and k > free_n[f]:
+                        ex, ey = col + 0.5 - x, row + 0.5 - y
+                        d2 = ex * ex + ey * ey
+                        if d2 < best2:
+                            best2, found = d2, True
+        if found:
+            out[p] = math.sqrt(best2)
+    return out
 
 
 def mean_map_entropy(points: FloatArray, *, radius_m: float = 0.3, min_neighbours: int = 5, stride: int = 4) -> float:

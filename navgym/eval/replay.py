@@ -211,7 +211,8 @@ def replay_source(
 
 
 def score_replay(log_: RobotLog, result: ReplayResult, **kw: float) -> tuple[ConsistencyResult, ConsistencyResult]:
-    """The leave-one-out map residual of the SLAM trajectory and of the odometry (same scans, same settings)."""
+    """The leave-one-out map residual of the SLAM trajectory and of the odometry (same scans, same settings;
+    each beam's free space from the laser's position, eq. 4.7)."""
     ang = log_.laser.angles_rad
 
     def residual(poses: FloatArray) -> ConsistencyResult:
@@ -219,7 +220,8 @@ def score_replay(log_: RobotLog, result: ReplayResult, **kw: float) -> tuple[Con
             scan_points_world(p, s.ranges_m, s.valid, ang, log_.laser_x_m)
             for p, s in zip(poses, log_.scans, strict=True)
         ]
-        return leave_one_out_residual(pts, result.stamps_s, **kw)  # type: ignore[arg-type]
+        sensor = poses[:, :2] + log_.laser_x_m * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
+        return leave_one_out_residual(pts, result.stamps_s, origins_xy=sensor, **kw)  # type: ignore[arg-type]
 
     return residual(result.slam_poses), residual(result.odom_poses)
 
