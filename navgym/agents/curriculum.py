@@ -28,8 +28,9 @@ __all__ = ["RampedCurriculum", "ScenarioCurriculum", "WorldCurriculum", "check_t
 
 
 class RampedCurriculum(gym.Wrapper):
-    """Base of the curricula: counts resets (``episodes``), ramps a share linearly from 0 to its maximum over
-    the first ``ramp_episodes`` of them, and draws from ``_rng``, reseeded by ``reset(seed=...)``."""
+    """Base of the curricula: ``reset`` asks :meth:`episode_options` for the episode's reset options and counts
+    it (``episodes``); a share ramps linearly from 0 to its maximum over the first ``ramp_episodes`` resets;
+    draws come from ``_rng``, reseeded by ``reset(seed=...)``."""
 
     def __init__(self, env: gym.Env, ramp_episodes: int) -> None:
         super().__init__(env)
@@ -47,6 +48,17 @@ class RampedCurriculum(gym.Wrapper):
         """A new generator from ``seed`` (None keeps the current one)."""
         if seed is not None:
             self._rng = np.random.default_rng(seed)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        """Reseed (when ``seed`` is given), choose this episode's reset options, count it, reset the env."""
+        self.reseed(seed)
+        opts = self.episode_options(dict(options or {}))
+        self.episodes += 1
+        return self.env.reset(seed=seed, options=opts)
+
+    def episode_options(self, options: dict[str, Any]) -> dict[str, Any]:
+        """The reset options of the next episode, given the caller's (which take precedence)."""
+        raise NotImplementedError
 
 
 class WorldCurriculum(RampedCurriculum):
@@ -79,14 +91,11 @@ class WorldCurriculum(RampedCurriculum):
     def p_random(self) -> float:
         return self.ramped(self.p_random_max)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        self.reseed(seed)
-        opts = dict(options or {})
-        if "world" not in opts:
+    def episode_options(self, options: dict[str, Any]) -> dict[str, Any]:
+        if "world" not in options:
             use_random = self._rng.random() < self.p_random
-            opts["world"] = f"random-{self._rng.integers(self.n_random_worlds)}" if use_random else self.base_world
-        self.episodes += 1
-        return self.env.reset(seed=seed, options=opts)
+            options["world"] = f"random-{self._rng.integers(self.n_random_worlds)}" if use_random else self.base_world
+        return options
 
 
 class ScenarioCurriculum(RampedCurriculum):
@@ -150,8 +159,7 @@ class ScenarioCurriculum(RampedCurriculum):
     def p_mix(self) -> float:
         return self.ramped(self.p_mix_max)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        self.reseed(seed)
+    def episode_options(self, options: dict[str, Any]) -> dict[str, Any]:
         fam = self.base
         if self.weights is not None:
             names = list(self.weights)
@@ -162,11 +170,9 @@ class ScenarioCurriculum(RampedCurriculum):
             if others and self._rng.random() < self.p_mix:
                 fam = others[int(self._rng.integers(len(others)))]
         ep = self._draw_episode(fam)
-        self.episodes += 1
         self.last_key = ep.key
         self._max_steps, self._steps, self._return = int(ep.settings.max_steps), 0, 0.0
-        opts = {"world": ep.world, "start": tuple(ep.start), "goal": tuple(ep.goal), **(options or {})}
-        return self.env.reset(seed=seed, options=opts)
+        return {"world": ep.world, "start": tuple(ep.start), "goal": tuple(ep.goal), **options}
 
     def _draw_episode(self, fam: str, tries: int = 20) -> Any:
         """A cached or newly generated training episode of ``fam``; a seed the generator cannot build (it raises

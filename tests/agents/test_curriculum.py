@@ -35,3 +35,30 @@ def test_reseed_fixes_the_draws_and_none_keeps_the_generator() -> None:
     rng = cur._rng
     cur.reseed(None)
     assert cur._rng is rng
+
+
+class _Recorder(_Env):
+    def __init__(self) -> None:
+        self.calls: list[tuple[int | None, dict]] = []
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        self.calls.append((seed, dict(options or {})))
+        return np.zeros(1, dtype=np.float32), {}
+
+
+class _Pick(RampedCurriculum):
+    def episode_options(self, options: dict) -> dict:
+        return {"world": f"w{self.episodes}", "draw": float(self._rng.random()), **options}
+
+
+def test_reset_chooses_counts_and_passes_the_callers_options_over_its_own() -> None:
+    env = _Recorder()
+    cur = _Pick(env, ramp_episodes=1)
+    cur.reset(seed=3)
+    cur.reset(options={"world": "mine"})
+    assert cur.episodes == 2
+    (s0, o0), (s1, o1) = env.calls
+    assert (s0, o0["world"], s1, o1["world"]) == (3, "w0", None, "mine")  # counted after choosing
+    assert o0["draw"] == np.random.default_rng(3).random()  # seeded by the first reset
+    with pytest.raises(NotImplementedError):
+        RampedCurriculum(_Env(), ramp_episodes=0).reset()
