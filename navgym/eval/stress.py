@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from navgym.eval.slam_eval import run_tour, score_tour
@@ -191,9 +192,25 @@ def nees_run_stats(nees: FloatArray, dof: int = NEES_DOF, prob: float = 0.95) ->
     }
 
 
-def _raised(flags: FloatArray) -> int:
+def _raised(flags: NDArray[np.bool_] | FloatArray) -> int:
     f = np.asarray(flags, dtype=bool)
     return int(np.sum(f[1:] & ~f[:-1]) + (1 if len(f) and f[0] else 0))
+
+
+# StressRun columns that are the tour score's fields of the same name, copied as they are
+_FROM_SCORE = (
+    "ate_slam_m",
+    "ate_slam_unaligned_m",
+    "ate_odom_m",
+    "ate_odom_unaligned_m",
+    "true_landmarks",
+    "landmarks",
+    "landmarks_matched",
+    "duplicates",
+    "spurious",
+    "landmark_rmse_m",
+    "collided",
+)
 
 
 def run_case(case: StressCase) -> StressRun:
@@ -220,10 +237,6 @@ def run_case(case: StressCase) -> StressRun:
         scan_match=str(settings.scan_match),
         steps=tour.steps,
         distance_m=tour.distance_m,
-        ate_slam_m=s.ate_slam_m,
-        ate_slam_unaligned_m=s.ate_slam_unaligned_m,
-        ate_odom_m=s.ate_odom_m,
-        ate_odom_unaligned_m=s.ate_odom_unaligned_m,
         ate_ratio=s.ate_odom_m / s.ate_slam_m if s.ate_slam_m > 0 else float("inf"),
         nees_mean=float(ns["mean"]),
         nees_ratio=float(ns["ratio"]),
@@ -233,20 +246,14 @@ def run_case(case: StressCase) -> StressRun:
         nees_band_lo=float(ns["lo"]),
         nees_band_hi=float(ns["hi"]),
         nees_in_band=bool(ns["in_band"]),
-        true_landmarks=s.true_landmarks,
-        landmarks=s.landmarks,
-        landmarks_matched=s.landmarks_matched,
-        duplicates=s.duplicates,
-        spurious=s.spurious,
-        landmark_rmse_m=s.landmark_rmse_m,
         iou_occupied=s.map.iou_occupied,
-        collided=s.collided,
         lost_steps=int(np.sum(lost)),
         lost_events=_raised(lost),
         relocalisations=tour.relocalisations,
         scan_match_updates=tour.scan_match_updates,
         wall_s=time.perf_counter() - t0,
         ended=tour.ended,
+        **{name: getattr(s, name) for name in _FROM_SCORE},
     )
 
 

@@ -253,3 +253,37 @@ def test_cli_matrix_writes_csv_and_markdown(tmp_path, capsys: pytest.CaptureFixt
     assert md.startswith(out.strip()) and "| kinematic | datasheet | office | 0 | 6 |" in md
     (run,) = read_csv(tmp_path / "stress.csv")
     assert run.world == "office" and run.steps == 6
+
+
+def test_run_case_copies_the_score_and_the_tour_into_its_columns(monkeypatch: pytest.MonkeyPatch) -> None:
+    """run_case on a fake tour and score: every column that has a score field of the same name carries its
+    value, the rest come from the tour, the settings and the NEES statistics (no simulator needed)."""
+    from types import SimpleNamespace
+
+    from navgym.eval import stress
+    from navgym.eval.slam_eval import TourScore
+
+    closed: list[bool] = []
+    settings = SimpleNamespace(noise_model="nominal", scan_match="auto")
+    env = SimpleNamespace(get_wrapper_attr=lambda name: settings, close=lambda: closed.append(True))
+    lost = np.array([False, True, True, False, True])
+    tour = SimpleNamespace(
+        env=env, nees=np.full(50, 3.0), lost=lost, steps=50, distance_m=4.5, relocalisations=2,
+        scan_match_updates=7, ended="time",
+    )  # fmt: skip
+    names = [f.name for f in dataclasses.fields(TourScore)]
+    values: dict[str, object] = {n: 0.001 * (i + 1) for i, n in enumerate(names)}
+    values.update(true_landmarks=9, landmarks=8, landmarks_matched=7, duplicates=1, spurious=2, n_nis=3)
+    values.update(collided=True, map=SimpleNamespace(iou_occupied=0.77))
+    score = SimpleNamespace(**values)
+    monkeypatch.setattr(stress, "run_tour", lambda *a, **k: tour)
+    monkeypatch.setattr(stress, "score_tour", lambda t: score)
+    run = stress.run_case(StressCase("kinematic", "turtlebot3_world", "datasheet", 4, minutes=0.2))
+    shared = {f.name for f in dataclasses.fields(StressRun)} & set(names) - {"distance_m"}
+    assert len(shared) == 11
+    for name in shared:
+        assert getattr(run, name) == values[name], name
+    assert run.distance_m == 4.5 and run.iou_occupied == 0.77 and run.steps == 50
+    assert run.ate_ratio == pytest.approx(values["ate_odom_m"] / values["ate_slam_m"])  # type: ignore[operator]
+    assert (run.lost_steps, run.lost_events, run.relocalisations, run.ended) == (3, 2, 2, "time")
+    assert (run.noise_model, run.scan_match, run.seed, closed) == ("nominal", "auto", 4, [True])
