@@ -15,13 +15,11 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3 import PPO
 
 import navgym  # noqa: F401  (registers the env ids)
 from navgym.agents.map_policy import map_observation
-from navgym.agents.rl_obs import unit_to_action
 from navgym.agents.sb3 import SB3Agent
 from navgym.scenarios import get_scenario
 
@@ -29,8 +27,8 @@ log = logging.getLogger(__name__)
 
 
 class MapSB3Agent(SB3Agent):
-    """A saved map policy: the observation gains ``local_map`` and only the vector keys are normalised
-    (VecNormalize's ``norm_obs_keys``; the image is scaled by SB3 itself)."""
+    """A saved map policy: the observation gains ``local_map``; only the vector keys have VecNormalize
+    statistics (``norm_obs_keys``), so ``SB3Agent``'s scaling leaves the image to SB3 itself."""
 
     @classmethod
     def load(cls, model_dir: str | Path, name: str | None = None) -> MapSB3Agent:
@@ -50,21 +48,8 @@ class MapSB3Agent(SB3Agent):
 
     env_kwargs: dict[str, Any] = {}  # noqa: RUF012  (the env settings the model was trained with; set by load)
 
-    def _normalize(self, o: dict[str, NDArray[Any]]) -> dict[str, NDArray[Any]]:
-        if self.obs_rms is None:
-            return o
-        out = dict(o)
-        for k, rms in self.obs_rms.items():
-            z = (o[k] - rms.mean) / np.sqrt(rms.var + self.epsilon)
-            out[k] = np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
-        return out
-
-    def act(self, obs: Mapping[str, Any]) -> NDArray[np.float32]:
-        if self._space is None:
-            raise RuntimeError("call reset(env, obs, info) before act()")
-        o = self._normalize(map_observation(obs, self.n_sectors))
-        a, _ = self.model.predict(o, deterministic=True)
-        return unit_to_action(a, self._space)
+    def _features(self, obs: Mapping[str, Any]) -> dict[str, NDArray[Any]]:
+        return map_observation(obs, self.n_sectors)
 
 
 @dataclass(frozen=True)

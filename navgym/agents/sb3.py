@@ -279,19 +279,23 @@ class SB3Agent:
             raise TypeError(f"SB3Agent needs a Box action space, got {space}")
         self._space = space
 
-    def _normalize(self, o: dict[str, NDArray[np.float32]]) -> dict[str, NDArray[np.float32]]:
+    def _normalize(self, o: dict[str, NDArray[Any]]) -> dict[str, NDArray[Any]]:
+        """VecNormalize's observation scaling: each key it keeps statistics for (its ``norm_obs_keys``) becomes
+        clip((v - mean) / sqrt(var + epsilon), +-clip_obs); other keys (the map policy's image) pass as they are."""
         if self.obs_rms is None:
             return o
-        return {
-            k: np.clip(
-                (v - self.obs_rms[k].mean) / np.sqrt(self.obs_rms[k].var + self.epsilon), -self.clip_obs, self.clip_obs
-            ).astype(np.float32)
-            for k, v in o.items()
-        }
+        out = dict(o)
+        for k, rms in self.obs_rms.items():
+            z = (o[k] - rms.mean) / np.sqrt(rms.var + self.epsilon)
+            out[k] = np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+        return out
+
+    def _features(self, obs: Mapping[str, Any]) -> dict[str, NDArray[Any]]:
+        """The policy's observation from a raw env observation (the training wrappers' transform)."""
+        return dict(transform_observation(obs, self.n_sectors))
 
     def act(self, obs: Mapping[str, Any]) -> NDArray[np.float32]:
         if self._space is None:
             raise RuntimeError("call reset(env, obs, info) before act()")
-        o = self._normalize(transform_observation(obs, self.n_sectors))
-        a, _ = self.model.predict(o, deterministic=True)
+        a, _ = self.model.predict(self._normalize(self._features(obs)), deterministic=True)
         return unit_to_action(a, self._space)

@@ -242,3 +242,20 @@ def test_evaluate_cli_runs_a_saved_model(tmp_path, capsys) -> None:
     assert main(["evaluate", str(tmp_path / "nowhere")]) == 1
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "meta.json" in err and "Traceback" not in err
+
+
+def test_normalize_scales_the_keys_with_statistics_and_passes_the_others() -> None:
+    """VecNormalize's rule on hand numbers: (v - mean) / sqrt(var + eps) clipped to +-clip_obs, only for the
+    keys it has statistics for (the map policy's image has none and must arrive as it was)."""
+    from types import SimpleNamespace
+
+    from navgym.agents.sb3 import SB3Agent
+
+    rms = {"a": SimpleNamespace(mean=np.array([1.0, 2.0]), var=np.array([4.0, 1.0]))}
+    agent = SB3Agent(None, obs_rms=rms, clip_obs=1.5, epsilon=0.0)  # type: ignore[arg-type]
+    img = np.full((2, 2), 200, dtype=np.uint8)
+    out = agent._normalize({"a": np.array([3.0, 10.0]), "img": img})
+    np.testing.assert_array_equal(out["a"], np.array([1.0, 1.5], dtype=np.float32))  # (3-1)/2; 8 clipped to 1.5
+    assert out["a"].dtype == np.float32
+    assert out["img"] is img
+    assert SB3Agent(None)._normalize({"a": np.zeros(2)})["a"].tolist() == [0.0, 0.0]  # type: ignore[arg-type]
