@@ -15,11 +15,17 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["_bin_of", "_insert", "nearest", "new_bins"]
+__all__ = ["Bins", "_bin_of", "_insert", "nearest", "new_bins"]
+
+
+# the bins' geometry: (origin x, origin y, bin side bin_m, 1 / bin_m, bin columns, bin rows)
+Bins = tuple[float, float, float, float, int, int]
 
 
 @numba.njit(cache=True, nogil=True)
-def _bin_of(x: float, y: float, ox: float, oy: float, inv_bin: float, nbx: int, nby: int) -> tuple[int, int]:
+def _bin_of(x: float, y: float, bins: Bins) -> tuple[int, int]:
+    """(column, row) of the bin holding (x, y), clamped to the grid of bins."""
+    ox, oy, _, inv_bin, nbx, nby = bins
     bx = int((x - ox) * inv_bin)
     by = int((y - oy) * inv_bin)
     return min(max(bx, 0), nbx - 1), min(max(by, 0), nby - 1)
@@ -34,28 +40,21 @@ def _bin_counts(free: NDArray[np.bool_], res: float, bin_m: float) -> tuple[int,
 
 @numba.njit(cache=True, nogil=True)
 def new_bins(
-    free: NDArray[np.bool_], res: float, bin_m: float, cap: int
-) -> tuple[int, int, NDArray[np.int32], NDArray[np.int32]]:
-    """An empty index for up to ``cap`` nodes over the grid ``free`` (cell size ``res``): (bin columns, bin
-    rows, ``head`` all -1, ``nxt``)."""
+    free: NDArray[np.bool_], grid: tuple[float, float, float], bin_m: float, cap: int
+) -> tuple[Bins, NDArray[np.int32], NDArray[np.int32]]:
+    """An empty index for up to ``cap`` nodes over the grid ``free`` (``grid`` = (ox, oy, cell size)): (its
+    ``Bins``, ``head`` all -1, ``nxt``)."""
+    ox, oy, res = grid
     nbx, nby = _bin_counts(free, res, bin_m)
-    return nbx, nby, np.full(nbx * nby, -1, dtype=np.int32), np.empty(cap, dtype=np.int32)
+    bins = (ox, oy, bin_m, 1.0 / bin_m, nbx, nby)
+    return bins, np.full(nbx * nby, -1, dtype=np.int32), np.empty(cap, dtype=np.int32)
 
 
 @numba.njit(cache=True, nogil=True)
-def _insert(
-    nodes: NDArray[np.float64],
-    i: int,
-    head: NDArray[np.int32],
-    nxt: NDArray[np.int32],
-    ox: float,
-    oy: float,
-    inv_bin: float,
-    nbx: int,
-    nby: int,
-) -> None:
-    bx, by = _bin_of(nodes[i, 0], nodes[i, 1], ox, oy, inv_bin, nbx, nby)
-    b = by * nbx + bx
+def _insert(nodes: NDArray[np.float64], i: int, head: NDArray[np.int32], nxt: NDArray[np.int32], bins: Bins) -> None:
+    """Put node ``i`` at the front of its bin's list."""
+    bx, by = _bin_of(nodes[i, 0], nodes[i, 1], bins)
+    b = by * bins[4] + bx
     nxt[i] = head[b]
     head[b] = i
 
@@ -68,15 +67,12 @@ def nearest(
     qy: float,
     head: NDArray[np.int32],
     nxt: NDArray[np.int32],
-    ox: float,
-    oy: float,
-    bin_m: float,
-    nbx: int,
-    nby: int,
+    bins: Bins,
 ) -> tuple[int, float]:
     """(index, squared distance) of the node nearest to q among the first ``n`` (lowest index on ties)."""
+    bin_m, nbx, nby = bins[2], bins[4], bins[5]
     best, bd2 = -1, np.inf
-    bx, by = _bin_of(qx, qy, ox, oy, 1.0 / bin_m, nbx, nby)
+    bx, by = _bin_of(qx, qy, bins)
     k = 0
     kmax = max(nbx, nby)
     while True:

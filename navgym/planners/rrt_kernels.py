@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.planners.paths import segment_free_cells
-from navgym.planners.rrt_index import _bin_of, _insert, nearest, new_bins
+from navgym.planners.rrt_index import Bins, _bin_of, _insert, nearest, new_bins
 
 __all__ = ["ADVANCED", "REACHED", "TRAPPED", "_insert", "nearest", "rrt_connect_grow", "rrt_grow", "sample_free"]
 
@@ -109,18 +109,18 @@ def rrt_grow(
     w = free.shape[1]
     gx, gy = goal
     cap = nodes.shape[0]
-    nbx, nby, head, nxt = new_bins(free, res, bin_m, cap)
+    bins, head, nxt = new_bins(free, grid, bin_m, cap)
+    inv_bin, nbx, nby = bins[3], bins[4], bins[5]
     first = np.full(cap, -1, dtype=np.int32)
     nsib = np.empty(cap, dtype=np.int32)
     psib = np.empty(cap, dtype=np.int32)
     stack = np.empty(cap, dtype=np.int32)
     near = np.empty(cap, dtype=np.int32)
     near_d = np.empty(cap)
-    inv_bin = 1.0 / bin_m
     r2 = rewire_r * rewire_r
     nodes[0, 0], nodes[0, 1] = start
     parent[0], cost[0] = -1, 0.0
-    _insert(nodes, 0, head, nxt, ox, oy, inv_bin, nbx, nby)
+    _insert(nodes, 0, head, nxt, bins)
     n, n_links = 1, 0
     stop_at = max_it
     dx0, dy0 = gx - start[0], gy - start[1]
@@ -132,7 +132,7 @@ def rrt_grow(
         it += 1
         qrx, qry = sample_free(rng, free_idx, w, ox, oy, res, goal_bias, gx, gy)
         # _steer_free written out: through it this loop ran ~5% slower (RRT, 384 S-maze, min of 41)
-        best, d2 = nearest(nodes, n, qrx, qry, head, nxt, ox, oy, bin_m, nbx, nby)
+        best, d2 = nearest(nodes, n, qrx, qry, head, nxt, bins)
         if d2 == 0.0:
             continue
         qnx, qny = nodes[best, 0], nodes[best, 1]
@@ -147,7 +147,7 @@ def rrt_grow(
             # neighbours within the radius (bins around the node), in index order as the reference scans
             m = 0
             kr = math.ceil(rewire_r * inv_bin)
-            bx, by = _bin_of(x, y, ox, oy, inv_bin, nbx, nby)
+            bx, by = _bin_of(x, y, bins)
             for yy in range(max(by - kr, 0), min(by + kr + 1, nby)):
                 for xx in range(max(bx - kr, 0), min(bx + kr + 1, nbx)):
                     i = head[yy * nbx + xx]
@@ -197,7 +197,7 @@ def rrt_grow(
                         stack[top] = v
                         top += 1
                         v = nsib[v]
-        _insert(nodes, n, head, nxt, ox, oy, inv_bin, nbx, nby)  # add node and edge (line 8)
+        _insert(nodes, n, head, nxt, bins)  # add node and edge (line 8)
         n += 1
         gdx, gdy = x - gx, y - gy
         if math.sqrt(gdx * gdx + gdy * gdy) < tol and segment_free_cells(free, x, y, gx, gy, ox, oy, res):
@@ -219,7 +219,7 @@ def _steer_free(
     n: int,
     head: NDArray[np.int32],
     nxt: NDArray[np.int32],
-    bins: tuple[float, int, int],
+    bins: Bins,
     qx: float,
     qy: float,
     step: float,
@@ -228,8 +228,7 @@ def _steer_free(
     and a free edge from q_near; (_AT_NODE, q) when q is a node already, (_BLOCKED, q_new) when the edge is
     not free (is_collision)."""
     ox, oy, res = grid
-    bin_m, nbx, nby = bins
-    best, d2 = nearest(nodes, n, qx, qy, head, nxt, ox, oy, bin_m, nbx, nby)
+    best, d2 = nearest(nodes, n, qx, qy, head, nxt, bins)
     if d2 == 0.0:
         return _AT_NODE, qx, qy
     qnx, qny = nodes[best, 0], nodes[best, 1]
@@ -248,7 +247,7 @@ def _extend(
     n: int,
     head: NDArray[np.int32],
     nxt: NDArray[np.int32],
-    bins: tuple[float, int, int],
+    bins: Bins,
     qx: float,
     qy: float,
     step: float,
@@ -257,10 +256,9 @@ def _extend(
     best, x, y = _steer_free(free, grid, nodes, n, head, nxt, bins, qx, qy, step)
     if best < 0:
         return (REACHED if best == _AT_NODE else TRAPPED), n
-    bin_m, nbx, nby = bins
     nodes[n, 0], nodes[n, 1] = x, y
     parent[n] = best
-    _insert(nodes, n, head, nxt, grid[0], grid[1], 1.0 / bin_m, nbx, nby)
+    _insert(nodes, n, head, nxt, bins)
     return (REACHED if x == qx and y == qy else ADVANCED), n + 1
 
 
@@ -285,15 +283,13 @@ def rrt_connect_grow(
     ox, oy, res = grid
     w = free.shape[1]
     cap = nodes_a.shape[0]
-    nbx, nby, head_a, nxt_a = new_bins(free, res, bin_m, cap)
-    _, _, head_b, nxt_b = new_bins(free, res, bin_m, cap)
-    bins = (bin_m, nbx, nby)
-    inv_bin = 1.0 / bin_m
+    bins, head_a, nxt_a = new_bins(free, grid, bin_m, cap)
+    _, head_b, nxt_b = new_bins(free, grid, bin_m, cap)
     nodes_a[0, 0], nodes_a[0, 1] = start
     nodes_b[0, 0], nodes_b[0, 1] = goal
     parent_a[0] = parent_b[0] = -1
-    _insert(nodes_a, 0, head_a, nxt_a, ox, oy, inv_bin, nbx, nby)
-    _insert(nodes_b, 0, head_b, nxt_b, ox, oy, inv_bin, nbx, nby)
+    _insert(nodes_a, 0, head_a, nxt_a, bins)
+    _insert(nodes_b, 0, head_b, nxt_b, bins)
     na, nb = 1, 1
     if segment_free_cells(free, start[0], start[1], goal[0], goal[1], ox, oy, res):
         dx, dy = goal[0] - start[0], goal[1] - start[1]
@@ -315,7 +311,7 @@ def rrt_connect_grow(
                 while st == ADVANCED and nb < cap:
                     st, nb = _extend(free, grid, nodes_b, parent_b, nb, head_b, nxt_b, bins, tx, ty, step)
                 if st == REACHED:
-                    jb, _ = nearest(nodes_b, nb, tx, ty, head_b, nxt_b, ox, oy, bin_m, nbx, nby)
+                    jb, _ = nearest(nodes_b, nb, tx, ty, head_b, nxt_b, bins)
                     return 1, na, nb, na - 1, jb
         else:
             st, nb2 = _extend(free, grid, nodes_b, parent_b, nb, head_b, nxt_b, bins, qx, qy, step)
@@ -327,7 +323,7 @@ def rrt_connect_grow(
                 while st == ADVANCED and na < cap:
                     st, na = _extend(free, grid, nodes_a, parent_a, na, head_a, nxt_a, bins, tx, ty, step)
                 if st == REACHED:
-                    ja, _ = nearest(nodes_a, na, tx, ty, head_a, nxt_a, ox, oy, bin_m, nbx, nby)
+                    ja, _ = nearest(nodes_a, na, tx, ty, head_a, nxt_a, bins)
                     return 1, na, nb, ja, nb - 1
         if na >= cap - 1 or nb >= cap - 1:
             break

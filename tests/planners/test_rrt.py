@@ -242,11 +242,12 @@ def test_nearest_neighbour_grid_equals_a_linear_scan() -> None:
         nodes = rng.random((n, 2)) * [4.0, 3.0]
         nodes[n // 2] = nodes[0]  # a duplicate: ties go to the lower index
         nbx, nby = int(np.ceil(4.0 / bin_m)), int(np.ceil(3.0 / bin_m))
+        bins = (0.0, 0.0, bin_m, 1.0 / bin_m, nbx, nby)
         head = np.full(nbx * nby, -1, dtype=np.int32)
         nxt = np.empty(n, dtype=np.int32)
         for i in range(n):
-            _insert(nodes, i, head, nxt, 0.0, 0.0, 1.0 / bin_m, nbx, nby)
+            _insert(nodes, i, head, nxt, bins)
         for q in np.vstack([rng.random((200, 2)) * [4.0, 3.0], nodes[:3]]):
-            i, d2 = nearest(nodes, n, q[0], q[1], head, nxt, 0.0, 0.0, bin_m, nbx, nby)
+            i, d2 = nearest(nodes, n, q[0], q[1], head, nxt, bins)
             dd = ((nodes - q) ** 2).sum(axis=1)
             assert i == int(np.argmin(dd)) and d2 == dd[i]
