@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from navgym.constants import SCAN_OFFSET_X_M
+from navgym.geometry import RasterFrame
 from navgym.slam.landmarks import validate_scan
 from navgym.slam.raycast import mark_scan_cells, traverse_segments
 
@@ -60,8 +61,9 @@ class GridConfig:
             )
 
 
-class OccupancyGrid:
-    """A 2D log-odds grid sized from an extent, origin at the lower-left corner.
+class OccupancyGrid(RasterFrame):
+    """A 2D log-odds grid sized from an extent, origin at the lower-left corner (cell coordinates:
+    ``extent_m``, ``world_to_cell``, ``cell_to_world``, ``in_bounds`` from ``geometry.RasterFrame``).
 
     ``log_odds`` (float64, H x W) holds l(m_i) (eq. 4.4), 0 = prior P = 0.5; ``observed`` marks
     cells any beam has touched, so never-seen cells export as unknown (-1).
@@ -164,13 +166,6 @@ class OccupancyGrid:
     def shape(self) -> tuple[int, int]:
         return self.log_odds.shape  # type: ignore[return-value]
 
-    @property
-    def extent_m(self) -> tuple[float, float, float, float]:
-        """(xmin, xmax, ymin, ymax) for matplotlib's ``imshow(..., origin='lower', extent=...)``."""
-        h, w = self.shape
-        x0, y0 = self.origin_xy
-        return (x0, x0 + w * self.resolution_m, y0, y0 + h * self.resolution_m)
-
     def probability(self) -> FloatArray:
         """P(m_i | z_1:k) = 1 - 1 / (1 + exp(l)) (eq. 4.5)."""
         return 1.0 - 1.0 / (1.0 + np.exp(self.log_odds))
@@ -190,26 +185,6 @@ class OccupancyGrid:
         out[lo >= self.config.l_max_logodds] = 100
         out[~self.observed | nan] = -1  # a NaN cell (corrupted or written by hand) is unknown, never free
         return out
-
-    # ------------------------------------------------------------------ coordinates
-    def world_to_cell(self, xy: FloatArray) -> IntArray:
-        """World points (..., 2) -> integer cells (..., 2) as (row, col); may be out of bounds."""
-        p = np.asarray(xy, dtype=np.float64)
-        col = np.floor((p[..., 0] - self.origin_xy[0]) / self.resolution_m).astype(np.int64)
-        row = np.floor((p[..., 1] - self.origin_xy[1]) / self.resolution_m).astype(np.int64)
-        return np.stack([row, col], axis=-1)
-
-    def cell_to_world(self, rc: IntArray) -> FloatArray:
-        """Cells (..., 2) as (row, col) -> world coordinates (..., 2) of the cell centres."""
-        c = np.asarray(rc)
-        x = self.origin_xy[0] + (c[..., 1] + 0.5) * self.resolution_m
-        y = self.origin_xy[1] + (c[..., 0] + 0.5) * self.resolution_m
-        return np.stack([x, y], axis=-1)
-
-    def in_bounds(self, rc: IntArray) -> NDArray[np.bool_]:
-        c = np.asarray(rc)
-        h, w = self.shape
-        return (c[..., 0] >= 0) & (c[..., 0] < h) & (c[..., 1] >= 0) & (c[..., 1] < w)
 
     # ------------------------------------------------------------------ mapping
     def update(
