@@ -49,8 +49,13 @@ class LoopClosureSettings:
     max_std_rad: float = math.radians(3.0)
     cooldown: int = 3  # keyframes between closure attempts after an accepted closure
     reject_sigma: float = 5.0  # a closure still this many sigmas off after the solve is removed
-    # 1-sigma error of the front-end's relative pose between consecutive keyframes (it is scan-matched, so
-    # much better than the odometry): a floor plus a fraction of the distance / turn between them
+    # The keyframe link's covariance: with ``link_from_front_end`` (and a front-end that passes it, as ScanSlam
+    # does) the covariance of the new keyframe's pose relative to the previous one, propagated by the front-end
+    # (odometry process noise, shrunk by each fused match; weak along a corridor where the matches are), plus
+    # the floors below. Otherwise a stated 1-sigma model: a floor plus a fraction of the distance / turn.
+    # Off by default: on the 7 real logs it moved the residual ratio both ways (exp1 0.72 -> 0.69, exp2 0.61 ->
+    # 0.68, CMU 5 0.52 -> 0.48, CMU 4 0.70 -> 0.73; benchmarks/bench_replay.py), no net gain over the model.
+    link_from_front_end: bool = False
     odo_floor_m: float = 0.02
     odo_frac: float = 0.05
     odo_floor_rad: float = math.radians(0.5)
@@ -141,11 +146,37 @@ class LoopCloser:
         sr = s.odo_floor_rad + s.odo_rot_frac * abs(z[2]) + s.odo_rot_per_m_rad * dist
         return np.diag([1.0 / st**2, 1.0 / st**2, 1.0 / sr**2])
 
+    def _link_info(self, z: FloatArray, rel_cov: FloatArray | None, heading_rad: float) -> FloatArray:
+        """Information of a keyframe link: from the front-end's relative covariance ``rel_cov`` (world axes) when
+        given and enabled, else the stated model (:meth:`_odo_info`). The edge error's translation is in the new
+        node's frame (Grisetti et al. 2010 eq. (30): e_t = (R_i R_z)^T (t_j - t_i) - R_z^T t_z), so the world
+        covariance is rotated by R_j^T = blockdiag(R(theta_j)^T, 1) before the floors are added."""
+        s = self.settings
+        if rel_cov is None or not s.link_from_front_end:
+            return self._odo_info(z)
+        c, sn = math.cos(heading_rad), math.sin(heading_rad)
+        t = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
+        cov = t @ np.asarray(rel_cov, dtype=np.float64) @ t.T + np.diag(
+            [s.odo_floor_m**2, s.odo_floor_m**2, s.odo_floor_rad**2]
+        )
+        return np.asarray(np.linalg.inv(0.5 * (cov + cov.T)), dtype=np.float64)
+
     def add_scan(
-        self, front_pose: FloatArray, stamp_s: float, ranges_m: NDArray[np.float32], valid: NDArray[np.bool_]
+        self,
+        front_pose: FloatArray,
+        stamp_s: float,
+        ranges_m: NDArray[np.float32],
+        valid: NDArray[np.bool_],
+        rel_cov: FloatArray | None = None,
     ) -> tuple[bool, bool]:
         """Record one scan at its front-end pose. Returns (is_keyframe, closed_a_loop); after a closure the
-        caller should move its pose to :meth:`current_pose` and rebuild its map (:meth:`rebuild_grid`)."""
+        caller should move its pose to :meth:`current_pose` and rebuild its map (:meth:`rebuild_grid`).
+        ``rel_cov``: the front-end's covariance (3, 3, world axes) of this pose relative to the last keyframe's
+        (the caller restarts it from zero when this scan becomes a keyframe); None: the stated model."""
+        if rel_cov is not None:
+            rc = np.asarray(rel_cov, dtype=np.float64)
+            if rc.shape != (3, 3) or not np.all(np.isfinite(rc)):
+                raise ValueError(f"rel_cov must be a finite (3, 3) covariance or None, got {rel_cov!r}")
         s = self.settings
         pose = np.asarray(front_pose, dtype=np.float64).reshape(3)
         new_kf = not self._kf_front
@@ -159,7 +190,7 @@ class LoopCloser:
                 z[2] = wrap_angle(z[2])
                 prev_graph = self.graph.poses[-1]
                 k = self.graph.add_node(se2_compose(prev_graph, z))  # graph guess: the last node + the increment
-                self.graph.add_edge(k - 1, k, z, self._odo_info(z))
+                self.graph.add_edge(k - 1, k, z, self._link_info(z, rel_cov, float(pose[2])))
             else:
                 self.graph.add_node(pose)
             self._kf_front.append(pose.copy())

@@ -122,6 +122,9 @@ class ScanSlam:
         self._gate = float(chi2.ppf(s.gate_prob, 3))  # one-sided: only a large NIS is implausible
         self.pose = np.zeros(3)
         self.cov = np.zeros((3, 3))
+        # covariance of the pose relative to the last keyframe (world axes), for the keyframe link: the same
+        # prediction and fusion as self.cov with the keyframe's pose held exact, restarted at each keyframe
+        self.rel_cov = np.zeros((3, 3))
         self._odom: FloatArray | None = None
         self._mmap: MatchMap | None = None
         self._since_rebuild = 0
@@ -135,6 +138,7 @@ class ScanSlam:
     def reset(self, start_pose: FloatArray, odom_pose: FloatArray) -> None:
         self.pose = np.asarray(start_pose, dtype=np.float64).reshape(3).copy()
         self.cov = np.zeros((3, 3))
+        self.rel_cov = np.zeros((3, 3))
         self._odom = np.asarray(odom_pose, dtype=np.float64).reshape(3).copy()
         self._mmap = None
 
@@ -158,7 +162,8 @@ class ScanSlam:
         q = np.zeros((3, 3))
         q[:2, :2] = rot @ np.diag([st**2, (0.5 * st) ** 2]) @ rot.T  # along-track error > cross-track
         q[2, 2] = sr**2
-        self.cov = a @ self.cov @ a.T + q
+        self.cov = a @ self.cov @ a.T + q  # P = A P A^T + Q (eq. 3.13's form for a pose-only state)
+        self.rel_cov = a @ self.rel_cov @ a.T + q
 
     def step(
         self, odom_pose: FloatArray, ranges_m: FloatArray, valid: np.ndarray, stamp_s: float | None = None
@@ -196,7 +201,11 @@ class ScanSlam:
         self.grid.update(self.pose, ranges_m, valid, self._angles, (self.lidar_x_m, 0.0))
         closed = False
         if self.closer is not None:
-            _kf, closed = self.closer.add_scan(self.pose, stamp_s, np.asarray(ranges_m), np.asarray(valid, dtype=bool))
+            is_kf, closed = self.closer.add_scan(
+                self.pose, stamp_s, np.asarray(ranges_m), np.asarray(valid, dtype=bool), self.rel_cov
+            )
+            if is_kf:
+                self.rel_cov = np.zeros((3, 3))  # the next link starts at this keyframe
             if closed:
                 new = self.closer.current_pose()
                 moved = math.hypot(*(new[:2] - self.pose[:2]))
@@ -235,5 +244,9 @@ class ScanSlam:
         self.pose[2] = wrap_angle(self.pose[2])
         i_k = np.eye(3) - k
         self.cov = i_k @ self.cov @ i_k.T + k @ r @ k.T  # Joseph form
+        # the same match against the local map, for the pose relative to the last keyframe: its own gain
+        k_rel = np.linalg.solve(self.rel_cov + r, self.rel_cov).T
+        i_kr = np.eye(3) - k_rel
+        self.rel_cov = i_kr @ self.rel_cov @ i_kr.T + k_rel @ r @ k_rel.T
         self.n_fused += 1
         return True, nis
