@@ -9,7 +9,9 @@ world frame, e.g. a scenario episode's :meth:`~navgym.scenarios.Episode.given_ma
 Nav2's static layer: every costmap is built on the live map fused with it -- a cell is the given map's
 value where the live map never observed it, and the larger occupancy of the two where it did (a static
 wall stays an obstacle, an obstacle the lidar sees on the given map's free space is added). So the first
-plan already runs around walls the robot has not seen yet. Without it unknown space is explored.
+plan already runs around walls the robot has not seen yet. Without it unknown space is explored. The SLAM
+does not localise against the given map: when its estimate has drifted so far that no path is left on the
+fused map, the agent drops the given map for the rest of the episode (``replan_reasons["given_map_dropped"]``).
 
 Per step (:meth:`PlannerAgent.act`):
 
@@ -125,6 +127,7 @@ class PlannerAgent:
 
     # ------------------------------------------------------------------------------ episode API
     def _reset_state(self) -> None:
+        self._static_active = True  # the given map is used until no path is left on it (see _plan)
         self.path: FloatArray | None = None
         self.step_count = 0
         self._last_plan_step = -(10**9)
@@ -150,6 +153,11 @@ class PlannerAgent:
     def given_map(self) -> OccupancyGrid | None:
         """The map given in advance (None: explore the unknown)."""
         return None if self._static is None else self._static.grid
+
+    @property
+    def given_map_active(self) -> bool:
+        """True while the given map is planned on (False without one, or after :meth:`_plan` dropped it)."""
+        return self._static is not None and self._static_active
 
     def set_given_map(self, grid: OccupancyGrid | None) -> None:
         """Plan on ``grid`` (world frame) fused with the live SLAM map from the next step on; None: live map
@@ -179,7 +187,7 @@ class PlannerAgent:
 
     def _base_costmap(self, grid: OccupancyGrid) -> Costmap:
         """The costmap (unknown traversable) of the live grid, fused with the given map when there is one."""
-        if self._static is None:
+        if self._static is None or not self._static_active:
             return self._costmaps.get(grid, self._cm_config)
         return self._static.costmap(grid, self._cm_config)
 
@@ -227,9 +235,33 @@ class PlannerAgent:
         return path
 
     def _plan(self, pose: FloatArray, goal: FloatArray, reason: str) -> None:
-        """Plan on the known map; if that fails, or the path through unknown space is much shorter
-        (``explore_shortcut_ratio``), take the path through unknown space (optimistic exploration)."""
+        """Plan (:meth:`_search`); when no path is left on the given map fused with the live one, drop the
+        given map for the rest of the episode and search again: the drifting estimate and the given map
+        (world frame) disagree by then (a doorway closes in the fused map), and the live map alone is at
+        least consistent with the estimate."""
         t0 = time.perf_counter()
+        path, through_unknown = self._search(pose, goal)
+        if path is None and self._static is not None and self._static_active:
+            logger.info("no path on the given map at step %d: going on with the live map alone", self.step_count)
+            self._static_active = False
+            self.replan_reasons["given_map_dropped"] += 1
+            path, through_unknown = self._search(pose, goal)
+        dt = time.perf_counter() - t0
+        self.plan_times_s.append(dt)
+        self.replan_reasons[reason] += 1
+        self.plans.append(PlanRecord(self.step_count, reason, through_unknown, path, dt))
+        self._last_plan_step = self.step_count
+        if path is not None:
+            self.path = path
+            self.follower.set_path(path)
+            self.through_unknown = through_unknown
+        elif self.path is None:
+            logger.info("no plan to %s from %s (step %d)", goal, pose[:2], self.step_count)
+
+    def _search(self, pose: FloatArray, goal: FloatArray) -> tuple[FloatArray | None, bool]:
+        """Plan on the known map; if that fails, or the path through unknown space is much shorter
+        (``explore_shortcut_ratio``), take the path through unknown space (optimistic exploration).
+        Returns (path or None, through unknown)."""
         path: FloatArray | None = None
         through_unknown = False
         try:
@@ -243,17 +275,7 @@ class PlannerAgent:
                     path, through_unknown = explore, True
             except PlanningError as e:
                 logger.debug("plan through unknown space failed: %s", e)
-        dt = time.perf_counter() - t0
-        self.plan_times_s.append(dt)
-        self.replan_reasons[reason] += 1
-        self.plans.append(PlanRecord(self.step_count, reason, through_unknown, path, dt))
-        self._last_plan_step = self.step_count
-        if path is not None:
-            self.path = path
-            self.follower.set_path(path)
-            self.through_unknown = through_unknown
-        elif self.path is None:
-            logger.info("no plan to %s from %s (step %d)", goal, pose[:2], self.step_count)
+        return path, through_unknown
 
     def _replan_reason(self, pose: FloatArray, goal: FloatArray) -> str | None:
         cfg = self.config

@@ -116,3 +116,34 @@ def test_the_unknown_family_gives_no_map_and_the_others_do() -> None:
         assert g is not None
         occ, origin = ep.world.raster(g.resolution_m)
         assert g.origin_xy == origin and np.array_equal(g.to_ros() == 100, occ)
+
+
+def test_a_given_map_with_no_way_left_is_dropped_and_the_live_map_planned_on() -> None:
+    """A given map that walls the goal off (as a drifted estimate makes the fused map do): the first plan
+    finds no path on it, drops it and plans on the live map alone; a consistent given map stays."""
+    ep = get_scenario("tb3").episode(9001)  # a 5 m random room
+    g = ep.given_map()
+    assert g is not None
+    vals = g.to_ros().copy()
+    mid_x = 0.5 * (ep.start[0] + ep.goal[0])
+    col = int(np.floor((mid_x - g.origin_xy[0]) / g.resolution_m))
+    vals[:, col - 1 : col + 2] = 100  # a wall across the whole room between start and goal
+    walled = OccupancyGrid.from_array(vals, g.resolution_m, g.origin_xy)
+    st = ep.settings
+    env = gym.make("EKFNavFast-v0", world=ep.world, max_episode_steps=5, sensing=st.sensing)
+    try:
+        opts = {"start": tuple(float(v) for v in ep.start), "goal": tuple(float(v) for v in ep.goal[:2])}
+        for grid, dropped in ((walled, True), (g, False)):
+            obs, info = env.reset(seed=ep.seed, options=opts)
+            agent = PlannerAgent("astar", given_map=grid)
+            agent.reset(env, obs, info)
+            assert agent.given_map_active
+            agent.act(obs)
+            (plan,) = agent.plans
+            assert plan.path is not None
+            assert agent.given_map_active is not dropped and agent.given_map is grid
+            assert agent.replan_reasons["given_map_dropped"] == int(dropped)
+            agent.reset(env, obs, info)  # a new episode takes the given map again
+            assert agent.given_map_active
+    finally:
+        env.close()
