@@ -5,6 +5,8 @@ For each of the 7 logs in ``../shared/realdata`` (skipped when absent): ``replay
 odometry trajectory over the same scans, ``navgym.eval.consistency``). The speed baseline is the log's own
 duration (real time): "x real" = log duration / replay time, wall clock and process CPU time (the machine
 is shared; CPU time is what the replay itself cost). Target: ratio <= 0.5 and >= 10x real time on each log.
+The ratio is the default residual's (points with no wall near them count only where the other scans observed
+their cell); "ratio, cap" scores every such point at the 1 m cap (coverage included), for comparison.
 
 Run: ``.venv/bin/python -m benchmarks replay`` (optionally ``NAVGYM_REALDATA=/path/to/realdata``).
 """
@@ -28,24 +30,25 @@ def main() -> None:
         return
     print(
         "| log | scans | log [s] | replay wall [s] | replay CPU [s] | x real (wall / CPU) | closures | "
-        "residual SLAM [m] | residual odometry [m] | ratio (<= 0.5) |"
+        "residual SLAM [m] | residual odometry [m] | ratio (<= 0.5) | ratio, cap |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for rel in LOGS:
         path = REALDATA / rel
         if not path.exists():
-            print(f"| {rel} | missing | | | | | | | | |")
+            print(f"| {rel} | missing | | | | | | | | | |")
             continue
         log_ = read_log(path)
         c0 = time.process_time()
         res = replay_source(log_)
         cpu = time.process_time() - c0
         slam, odom = score_replay(log_, res)
+        slam_c, odom_c = score_replay(log_, res, unmatched="cap")  # type: ignore[arg-type]
         name = rel.replace("mines/", "mines ").replace("cmu_wean/", "cmu ").rsplit(".", 1)[0]
         print(
             f"| {name} | {len(log_.scans)} | {log_.duration_s:.1f} | {res.elapsed_s:.1f} | {cpu:.1f} | "
             f"{res.speedup:.1f} / {log_.duration_s / cpu:.1f} | {res.n_closures} | {slam.mean_m:.3f} | "
-            f"{odom.mean_m:.3f} | {slam.mean_m / odom.mean_m:.2f} |",
+            f"{odom.mean_m:.3f} | {slam.mean_m / odom.mean_m:.2f} | {slam_c.mean_m / odom_c.mean_m:.2f} |",
             flush=True,
         )
 

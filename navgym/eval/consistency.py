@@ -7,17 +7,22 @@ consecutive scans agree with each other whatever the drift, so the map it is hel
 and later passes through the same place, which is where drift shows. Distances are capped at ``cap_m`` and
 the per-scan mean of the capped distances is averaged over the scans.
 
-"Occupied" is the counting model of an occupancy map (the reflection probability hits / (hits + misses),
-Burgard et al.; Thrun, Burgard and Fox, Probabilistic Robotics, sec. 9.2's frequency form): a cell is
-occupied when at least ``min_scans`` other scans ended a beam in it and more other scans ended a beam in it
-than passed a beam through it. The free-space half (``origins_xy``) is what keeps the metric honest under
+"Occupied" is the counting model of occupancy mapping (a cell's reflection probability is hits / (hits +
+pass-throughs), a majority vote of the scans that observed it): a cell is occupied when at least
+``min_scans`` other scans ended a beam in it and more other scans ended a beam in it than passed one through
+it. The free-space half (``origins_xy``) is what keeps the metric honest under
 smear: drifting poses paint walls all over a room, and a point-to-nearest-hit distance then gets *smaller*
 as the smear gets denser (a room smeared by a 10 % turn over-read scores 0.05 m, the true poses 0.03 m); the
 other passes' beams cross the misplaced walls, so those are free in the counting map and the residual grows
 with the drift (0.40 m there). Poses that agree give single walls and a small residual; drift doubles walls
 (each point scores the offset to the other pass's wall) or smears them (free space where a wall was drawn).
-Exact nearest cell, not the nearest k of a KD-tree: the nearest cells of a point are mostly its own pass's,
-which do not count, so a truncated query scores the cap when another pass's wall is 0.3 m away.
+Where no occupied cell lies within the cap, a point counts (at the cap) only if the other scans observed its
+cell: on a short log most of a scan's view was seen by no pass more than ``window_s`` away (Mines exp1: 66 % of
+the SLAM points), and scoring those at the cap adds the same constant to every trajectory's residual, which
+measures the route's coverage and pulls any ratio of two residuals towards 1. A wall drawn where the others
+saw free space still scores the cap. Exact nearest cell, not the nearest k of a KD-tree: the nearest cells of
+a point are mostly its own pass's, which do not count, so a truncated query scores the cap when another pass's
+wall is 0.3 m away.
 """
 
 from __future__ import annotations
@@ -68,7 +73,7 @@ def leave_one_out_residual(
     cell_m: float = 0.05,
     min_scans: int = 2,
     cap_m: float = 1.0,
-    unmatched: str = "cap",
+    unmatched: str = "observed",
 ) -> ConsistencyResult:
     """The leave-one-out residual of scans already registered in the world (``points[i]`` is scan i's (K, 2)).
 
@@ -76,9 +81,13 @@ def leave_one_out_residual(
     only scan i itself is left out). A cell is occupied for scan i when at least ``min_scans`` other scans put a
     point in it and, with ``origins_xy`` (each scan's sensor position, (N, 2)), more other scans hit it than
     looked through it (each beam frees the cells it crosses from the sensor to its point). Each of scan i's
-    points scores its exact distance to the nearest such cell centre, capped at ``cap_m`` (``unmatched="skip"``:
-    points with none within the cap are left out instead). Scans whose whole view no other pass saw within the
-    cap (nothing to compare with) are left out of the means."""
+    points scores its exact distance to the nearest such cell centre, capped at ``cap_m``. A point with no
+    occupied cell within the cap: ``unmatched="observed"`` (the default) scores the cap where the other scans
+    observed its cell (they saw free space where it puts a wall) and is left out where they never observed it
+    (nothing to compare with: that is the route's coverage, not the poses' consistency; without ``origins_xy``
+    nothing is known to be observed, and such points score the cap); ``"cap"`` scores the cap for all of them;
+    ``"skip"`` leaves all of them out. Scans with no point within the cap of an occupied cell are left out of
+    the means."""
     if not points:
         raise ValueError("need at least one scan")
     if not (cell_m > 0 and cap_m > 0 and min_scans >= 1):

@@ -25,10 +25,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from numpy.typing import NDArray
 
 from navgym.geometry import FloatArray, wrap_angle
 
-__all__ = ["Edge", "PoseGraph", "edge_error", "edge_jacobians"]
+__all__ = ["Edge", "PoseGraph", "edge_arrays", "edge_error", "edge_jacobians"]
 
 _R9, _C9 = (a.ravel() for a in np.meshgrid(np.arange(3), np.arange(3), indexing="ij"))  # a 3x3 block's indices
 
@@ -74,6 +75,39 @@ def edge_jacobians(xi: FloatArray, xj: FloatArray, z: FloatArray) -> tuple[Float
     return a, b
 
 
+def edge_arrays(
+    x: FloatArray, i: NDArray[np.int64], j: NDArray[np.int64], z: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`edge_error` and :func:`edge_jacobians` of many edges at once: e (E, 3), A (E, 3, 3), B (E, 3, 3)
+    for node poses ``x`` (N, 3), edge endpoints ``i``, ``j`` (E,) and measurements ``z`` (E, 3). With
+    M = R_z^T R_i^T = R(-(theta_i + theta_z)): e_t = M (t_j - t_i) - R_z^T t_z, A_tt = -M, B_tt = M,
+    A_t,theta = R_z^T (d R_i^T / d theta_i) (t_j - t_i) (Grisetti et al. 2010 eqs. (30), (32))."""
+    xi, xj = x[i], x[j]
+    dx, dy = xj[:, 0] - xi[:, 0], xj[:, 1] - xi[:, 1]
+    ci, si = np.cos(xi[:, 2]), np.sin(xi[:, 2])
+    cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
+    a1, a2 = ci * dx + si * dy, -si * dx + ci * dy  # R_i^T (t_j - t_i)
+    b1, b2 = a1 - z[:, 0], a2 - z[:, 1]
+    n = len(i)
+    e = np.empty((n, 3))
+    e[:, 0] = cz * b1 + sz * b2  # R_z^T (...)
+    e[:, 1] = -sz * b1 + cz * b2
+    e[:, 2] = wrap_angle(xj[:, 2] - xi[:, 2] - z[:, 2])
+    c, s = np.cos(xi[:, 2] + z[:, 2]), np.sin(xi[:, 2] + z[:, 2])
+    m = np.empty((n, 2, 2))
+    m[:, 0, 0], m[:, 0, 1], m[:, 1, 0], m[:, 1, 1] = c, s, -s, c
+    a = np.zeros((n, 3, 3))
+    b = np.zeros((n, 3, 3))
+    a[:, :2, :2] = -m
+    b[:, :2, :2] = m
+    # d R_i^T / d theta_i (t_j - t_i) = (a2, -a1), then R_z^T
+    a[:, 0, 2] = cz * a2 - sz * a1
+    a[:, 1, 2] = -sz * a2 - cz * a1
+    a[:, 2, 2] = -1.0
+    b[:, 2, 2] = 1.0
+    return e, a, b
+
+
 @dataclass
 class PoseGraph:
     """Nodes (``poses``, (N, 3)) and edges; :meth:`optimize` moves every node but node 0."""
@@ -107,20 +141,30 @@ class PoseGraph:
             raise ValueError(f"kind must be 'odometry' or 'loop', got {kind!r}")
         self.edges.append(Edge(i, j, zz, 0.5 * (om + om.T), kind))
 
-    def _weight(self, r: float) -> float:
-        return 1.0 if r <= self.huber_k else self.huber_k / r  # Huber IRLS weight
-
-    def cost(self, poses: FloatArray | None = None) -> float:
+    def cost(
+        self,
+        poses: FloatArray | None = None,
+        stack: tuple[NDArray[np.int64], NDArray[np.int64], FloatArray, FloatArray] | None = None,
+    ) -> float:
         """F(x) = sum rho(r^2): Huber's loss, r^2 below k^2, 2 k r - k^2 above."""
         x = np.asarray(self.poses) if poses is None else poses
+        if not self.edges:
+            return 0.0
         k = self.huber_k
-        total = 0.0
-        for ed in self.edges:
-            e = edge_error(x[ed.i], x[ed.j], ed.z)
-            r2 = float(e @ ed.info @ e)
-            r = math.sqrt(r2)
-            total += r2 if r <= k else 2.0 * k * r - k * k
-        return total
+        i, j, z, info = self._edge_stack() if stack is None else stack
+        e, _a, _b = edge_arrays(x, i, j, z)
+        r2 = np.maximum(np.einsum("ea,eab,eb->e", e, info, e), 0.0)
+        r = np.sqrt(r2)
+        return float(np.sum(np.where(r <= k, r2, 2.0 * k * r - k * k)))
+
+    def _edge_stack(self) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray, FloatArray]:
+        """The edges as arrays (i, j, z, info)."""
+        return (
+            np.array([ed.i for ed in self.edges], dtype=np.int64),
+            np.array([ed.j for ed in self.edges], dtype=np.int64),
+            np.array([ed.z for ed in self.edges], dtype=np.float64).reshape(-1, 3),
+            np.array([ed.info for ed in self.edges], dtype=np.float64).reshape(-1, 3, 3),
+        )
 
     def residuals(self) -> FloatArray:
         """Mahalanobis norm r_ij per edge at the current poses (for rejecting closures after a solve)."""
@@ -137,26 +181,26 @@ class PoseGraph:
         if n < 2 or not self.edges:
             return 0
         x = np.asarray(self.poses, dtype=np.float64).copy()
-        f = self.cost(x)
+        ei, ej, zs, info = self._edge_stack()
+        f = self.cost(x, (ei, ej, zs, info))
         lam = 1e-4
         it = 0
         while it < max_iterations:
             it += 1
-            rows, cols, vals = [], [], []
+            e, a_m, b_m = edge_arrays(x, ei, ej, zs)
+            r = np.sqrt(np.maximum(np.einsum("ea,eab,eb->e", e, info, e), 0.0))
+            w = np.where(r <= self.huber_k, 1.0, self.huber_k / np.maximum(r, 1e-300))  # Huber IRLS weight
+            om = w[:, None, None] * info
             b = np.zeros(3 * n)
-            for ed in self.edges:
-                e = edge_error(x[ed.i], x[ed.j], ed.z)
-                a_m, b_m = edge_jacobians(x[ed.i], x[ed.j], ed.z)
-                w = self._weight(math.sqrt(max(float(e @ ed.info @ e), 0.0)))
-                om = w * ed.info
-                blocks = ((ed.i, a_m), (ed.j, b_m))
-                for p, jp in blocks:
-                    b[3 * p : 3 * p + 3] += jp.T @ om @ e  # b = sum J^T Omega e
-                    for q, jq in blocks:
-                        h = jp.T @ om @ jq  # H = sum J^T Omega J
-                        rows.append(3 * p + _R9)
-                        cols.append(3 * q + _C9)
-                        vals.append(h.ravel())
+            rows, cols, vals = [], [], []
+            for p, jp in ((ei, a_m), (ej, b_m)):
+                jt_om = np.einsum("eba,ebc->eac", jp, om)  # J^T Omega
+                np.add.at(b, 3 * p[:, None] + np.arange(3), np.einsum("eac,ec->ea", jt_om, e))  # b = sum J^T Om e
+                for q, jq in ((ei, a_m), (ej, b_m)):
+                    h = np.einsum("eac,ecd->ead", jt_om, jq)  # H = sum J^T Omega J
+                    rows.append((3 * p[:, None] + _R9).ravel())
+                    cols.append((3 * q[:, None] + _C9).ravel())
+                    vals.append(h.reshape(-1))
             h_full = sp.csc_matrix(
                 (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n, 3 * n)
             )
@@ -169,7 +213,7 @@ class PoseGraph:
                 x_new = x.copy()
                 x_new[1:] += dx.reshape(-1, 3)
                 x_new[1:, 2] = wrap_angle(x_new[1:, 2])
-                f_new = self.cost(x_new)
+                f_new = self.cost(x_new, (ei, ej, zs, info))
                 if f_new <= f or lam > 1e8:
                     break
                 lam *= 10.0

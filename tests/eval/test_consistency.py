@@ -105,7 +105,7 @@ def test_time_neighbours_cannot_vouch_for_each_other() -> None:
 
 
 def _brute_force(
-    points: list[np.ndarray], origins: np.ndarray, t: np.ndarray, window_s: float, cell: float, cap: float
+    points: list[np.ndarray], origins: np.ndarray, t: np.ndarray, window_s: float, cell: float, cap: float, mode: str
 ) -> np.ndarray:
     """Per scan, the counting map of the scans more than ``window_s`` away built from scratch (beams walked with
     the scalar DDA reference), its occupied cells in a KD-tree of their own, the capped nearest distance."""
@@ -134,8 +134,13 @@ def _brute_force(
             continue
         centres = (np.array([[c, r] for r, c in occ]) + 0.5) * cell + origin
         d, _ = cKDTree(centres).query(p, distance_upper_bound=cap)
+        use = np.ones(len(p), dtype=bool)
+        if mode == "observed":  # no wall within the cap counts only on a cell the other scans hit or saw through
+            seen = set(n_hit) | set(n_free)
+            rc = np.floor((p - origin) / cell).astype(int)
+            use = np.isfinite(d) | np.array([(int(r), int(c)) in seen for c, r in rc])
         if np.isfinite(d).any():
-            out[i] = float(np.mean(np.minimum(d, cap)))
+            out[i] = float(np.mean(np.minimum(d[use], cap)))
     return out
 
 
@@ -148,10 +153,11 @@ def test_random_scenes_match_brute_force() -> None:
         org.append(centre + rng.normal(0, 0.5, 2))
     t = np.sort(rng.uniform(0, 120, 30))
     o = np.array(org)
-    got = leave_one_out_residual(pts, t, origins_xy=o, window_s=30.0, cell_m=0.1, cap_m=0.5)
-    want = _brute_force(pts, o, t, 30.0, 0.1, 0.5)
-    assert np.isfinite(want).sum() >= 10  # the scene exercises the comparison
-    np.testing.assert_allclose(got.per_scan_m, want, atol=1e-9)
+    for mode in ("cap", "observed"):
+        got = leave_one_out_residual(pts, t, origins_xy=o, window_s=30.0, cell_m=0.1, cap_m=0.5, unmatched=mode)
+        want = _brute_force(pts, o, t, 30.0, 0.1, 0.5, mode)
+        assert np.isfinite(want).sum() >= 10  # the scene exercises the comparison
+        np.testing.assert_allclose(got.per_scan_m, want, atol=1e-9)
 
 
 def test_observed_leaves_out_only_points_no_other_pass_saw() -> None:
@@ -162,8 +168,8 @@ def test_observed_leaves_out_only_points_no_other_pass_saw() -> None:
     extra_seen = np.array([[0.0, -0.5]])  # in front of the wall: every other scan looked through it
     extra_unseen = np.array([[0.0, 3.0]])  # 3 m behind the wall: nobody saw it
     pts[0] = np.vstack([pts[0], extra_seen, extra_unseen])
-    cap = leave_one_out_residual(pts, t, origins_xy=org, window_s=30.0, cap_m=0.3)
-    observed = leave_one_out_residual(pts, t, origins_xy=org, window_s=30.0, cap_m=0.3, unmatched="observed")
+    cap = leave_one_out_residual(pts, t, origins_xy=org, window_s=30.0, cap_m=0.3, unmatched="cap")
+    observed = leave_one_out_residual(pts, t, origins_xy=org, window_s=30.0, cap_m=0.3)  # the default
     n = len(pts[0])
     base = (cap.per_scan_m[0] * n - 2 * 0.3) / (n - 2)  # the wall points' mean
     assert observed.per_scan_m[0] == pytest.approx((base * (n - 2) + 0.3) / (n - 1), abs=1e-12)

@@ -158,3 +158,22 @@ def test_inputs_fail_closed() -> None:
         PoseGraph(huber_k=0.0)
     with pytest.raises(ValueError, match="kind"):
         g.add_edge(0, 1, np.zeros(3), np.eye(3), kind="gps")
+
+
+def test_edge_arrays_match_the_per_edge_formulas() -> None:
+    """The vectorised errors and Jacobians (what optimize uses) equal edge_error / edge_jacobians edge by edge,
+    headings near +-pi included (the wrap)."""
+    from navgym.slam.pose_graph import edge_arrays, edge_error, edge_jacobians
+
+    rng = np.random.default_rng(7)
+    x = np.column_stack([rng.uniform(-5, 5, (40, 2)), rng.uniform(-np.pi, np.pi, 40)])
+    x[:5, 2] = np.pi - 1e-3
+    i = rng.integers(0, 40, 200)
+    j = (i + rng.integers(1, 40, 200)) % 40
+    z = np.column_stack([rng.normal(0, 2, (200, 2)), rng.uniform(-np.pi, np.pi, 200)])
+    e, a, b = edge_arrays(x, i, j, z)
+    for k in range(200):
+        np.testing.assert_allclose(e[k], edge_error(x[i[k]], x[j[k]], z[k]), atol=1e-12)
+        a_k, b_k = edge_jacobians(x[i[k]], x[j[k]], z[k])
+        np.testing.assert_allclose(a[k], a_k, atol=1e-12)
+        np.testing.assert_allclose(b[k], b_k, atol=1e-12)
