@@ -32,11 +32,13 @@ __all__ = [
     "DeskewedScan",
     "PoseHistory",
     "beam_times",
+    "bin_points",
     "default_beam_angles",
     "deskew_points",
     "deskew_scan",
     "interpolate_poses",
     "period_from_rpm",
+    "points_polar",
 ]
 
 BoolArray = NDArray[np.bool_]
@@ -258,12 +260,28 @@ def deskew_scan(
     if off.shape != (2,) or not np.all(np.isfinite(off)):
         raise ValueError(f"sensor_offset_xy must be a finite (x, y), got {sensor_offset_xy!r}")
     pts = _move(r, ok, a, both[:-1], both[-1], off)
+    return bin_points(pts, ok, off, nb, inc, bin_angle_min_rad, min_range_m, max_range_m)
+
+
+def bin_points(
+    pts: FloatArray,
+    ok: BoolArray,
+    off: FloatArray,
+    n_bins: int,
+    increment_rad: float,
+    angle_min_rad: float,
+    min_range_m: float,
+    max_range_m: float,
+) -> DeskewedScan:
+    """Moved beam end points (base_footprint frame, NaN where not ``ok``) re-binned as a scan of the sensor
+    at offset ``off``: bins ``angle_min_rad + k * increment_rad``, k < ``n_bins`` (see :func:`deskew_scan`)."""
+    nb, inc = int(n_bins), float(increment_rad)
     fx, fy = pts[:, 0] - off[0], pts[:, 1] - off[1]  # base_footprint -> the reference sensor frame
     rng = np.hypot(fx, fy)
     with np.errstate(invalid="ignore"):
         keep = np.flatnonzero(ok & (rng >= min_range_m) & (rng <= max_range_m))
     # angle from the first bin, in [-inc/2, 2 pi - inc/2), so a point half a bin before it still lands in it
-    d = np.mod(np.arctan2(fy[keep], fx[keep]) - bin_angle_min_rad + 0.5 * inc, 2.0 * math.pi) - 0.5 * inc
+    d = np.mod(np.arctan2(fy[keep], fx[keep]) - angle_min_rad + 0.5 * inc, 2.0 * math.pi) - 0.5 * inc
     k = np.rint(d / inc).astype(np.int64)
     if abs(nb * inc - 2.0 * math.pi) <= 1e-9:
         k %= nb  # the bins close the circle
@@ -278,3 +296,24 @@ def deskew_scan(
     index = np.full(nb, -1, dtype=np.int64)
     ranges[bins], out_valid[bins], index[bins] = rng[src], True, src
     return DeskewedScan(ranges, out_valid, index, True)
+
+
+def points_polar(
+    pts: FloatArray, ok: BoolArray, off: FloatArray, nominal_angles_rad: FloatArray, full_circle: bool
+) -> tuple[FloatArray, BoolArray, FloatArray]:
+    """Moved beam end points as an un-binned scan of the sensor at offset ``off``: (ranges, valid, angles),
+    every beam at its own exact angle (binning to the nominal angles would move each point by up to half a
+    beam spacing, an error shared by the neighbouring beams of one object: 0.5 deg is 13 mm at 1.5 m).
+    Sorted by angle so neighbours in the array are neighbours in space: over [0, 2 pi) for a
+    ``full_circle`` scanner (beams moved across the seam join the beams they now sit beside), else by the
+    angle unwrapped about each beam's nominal one. Beams not ``ok`` keep their nominal angle, range 0."""
+    fx, fy = pts[:, 0] - off[0], pts[:, 1] - off[1]
+    nominal = np.asarray(nominal_angles_rad, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        r = np.where(ok, np.hypot(fx, fy), 0.0)
+        a = np.where(ok, np.arctan2(fy, fx), nominal)
+    a = nominal + wrap_angle(a - nominal)
+    if full_circle:
+        a = np.mod(a, 2.0 * math.pi)
+    order = np.argsort(a, kind="stable")
+    return r[order], np.asarray(ok, dtype=bool)[order], a[order]

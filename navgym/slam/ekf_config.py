@@ -42,6 +42,8 @@ class EKFConfig:
     range_bias_std: tuple[float, float] = (0.0, 0.0)
     range_bias_lever_m: float = 0.0
     wheel_bias_std: tuple[float, float] = (0.0, 0.0)  # (each wheel's radius, track), fractions
+    gyro_noise_density: float = 0.0  # [rad/s/sqrt(Hz)]
+    gyro_bias_std: float = 0.0  # [rad/s]
 
     def __post_init__(self) -> None:
         if not 0.0 < self.gate_prob < 1.0:
@@ -66,6 +68,10 @@ class EKFConfig:
         if len(wb) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) and 0.0 <= v < 0.5 for v in wb):
             raise ValueError(f"wheel_bias_std must be two stds in [0, 0.5) (wheel radius, track), got {wb!r}")
         object.__setattr__(self, "wheel_bias_std", (float(wb[0]), float(wb[1])))
+        for name in ("gyro_noise_density", "gyro_bias_std"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and 0.0 <= v < 1.0):
+                raise ValueError(f"{name} must be finite and in [0, 1) (rad/s units), got {v!r}")
         if not (math.isfinite(self.range_bias_lever_m) and self.range_bias_lever_m >= 0.0):
             raise ValueError(f"range_bias_lever_m must be finite and >= 0, got {self.range_bias_lever_m}")
         if self.max_landmarks < 0 or self.initial_capacity < 1:

@@ -46,7 +46,7 @@ __all__ = [
 # Landmarks closer to the robot than this give an undefined bearing (q -> 0 in eq. 3.24).
 MIN_LANDMARK_DISTANCE_M = 1e-6
 _ROW_BLOCK = 64
-N_BIAS = 5  # consider parameters: range scale, range offset, left / right wheel radius, track
+N_BIAS = 6  # consider parameters: range scale, range offset, left / right wheel radius, track, gyro bias
 
 
 def bias_row(z_range_m: float, lever_m: float) -> FloatArray:

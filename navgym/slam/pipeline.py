@@ -4,7 +4,8 @@ Pure numpy over :mod:`navgym.slam`, usable without Gymnasium (a recorded log rep
 frame). Per frame (design document Algorithm 1 and section 4.4):
 
 1. predict with the encoder tick increments since the last frame (Algorithm 1 lines 3-5, eq. 3.19-3.22),
-   and dead-reckon the same ticks with the same model (the odometry baseline);
+   the gyro's heading change fused in (:mod:`navgym.slam.gyro`, ``gyro``), and dead-reckon the same
+   ticks with the same model, encoders only (the odometry baseline);
 2. de-skew the scan with that motion (:mod:`navgym.slam.deskew`; a rotating lidar measured each beam at
    its own time over the revolution), then extract cylinder detections (section 4.2) within ``landmark_max_range_m``;
 3. associate and correct (lines 6-18, eq. 4.3); while lost, a detection near a confirmed landmark may
@@ -36,7 +37,8 @@ from navgym.robot.backend import SensorFrame
 from navgym.robot.description import LidarGeometry
 from navgym.robot.sensing import SensingProfile
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
-from navgym.slam.deskew import beam_times, deskew_scan
+from navgym.slam.clustering import is_closed
+from navgym.slam.deskew import beam_times, bin_points, deskew_points, points_polar
 from navgym.slam.ekf import EKFSLAM, EKFConfig, UpdateStats
 from navgym.slam.grid import OccupancyGrid
 from navgym.slam.landmark_book import LandmarkBook, LostMonitor, relocalise
@@ -49,15 +51,28 @@ from navgym.slam.motion import (
     ticks_to_wheel_increments,
     wheel_process_noise,
 )
-from navgym.slam.scan_match import MatchMap, match_scan, scan_points
+from navgym.slam.scan_match import HitMeans, MatchMap, match_scan, scan_points
 from navgym.slam.settings import SlamSettings
 from navgym.slam.types import Detection
+from navgym.slam.wheel_ramp import intra_step_poses
 
 __all__ = ["SlamEstimate", "SlamPipeline", "dead_reckoning_step"]
 
 log = logging.getLogger(__name__)
 
 Bounds = tuple[float, float, float, float]  # xmin, ymin, xmax, ymax [m]
+
+
+@dataclass(frozen=True, slots=True)
+class _Scan:
+    """A frame's scan as the pipeline uses it: every beam at its own angle (de-skewed, un-binned), and
+    binned to the scanner's angles (``last_scan``, what a LaserScan holds)."""
+
+    ranges_m: FloatArray
+    valid: NDArray[np.bool_]
+    angles_rad: FloatArray
+    binned_m: FloatArray
+    binned_valid: NDArray[np.bool_]
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,7 +87,7 @@ class SlamEstimate:
     map_pose_cov: FloatArray
     stats: UpdateStats  # association outcome of this frame's detections
     n_detections: int
-    sources: tuple[str, ...]  # what updated the pose: "odometry", "relocalisation", "landmarks", "scan_match"
+    sources: tuple[str, ...]  # what updated the pose: "odometry", "gyro", "relocalisation", "landmarks", "scan_match"
     lost: bool
     steps_since_localised: int
     n_confirmed: int
@@ -135,11 +150,14 @@ class SlamPipeline:
         )
         self.ekf = EKFSLAM(np.zeros(3), self.ekf_config)
         self.grid = OccupancyGrid(1.0, 1.0, self.settings.grid_resolution_m)
+        self._hits = HitMeans(self.grid)  # the scans' end points per cell, for the scan matcher
         self.book = LandmarkBook(self.settings)
         self.monitor = LostMonitor(self.settings)
         self._odom = np.zeros(3)
         self._odom_cov = np.zeros((3, 3))
         self._ticks = np.zeros(2, dtype=np.int64)
+        self._stamp = 0.0
+        self._wheel_rates = np.zeros(2)  # each wheel's rate at the end of the last period (the ramp model)
         self._true: FloatArray | None = None
         self._last: SlamEstimate | None = None
         self.last_scan: tuple[FloatArray, NDArray[np.bool_]] | None = None  # the scan as used (de-skewed)
@@ -163,7 +181,10 @@ class SlamPipeline:
         """Continue with the same filter, landmarks and grid from a frame whose encoder counts restarted
         (a new episode on the same map): the frame is one more update at the current pose."""
         self._ticks = np.asarray(frame.ticks, dtype=np.int64).copy()
-        return self._perceive(frame, predicted=False)
+        self._stamp = float(frame.stamp_s)
+        self._wheel_rates = np.zeros(2)  # an episode starts at rest
+        scan, valid = np.asarray(frame.scan, dtype=np.float64), np.asarray(frame.valid, dtype=bool)
+        return self._perceive(frame, _Scan(scan, valid, self.angles_rad, scan, valid), predicted=False)
 
     def step(self, frame: SensorFrame) -> SlamEstimate:
         """Predict with the tick increments since the previous frame, de-skew its scan with that motion,
@@ -171,40 +192,73 @@ class SlamPipeline:
         ticks = np.asarray(frame.ticks, dtype=np.int64)
         dticks, self._ticks = ticks - self._ticks, ticks.copy()
         before = self.ekf.pose
-        self.ekf.predict(dticks)  # Algorithm 1 lines 3-5
+        dt = float(frame.stamp_s) - self._stamp
+        gyro = self._gyro_increment(frame)
+        self.ekf.predict(dticks, gyro)  # Algorithm 1 lines 3-5 (with the gyro's heading change fused)
         self._odom, self._odom_cov = dead_reckoning_step(self._odom, self._odom_cov, dticks, self.ekf_config)
-        return self._perceive(frame, predicted=True, pose_before=before)
+        used = self._deskewed(frame, before, ticks_to_wheel_increments(dticks), dt)
+        return self._perceive(frame, used, predicted=True, gyro=gyro is not None)
 
-    def _deskewed(self, frame: SensorFrame, pose_before: FloatArray) -> tuple[FloatArray, NDArray[np.bool_], bool]:
+    def _gyro_increment(self, frame: SensorFrame) -> tuple[float, float] | None:
+        """(heading change [rad], duration [s]) from the frame's mean yaw rate over the time since the last
+        frame, or None (no gyro in the frame, ``gyro="off"``, or a filter without gyro noise figures)."""
+        dt, self._stamp = float(frame.stamp_s) - self._stamp, float(frame.stamp_s)
+        rate = frame.imu_yaw_rate_radps
+        if self.settings.gyro == "off" or rate is None or self.ekf_config.gyro_noise_density <= 0.0:
+            return None
+        if not (np.isfinite(rate) and dt > 0.0):
+            log.warning("gyro reading %r over %r s not fused", rate, dt)
+            return None
+        return float(rate) * dt, dt
+
+    def _deskewed(self, frame: SensorFrame, pose_before: FloatArray, dphi: FloatArray, dt_s: float) -> _Scan:
         """The frame's scan moved into the frame pose (:mod:`navgym.slam.deskew`): beam i was measured at
-        its own time over the revolution ending at the scan stamp; the odometry motion of this step
-        (previous pose at the start of the period, predicted pose at its end) is interpolated."""
+        its own time over the revolution ending at the scan stamp, from the pose of the motion of this
+        step (the previous pose at its start, the predicted pose at its end, the wheels ramping between,
+        :mod:`navgym.slam.wheel_ramp`). The exact moved points are used; the binned scan is kept as
+        ``last_scan``."""
         scan = np.asarray(frame.scan, dtype=np.float64)
         valid = np.asarray(frame.valid, dtype=bool)
-        mode = self.settings.deskew
-        if mode == "off" or (mode == "auto" and bool(frame.extras.get("scan_deskewed", False))):
-            return scan, valid, False
-        period = self.settings.scan_period_s
+        s = self.settings
+        if s.deskew == "off" or (s.deskew == "auto" and bool(frame.extras.get("scan_deskewed", False))):
+            return _Scan(scan, valid, self.angles_rad, scan, valid)
+        period = s.scan_period_s
         stamp = float(frame.extras.get("scan_stamp_s", frame.stamp_s))
+        step = dt_s if dt_s > 0.0 else period
+        c = self.ekf_config
+        ts, poses, self._wheel_rates = intra_step_poses(
+            pose_before, self.ekf.pose, dphi, self._wheel_rates, step, s.deskew_wheel_accel_radps2,
+            c.wheel_radius_m, c.half_track_m,
+        )  # fmt: skip
+        off = np.asarray(self.landmark_config.sensor_offset_xy, dtype=np.float64)
         t_beam = beam_times(stamp, scan.size, period)
-        out = deskew_scan(
-            scan,
-            valid,
-            t_beam,
-            np.array([stamp - period, stamp]),
-            np.stack([pose_before, self.ekf.pose]),
-            stamp,
-            angles_rad=self.angles_rad,
-            sensor_offset_xy=self.landmark_config.sensor_offset_xy,
+        pts, ok = deskew_points(
+            scan, valid, t_beam, stamp - step + ts, poses, stamp, angles_rad=self.angles_rad, sensor_offset_xy=off
         )
-        return out.ranges_m, out.valid, out.moved
+        if not np.any(poses != poses[-1]):  # no motion over the period: the scan as it came
+            return _Scan(scan, valid, self.angles_rad, scan, valid)
+        full = self.geometry.full_circle if self.geometry is not None else is_closed(self.angles_rad)
+        r, v, a = points_polar(pts, ok, off, self.angles_rad, full)
+        inc = 2.0 * np.pi / scan.size if self.geometry is None else self.geometry.angle_increment_rad
+        a0 = 0.0 if self.geometry is None else self.geometry.angle_min_rad
+        lo, hi = (0.0, np.inf) if self.geometry is None else (self.geometry.range_min_m, self.geometry.range_max_m)
+        binned = bin_points(pts, ok, off, scan.size, inc, a0, max(lo, 1e-9), hi)
+        return _Scan(r, v, a, binned.ranges_m, binned.valid)
 
-    def detect(self, scan: FloatArray, valid: NDArray[np.bool_]) -> list[Detection]:
+    def detect(
+        self, scan: FloatArray, valid: NDArray[np.bool_], angles_rad: FloatArray | None = None
+    ) -> list[Detection]:
         """Landmark detections (section 4.2) whose centre is within ``landmark_max_range_m``. Far clusters
         are few points on a wall cut by the 3.5 m range limit and can pass the circle test. (Masking the
-        far beams before extraction instead cuts walls into new fragments, so the whole scan is used.)"""
-        if self.geometry is not None:  # its angles, range window and whether the scan wraps around
-            dets = extract_landmarks(scan, valid, self.landmark_config, lidar=self.geometry)
+        far beams before extraction instead cuts walls into new fragments, so the whole scan is used.)
+        ``angles_rad``: the beams' own angles (a de-skewed scan), default the scanner's."""
+        g = self.geometry
+        if angles_rad is not None and angles_rad is not self.angles_rad:
+            if g is not None:  # the scanner's range window, as extract_landmarks(lidar=g) applies it
+                valid = valid & (scan >= g.range_min_m) & (scan <= g.range_max_m)
+            dets = extract_landmarks(scan, valid, self.landmark_config, angles_rad=angles_rad)
+        elif g is not None:  # its angles, range window and whether the scan wraps around
+            dets = extract_landmarks(scan, valid, self.landmark_config, lidar=g)
         else:
             dets = extract_landmarks(scan, valid, self.landmark_config, angles_rad=self.angles_rad)
         return [d for d in dets if d.z[0] <= self.settings.landmark_max_range_m]
@@ -259,17 +313,17 @@ class SlamPipeline:
         return self._true.copy(), np.zeros((3, 3))
 
     # ------------------------------------------------------------------ internals
-    def _scan_match(self, scan: FloatArray, valid: NDArray[np.bool_]) -> bool:
+    def _scan_match(self, scan: FloatArray, valid: NDArray[np.bool_], angles_rad: FloatArray) -> bool:
         """Match the (de-skewed) scan against the grid built so far (:mod:`navgym.slam.scan_match`) and fuse
         the matched pose as a pose measurement with the match's covariance, gated at
         chi2.ppf(scan_match_gate_prob, 3); before this scan is added to the grid. True if fused."""
         s = self.settings
         if self._mmap is None or self._frames_since_map >= s.scan_match_rebuild_steps:
-            self._mmap = MatchMap(self.grid)
+            self._mmap = MatchMap(self.grid, hits=self._hits if s.scan_match_hit_means else None)
             self._frames_since_map = 0
         if self._mmap.n_occupied == 0:
             return False
-        pts = scan_points(scan, valid, self.angles_rad, sensor_offset_xy=self.landmark_config.sensor_offset_xy)
+        pts = scan_points(scan, valid, angles_rad, sensor_offset_xy=self.landmark_config.sensor_offset_xy)
         res = match_scan(self._mmap, pts, self.ekf.pose)
         if not res.ok:
             return False
@@ -297,15 +351,16 @@ class SlamPipeline:
             g.observed[:] = False
         else:
             self.grid = OccupancyGrid(w, h, s.grid_resolution_m, origin_xy=origin)
-
-    def _perceive(self, frame: SensorFrame, *, predicted: bool, pose_before: FloatArray | None = None) -> SlamEstimate:
-        if pose_before is None:  # the first frame of an episode: no motion to undo
-            scan, valid = np.asarray(frame.scan, dtype=np.float64), np.asarray(frame.valid, dtype=bool)
+        if self._hits.fits(self.grid):
+            self._hits.clear()
         else:
-            scan, valid, _ = self._deskewed(frame, pose_before)
-        self.last_scan = (scan, valid)
+            self._hits = HitMeans(self.grid)
+
+    def _perceive(self, frame: SensorFrame, used: _Scan, *, predicted: bool, gyro: bool = False) -> SlamEstimate:
+        scan, valid, angles = used.ranges_m, used.valid, used.angles_rad
+        self.last_scan = (used.binned_m, used.binned_valid)
         self._true = None if frame.pose_true is None else np.asarray(frame.pose_true, dtype=np.float64).copy()
-        dets = self.detect(scan, valid)
+        dets = self.detect(scan, valid, angles)
         mon, st_ = self.monitor, self.settings
         relocalised = False
         if mon.lost and not mon.fixed:  # search a pose against the map instead of trusting the gates
@@ -336,7 +391,7 @@ class SlamPipeline:
             and (not self.book.confirmed.any() or self._no_landmark_steps >= st_.scan_match_after_steps)
         )  # "auto": only where the landmarks do not localise (a match is not independent of them: same map)
         if wanted and predicted and not searching:
-            matched = self._scan_match(scan, valid)
+            matched = self._scan_match(scan, valid, angles)
         localised = stats.associated > 0 or matched
         has_map = bool(self.book.confirmed.any())
         if mon.observe(stats.nis, localised, gate_d2=self._gate_d2, has_map=has_map) and not mon.fixed:
@@ -344,11 +399,17 @@ class SlamPipeline:
             log.info("SLAM lost (%s): pose covariance inflated, re-localising", mon.reason)
         pose, cov = self.map_pose()
         if not (mon.lost and not mon.fixed and self.settings.pose_source == "ekf"):
-            self.grid.update(
-                pose, scan, valid, angles_rad=self.angles_rad, sensor_offset_xy=self.landmark_config.sensor_offset_xy
-            )  # eq. 4.6-4.7: the grid from the corrected pose
+            off = self.landmark_config.sensor_offset_xy
+            self.grid.update(pose, scan, valid, angles_rad=angles, sensor_offset_xy=off)  # eq. 4.6-4.7
+            if st_.scan_match != "off" and st_.scan_match_hit_means:  # where in its cells each wall was seen
+                pts = scan_points(scan, valid, angles, sensor_offset_xy=off, max_range_m=self.grid.config.max_range_m)
+                c, s_ = np.cos(pose[2]), np.sin(pose[2])
+                self._hits.add(
+                    np.stack([pose[0] + c * pts[:, 0] - s_ * pts[:, 1], pose[1] + s_ * pts[:, 0] + c * pts[:, 1]], 1)
+                )
         sources = (
             (("odometry",) if predicted else ())
+            + (("gyro",) if gyro else ())
             + (("relocalisation",) if relocalised else ())
             + (("landmarks",) if stats.associated > 0 else ())
             + (("scan_match",) if matched else ())

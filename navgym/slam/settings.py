@@ -19,8 +19,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
-from navgym.constants import LIDAR_SCAN_PERIOD_S, WHEEL_RADIUS_M
+from navgym.constants import LIDAR_SCAN_PERIOD_S, MAX_WHEEL_ACCEL_RADPS2, WHEEL_RADIUS_M
 from navgym.robot.sensing import SensingProfile, resolve_sensing
+from navgym.robot.sensing_models import IMU_RATE_HZ
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
 from navgym.slam.ekf import EKFConfig
 from navgym.slam.landmarks import LandmarkConfig
@@ -50,6 +51,14 @@ NOMINAL_SLIP_STD = 0.02
 NOMINAL_RANGE_SCALE_TOL = 0.01  # LDS-01 range scale within +-1 % (issue 11's datasheet-level bound)
 NOMINAL_RANGE_OFFSET_TOL_M = 0.010  # and offset within +-10 mm (datasheet accuracy +-15 mm below 0.5 m)
 FIT_RANGE_FLOOR_M = 0.002  # R's floor for what the circle fit does not model, before any range bias
+# The gyro (OpenCR IMU, yaw axis): white rate noise of an MPU-9250-class MEMS gyro, 0.01 deg/s/sqrt(Hz) (the
+# MPU-9250 product specification's rate noise spectral density; assumption: the OpenCR's IMU is of that
+# class), with the quantisation of its 0.0010642 rad/s LSB (facts 3.4) at 200 readings/s added; the bias
+# left by the firmware's start-up calibration (facts 3.3) taken as within one LSB, a uniform bound.
+GYRO_LSB_RADPS = 0.0010642
+NOMINAL_GYRO_NOISE_DENSITY = math.hypot(math.radians(0.01), GYRO_LSB_RADPS / math.sqrt(12.0 * 200.0))
+NOMINAL_GYRO_BIAS_TOL_RADPS = GYRO_LSB_RADPS
+GYRO_MODES = ("auto", "off")
 
 
 def _wheel_space_noise(scale_std: float, slip_std: float) -> MotionNoiseConfig:
@@ -69,14 +78,18 @@ def nominal_ekf_config() -> EKFConfig:
     """The filter from nominal values: Q from the wheel tolerances (``nominal_motion_noise``); the LDS-01's
     range scale (+-1 %) and offset (+-10 mm), read as uniform bounds, as consider parameters (constant over
     a run, so they are not averaged away as white noise would be), acting about the nominal pillar radius.
-    The wheel radii and track can be consider parameters too (``EKFConfig.wheel_bias_std``), but on the
-    5-minute turtlebot3_world tour under datasheet sensing that doubled the ATE (0.017-0.024 m against
-    0.005-0.012 m, 5 seeds, kinematic) with no better NEES, so the random-walk Q stays the default."""
+    The gyro: its white noise density, and a bias within one LSB as the sixth consider parameter (see
+    ``NOMINAL_GYRO_NOISE_DENSITY``). The wheel radii and track can be consider parameters too
+    (``EKFConfig.wheel_bias_std``), but on the 5-minute turtlebot3_world tour under datasheet sensing that
+    doubled the ATE (0.017-0.024 m against 0.005-0.012 m, 5 seeds, kinematic) with no better NEES, so the
+    random-walk Q stays the default."""
     k = math.sqrt(3.0)
     return EKFConfig(
         motion_noise=nominal_motion_noise(),
         range_bias_std=(NOMINAL_RANGE_SCALE_TOL / k, NOMINAL_RANGE_OFFSET_TOL_M / k),
         range_bias_lever_m=LandmarkConfig().expected_radius_m,
+        gyro_noise_density=NOMINAL_GYRO_NOISE_DENSITY,
+        gyro_bias_std=NOMINAL_GYRO_BIAS_TOL_RADPS / k,
     )
 
 
@@ -101,6 +114,18 @@ def oracle_motion_noise(odometry: OdometryNoiseConfig, sensing: SensingProfile |
     if not odometry.enabled:
         return MotionNoiseConfig(wheel_noise_frac=0.0, wheel_noise_var_per_rad=0.0)
     return _wheel_space_noise(odometry.wheel_scale_std, odometry.slip_std)
+
+
+def oracle_gyro(sensing: SensingProfile | None) -> dict[str, float]:
+    """Ablation: the gyro figures of the simulator's profile (its per-sample noise at 200 Hz as a density, its
+    uniform bias bound / sqrt(3)); the ideal profile's gyro is exact, so nothing is fused (density 0)."""
+    if sensing is None or sensing.odometry is None:
+        return {}
+    o = sensing.odometry
+    return {
+        "gyro_noise_density": o.imu_noise_std_radps / math.sqrt(IMU_RATE_HZ),
+        "gyro_bias_std": o.imu_bias_bound_radps / math.sqrt(3.0),
+    }
 
 
 def oracle_landmark_config(
@@ -184,6 +209,12 @@ class SlamSettings:
     | | | holds walls at 5 cm cell centres (0.05 / sqrt(12) m; 0.5 deg), an error shared by consecutive matches |
     | ``scan_match_rebuild_steps`` | 5 | frames between rebuilds of the matcher's distance table |
     | ``scan_match_gate_prob`` | 0.999 | a match whose NIS exceeds chi2.ppf(prob, 3) is not fused |
+    | ``scan_match_hit_means`` | True | match against where in each occupied cell the scans' end points fell |
+    | | | (navgym.slam.scan_match.HitMeans), not the cell centres |
+    | ``deskew_wheel_accel_radps2`` | 75.8 | the wheels' acceleration limit (2.5 m/s^2 at the rim, Nav2's burger |
+    | | | acc_lim_x) for the motion inside a period when de-skewing (navgym.slam.wheel_ramp); 0: constant rates |
+    | ``gyro`` | "auto" | fuse the gyro's heading change in each prediction (navgym.slam.gyro) when the frame has |
+    | | | a yaw rate and the filter a gyro noise figure; "off": encoders only |
     """
 
     pose_source: str = "ekf"
@@ -215,9 +246,16 @@ class SlamSettings:
     scan_match_floor_rad: float = math.radians(0.5)
     scan_match_rebuild_steps: int = 5
     scan_match_gate_prob: float = 0.999
+    scan_match_hit_means: bool = True
     scan_period_s: float = LIDAR_SCAN_PERIOD_S
+    gyro: str = "auto"
+    deskew_wheel_accel_radps2: float = MAX_WHEEL_ACCEL_RADPS2
 
     def __post_init__(self) -> None:
+        if not isinstance(self.scan_match_hit_means, bool):
+            raise ValueError(f"scan_match_hit_means must be a bool, got {self.scan_match_hit_means!r}")
+        if self.gyro not in GYRO_MODES:
+            raise ValueError(f"gyro must be one of {GYRO_MODES}, got {self.gyro!r}")
         if self.pose_source not in POSE_SOURCES:
             raise ValueError(f"pose_source must be one of {POSE_SOURCES}, got {self.pose_source!r}")
         if isinstance(self.scan_match, bool):  # the older boolean form: True = "on", False = "off"
@@ -249,6 +287,7 @@ class SlamSettings:
             "lost_inflation_rad",
             "scan_match_floor_xy_m",
             "scan_match_floor_rad",
+            "deskew_wheel_accel_radps2",
         ):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
@@ -317,5 +356,5 @@ class SlamSettings:
         if odometry is None or lidar is None:
             raise ValueError("noise_model='oracle' needs the simulator's odometry and lidar error models")
         prof = None if sensing is None else resolve_sensing(sensing)
-        ekf = ekf or EKFConfig(motion_noise=oracle_motion_noise(odometry, prof))
+        ekf = ekf or EKFConfig(motion_noise=oracle_motion_noise(odometry, prof), **oracle_gyro(prof))
         return ekf, lm or oracle_landmark_config(lidar, prof)

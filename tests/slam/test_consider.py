@@ -21,12 +21,19 @@ SLIP = 0.002  # 1-sigma white slip per step and wheel
 LEVER = 0.15
 
 
-def _config(range_bias: bool = True, wheel_bias: bool = True) -> EKFConfig:
+GYRO_N = 2e-4  # gyro white rate noise [rad/s/sqrt(Hz)]
+GYRO_B = 5e-4  # gyro bias 1-sigma [rad/s] (ignoring it: ~10x the white heading error over the drive)
+DT = 0.2
+
+
+def _config(range_bias: bool = True, wheel_bias: bool = True, gyro_bias: bool = True) -> EKFConfig:
     return EKFConfig(
         motion_noise=MotionNoiseConfig(wheel_noise_frac=SLIP, wheel_noise_floor_rad=1e-7, wheel_noise_var_per_rad=0.0),
         range_bias_std=(SIG, 0.01) if range_bias else (0.0, 0.0),
         range_bias_lever_m=LEVER,
         wheel_bias_std=(SIG, SIG) if wheel_bias else (0.0, 0.0),
+        gyro_noise_density=GYRO_N,
+        gyro_bias_std=GYRO_B if gyro_bias else 0.0,
     )
 
 
@@ -73,7 +80,8 @@ class _DenseSchmidt:
     zero (beta is considered, not estimated)."""
 
     def __init__(self, cfg: EKFConfig) -> None:
-        sb = np.array([*cfg.range_bias_std, cfg.wheel_bias_std[0], cfg.wheel_bias_std[0], cfg.wheel_bias_std[1]])
+        wb = cfg.wheel_bias_std
+        sb = np.array([*cfg.range_bias_std, wb[0], wb[0], wb[1], cfg.gyro_bias_std])
         self.x = np.zeros(3)
         self.Pyy = np.zeros((3 + N_BIAS, 3 + N_BIAS))
         self.Pyy[3:, 3:] = np.diag(sb**2)
@@ -83,10 +91,13 @@ class _DenseSchmidt:
     def n(self) -> int:
         return self.x.size
 
-    def predict(self, dphi: np.ndarray) -> None:
+    def predict(self, dphi: np.ndarray, gyro: tuple[float, float] | None = None) -> None:
         from navgym.slam.motion import motion_jacobian, motion_jacobian_control, wheel_process_noise
 
         jt = twist_jacobian(self.cfg.wheel_radius_m, self.cfg.half_track_m)
+        if gyro is not None:
+            self._predict_with_gyro(dphi, jt, gyro)
+            return
         u = jt @ dphi
         pose = self.x[:3].copy()
         n = self.n
@@ -99,6 +110,42 @@ class _DenseSchmidt:
         W = mu @ jt
         Q[:3, :3] = W @ wheel_process_noise(dphi, self.cfg.motion_noise) @ W.T
         self.Pyy = F @ self.Pyy @ F.T + Q
+        self.x[:3] = motion_model(pose, u)
+
+    def _predict_with_gyro(self, dphi: np.ndarray, jt: np.ndarray, gyro: tuple[float, float]) -> None:
+        """Errors (truth - estimate) of y_aug = [xi, beta, u], u = jt dphi with error G_u beta + e; the gyro
+        z = dtheta_true + T b + n updates only the u rows (xi and beta rows of K held at zero); then
+        xi+ = g(xi, u) with error A e_xi + dg/du e_u, and u is marginalised."""
+        from navgym.slam.motion import motion_jacobian, motion_jacobian_control, wheel_process_noise
+
+        n, nb = self.n, N_BIAS
+        u = jt @ dphi
+        gu = np.zeros((2, nb))
+        gu[:, 2:4] = jt * dphi[None, :]
+        gu[0, 4] = -u[0]
+        qu = jt @ wheel_process_noise(dphi, self.cfg.motion_noise) @ jt.T
+        T = np.zeros((n + nb + 2, n + nb))  # y -> y_aug (the beta part of u's error)
+        T[: n + nb, : n + nb] = np.eye(n + nb)
+        T[n + nb :, n : n + nb] = gu
+        Pa = T @ self.Pyy @ T.T
+        Pa[n + nb :, n + nb :] += qu
+        z, dt = gyro
+        H = np.zeros((1, n + nb + 2))
+        H[0, n + 5] = dt
+        H[0, n + nb] = 1.0
+        r = self.cfg.gyro_noise_density**2 * dt
+        S = H @ Pa @ H.T + r
+        K = Pa @ H.T / S
+        K[: n + nb] = 0.0
+        u = u + K[n + nb :, 0] * (z - u[0])
+        IKH = np.eye(n + nb + 2) - K @ H
+        Pa = IKH @ Pa @ IKH.T + K @ K.T * r
+        pose = self.x[:3].copy()
+        F = np.zeros((n + nb, n + nb + 2))
+        F[: n + nb, : n + nb] = np.eye(n + nb)
+        F[:3, :3] = motion_jacobian(pose, u)
+        F[:3, n + nb :] = motion_jacobian_control(pose, u)
+        self.Pyy = F @ Pa @ F.T
         self.x[:3] = motion_model(pose, u)
 
     def _h_full(self, j: int, z: np.ndarray) -> np.ndarray:
@@ -155,8 +202,9 @@ class _DenseSchmidt:
 
 
 def test_schmidt_update_equals_the_dense_augmented_form() -> None:
-    """Prediction, landmark initialisation, corrections and a pose measurement, each with every bias: the
-    filter's (xi, P, C) equal the dense augmented-state reference with the beta rows of K at zero."""
+    """Prediction (with and without a gyro increment), landmark initialisation, corrections and a pose
+    measurement, each with every bias: the filter's (xi, P, C) equal the dense augmented-state reference
+    with the beta rows of K at zero."""
     cfg = _config()
     rng = np.random.default_rng(3)
     ekf, ref = EKFSLAM((0.0, 0.0, 0.0), cfg), _DenseSchmidt(cfg)
@@ -164,8 +212,9 @@ def test_schmidt_update_equals_the_dense_augmented_form() -> None:
     dphis = _drive(rng, 12)
     R = np.diag([0.01**2, 0.005**2])
     for t, dphi in enumerate(dphis):
-        ekf.predict_wheels(dphi)
-        ref.predict(dphi)
+        gyro = None if t % 4 == 1 else (float((twist_jacobian(WHEEL_RADIUS_M, HALF_TRACK_M) @ dphi)[0]) + 0.01, DT)
+        ekf.predict_wheels(dphi, gyro)
+        ref.predict(dphi, gyro)
         ids = [0, 1, 2] if t % 3 == 0 else [t % 3]
         dets = []
         for i in ids:
@@ -217,3 +266,44 @@ def test_range_bias_keeps_repeated_observations_consistent(seed: int) -> None:
     lo, hi = chi2.ppf([0.001, 0.999], 6 * runs) / runs
     assert lo < np.mean(nees[True]) < hi, np.mean(nees[True])
     assert np.mean(nees[False]) > 3 * hi, np.mean(nees[False])
+
+
+def test_gyro_bias_keeps_the_fused_dead_reckoning_consistent() -> None:
+    """No landmarks: wheel radii, track and the gyro bias drawn per run, the gyro's heading change fused each
+    step. The pose NEES over runs averages 3 with the gyro bias as a consider parameter and is far above
+    the band when the filter treats the gyro as white noise only; the fused heading is far better than
+    the encoders' alone (the track bias turns the encoder heading)."""
+    rng = np.random.default_rng(11)
+    dphis = _drive(rng, 80)
+    jt = twist_jacobian(WHEEL_RADIUS_M, HALF_TRACK_M)
+    runs = 400
+    nees: dict[bool, list[float]] = {True: [], False: []}
+    head: dict[str, list[float]] = {"gyro": [], "encoders": []}
+    for _ in range(runs):
+        beta = np.zeros(N_BIAS)
+        beta[2:5] = rng.normal(0.0, SIG, 3)
+        beta[5] = rng.normal(0.0, GYRO_B)
+        truth, gyros = np.zeros(3), []
+        for dphi in dphis:
+            nxt = _true_step(truth, dphi, beta, rng.normal(0.0, SLIP, 2))
+            dth = math.remainder(nxt[2] - truth[2], 2 * math.pi)
+            gyros.append((dth + beta[5] * DT + GYRO_N * math.sqrt(DT) * rng.standard_normal(), DT))
+            truth = nxt
+        for consider in (True, False):
+            ekf = EKFSLAM((0.0, 0.0, 0.0), _config(gyro_bias=consider))
+            for dphi, g in zip(dphis, gyros, strict=True):
+                ekf.predict_wheels(dphi, g)
+            e = truth - ekf.pose
+            e[2] = math.remainder(e[2], 2 * math.pi)
+            nees[consider].append(float(e @ np.linalg.solve(ekf.pose_cov, e)))
+            if consider:
+                head["gyro"].append(e[2])
+        enc = np.zeros(3)
+        for dphi in dphis:
+            enc = motion_model(enc, jt @ dphi)
+        head["encoders"].append(math.remainder(truth[2] - enc[2], 2 * math.pi))
+    lo, hi = chi2.ppf([0.001, 0.999], 3 * runs) / runs
+    assert lo < np.mean(nees[True]) < hi, np.mean(nees[True])
+    assert np.mean(nees[False]) > 3 * hi, np.mean(nees[False])
+    rms = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in head.items()}
+    assert rms["gyro"] < 0.5 * rms["encoders"], rms

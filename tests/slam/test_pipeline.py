@@ -354,8 +354,9 @@ def test_synthetic_consistency_through_the_book_matches_the_plain_filter() -> No
 
 
 def test_scan_matching_localises_without_pillars() -> None:
-    """No pillars, datasheet sensing: landmarks never update the pose; scan-to-grid matching does
-    ("scan_match" in the sources) and keeps the estimate well below the odometry error."""
+    """No pillars, datasheet sensing, encoders only (the gyro off: with it 30 s of dead reckoning is
+    already within 5 mm): landmarks never update the pose; scan-to-grid matching does ("scan_match" in
+    the sources) and keeps the estimate well below the encoders' error."""
     from navgym.sim.kinematic import KinematicBackend
     from navgym.worlds import make_world
 
@@ -366,7 +367,7 @@ def test_scan_matching_localises_without_pillars() -> None:
     b.close()
     err = {}
     for sm in (False, True):
-        pipe = SlamPipeline(SlamSettings(scan_match=sm))
+        pipe = SlamPipeline(SlamSettings(scan_match=sm, gyro="off"))
         pipe.reset(frames[0], (-2.0, -0.5, 0.0), bounds=(-2.5, -2.5, 2.5, 2.5))
         e, used = [], 0
         for f in frames[1:]:

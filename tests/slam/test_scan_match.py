@@ -191,3 +191,40 @@ def test_clutter_and_a_wide_relocalisation_window(room: tuple[OccupancyGrid, lis
     assert wide.ok and math.hypot(err[0], err[1]) < 0.01 and abs(err[2]) < math.radians(0.5)
     with pytest.raises(ValueError, match="window_xy_m"):
         match_scan(mmap, pts, far, window_xy_m=-1.0)
+
+
+def test_hit_means_remove_the_cell_centre_bias_of_walls_between_centres() -> None:
+    """Walls 0.4 cell off the cell centres (the usual case: a real wall does not know the grid): measured to
+    occupied cell centres the match is pulled by the offset; measured to the cells' mean end points
+    (HitMeans) it is not. The map is the one the scans themselves make (grid + hits from the true poses)."""
+    from navgym.slam.scan_match import HitMeans
+
+    origin = (-3.0, -2.5)
+    grid = OccupancyGrid(6.0, 5.0, 0.05, origin_xy=origin)
+    hits = HitMeans(grid)
+    shift = 0.4 * 0.05
+    x0, x1, y0, y1 = -2.0 + shift, 1.5 + shift, -1.5 + shift, 1.8 + shift  # an L-free room: walls off-centre
+    segs = [(x0, y0, x1, y0), (x1, y0, x1, y1), (x1, y1, x0, y1), (x0, y1, x0, y0)]
+    rng = np.random.default_rng(2)
+    poses = [
+        np.array([rng.uniform(-1.2, 0.7), rng.uniform(-0.8, 1.0), rng.uniform(-math.pi, math.pi)]) for _ in range(30)
+    ]
+    off = np.array([-0.032, 0.0])
+    for p in poses:
+        pts = cast(p, segs)  # robot frame, exact
+        c, s = math.cos(p[2]), math.sin(p[2])
+        world = np.stack([p[0] + c * pts[:, 0] - s * pts[:, 1], p[1] + s * pts[:, 0] + c * pts[:, 1]], axis=1)
+        d = pts - off  # sensor frame
+        grid.update(p, np.hypot(d[:, 0], d[:, 1]), np.ones(len(d), bool), np.arctan2(d[:, 1], d[:, 0]), tuple(off))
+        hits.add(world)
+    bias = {}
+    for name, mmap in (("centres", MatchMap(grid)), ("hits", MatchMap(grid, hits=hits))):
+        errs = []
+        for p in poses[:15]:
+            res = match_scan(mmap, cast(p, segs), p + np.array([0.03, -0.02, 0.01]))
+            assert res.ok, res.reason
+            errs.append(pose_error(p, res.pose))
+        bias[name] = float(np.hypot(*np.mean(errs, axis=0)[:2]))
+    assert bias["hits"] < 0.002 and bias["centres"] > 0.005, bias  # measured: 0.2 mm and 7 mm
+    with pytest.raises(ValueError, match="HitMeans of this grid"):
+        MatchMap(OccupancyGrid(3.0, 3.0, 0.05), hits=hits)
