@@ -2,37 +2,39 @@
 
 Table 1, per backend: resident memory (RSS), open file descriptors and live threads before and after N
 ``gym.make(...); reset(); step(); close()`` cycles that follow a warm-up, and the growth per cycle.
-Table 2: one env stepped for many steps with a reset whenever an episode ends (growth per 10k steps).
-Table 3: ``gymnasium.make_vec(..., vectorization_mode="async")`` over many short episodes: the workers'
-RSS, and the parent's fds/threads/child processes before ``make_vec`` and after ``close()``.
+Table 2: one env stepped with random actions and a reset whenever an episode ends: a warm-up, then two halves
+of ``n`` steps. Readings (trimmed RSS and the interpreter's live blocks, see ``benchmarks._soak``) are taken
+right after a reset about every ``n / 20`` steps, so an episode's own state (the EKF's landmarks, the path
+drawn so far) is not counted as growth. Each half's growth is the fitted slope per 10k steps; the second
+half's is shown with its standard error and the readings' spread (the noise it is judged against).
+Table 3: ``gymnasium.make_vec(..., vectorization_mode="async")`` workers over many short episodes, read the
+same way inside each worker (``venv.call("soak_probe")``), and the parent's fds/threads/child processes before
+``make_vec`` and after ``close()``.
+
+Verdict of a stepping row: PASS when, in the second half (after the stated warm-up and the first half), neither
+RSS nor the interpreter's blocks grow beyond two standard errors of their slope (or one unit of the reading
+over the half: a 4 kB page, one block), and no object type's live count grows by more than
+``MAX_TYPE_GROWTH`` (a per-episode record would add one per episode). The first half is shown so a plateau
+(allocator arenas, pybullet's caches, bounded deques filling) can be told from growth.
 
 The real backend (TurtleBot3Real-v0) talks to the OpenCR and LDS-01 emulators on ptys; they run in a child
 process (:class:`navgym.real.emulators.child.EmulatorProcess`), so this process's RSS is the product's alone
-(backend, drivers, NavEnv). In one process the emulators' bounded test records (``SENT_KEPT`` revolutions,
-``LOG_KEPT`` command/heartbeat/torque records) fill over the first ~2000 steps and were read as backend
-growth. The child's RSS is printed beside each real row (``emulators``, information only).
+(backend, drivers, NavEnv). The child's RSS is printed beside each real row (``emulators``, information only).
 
-Memory is read from ``/proc/<pid>/status`` (VmRSS; Linux). Each reading follows ``gc.collect()`` and glibc's
-``malloc_trim(0)``, so it counts memory still allocated, not free pages the allocator keeps for reuse
-(those plateau: without the trim the PyBullet cycle rises ~3 MB over its first ~40 cycles, then stays flat).
-"Threads" is the kernel's count for the process (``Threads:`` in /proc/self/status), so native threads
-(BLAS, numba, pybullet) count as well as Python ones.
+Targets: <= 0.05 MB per make/close cycle; none per 10k steps; no fd, thread or child process left after
+``close()``.
 
-Targets: <= 0.05 MB per make/close cycle; no growth per 10k steps (PASS below 0.5 MB per 10k steps: one
-measurement's page/arena noise); no fd, thread or child process left after ``close()``.
-
-Run: ``.venv/bin/python -m benchmarks soak`` (``SOAK_REAL_STEPS=10000`` for a 10k-step real row: ~20 min).
+Run: ``.venv/bin/python -m benchmarks soak`` (~30 min on a quiet 2-core machine; ``SOAK_REAL_STEPS=10000``
+for 10k-step halves on the real backend: ~45 min more).
 """
 
 from __future__ import annotations
 
-import ctypes
 import functools
-import gc
 import os
-import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,56 +42,33 @@ import gymnasium as gym
 import numpy as np
 
 import navgym  # noqa: F401  (registers the ids)
+from benchmarks._soak import (
+    BLOCKS,
+    PAGE_MB,
+    RSS,
+    Probe,
+    Readings,
+    Trend,
+    WorkerProbe,
+    children,
+    live_types,
+    most_grown,
+    settle,
+)
+from benchmarks._soak import status_kb as _status_kb
 
 CYCLE_TARGET_MB = 0.05
-STEP_TARGET_MB_PER_10K = 0.5
+MAX_TYPE_GROWTH = 8  # live objects of one type over a stepping row's second half
 # emulated seconds per wall second on the emulators, as in tests/real (at 4x the LDS-01 stream misses
 # the backend's 0.6 s stale-scan limit on a loaded machine)
 REAL_CLOCK_SCALE = 2.0
+REAL_WARMUP = 1000
+REAL_STEPS = int(os.environ.get("SOAK_REAL_STEPS", "2000"))
+SAMPLES_PER_HALF = 20
+# the bench's own objects a reading makes (the readings kept, the type counts)
+_OWN_TYPES = frozenset({"Counter", "Probe"})
 
-try:
-    _LIBC: ctypes.CDLL | None = ctypes.CDLL("libc.so.6")
-except OSError:  # not glibc: readings include the allocator's free pages
-    _LIBC = None
-
-
-@dataclass(frozen=True)
-class Probe:
-    rss_mb: float
-    fds: int
-    threads: int
-    py_threads: int
-
-    @staticmethod
-    def now() -> Probe:
-        gc.collect()
-        if _LIBC is not None:
-            _LIBC.malloc_trim(0)
-        return Probe(
-            _status_kb("VmRSS") / 1024.0,
-            len(os.listdir("/proc/self/fd")),
-            _status_kb("Threads"),
-            threading.active_count(),
-        )
-
-
-def _status_kb(key: str, pid: int | str = "self") -> int:
-    with open(f"/proc/{pid}/status", encoding="ascii") as f:
-        for line in f:
-            if line.startswith(key + ":"):
-                return int(line.split()[1])
-    raise KeyError(key)
-
-
-def _settle(before: Probe, timeout_s: float = 2.0) -> Probe:
-    """A probe once the thread count is back to ``before`` (threads that were told to stop may take a
-    moment to exit), or after ``timeout_s``."""
-    t_end = time.perf_counter() + timeout_s
-    p = Probe.now()
-    while (p.threads > before.threads or p.py_threads > before.py_threads) and time.perf_counter() < t_end:
-        time.sleep(0.05)
-        p = Probe.now()
-    return p
+Make = Callable[[], tuple[gym.Env, Callable[[], None]]]
 
 
 def _action(env: gym.Env) -> np.ndarray:
@@ -127,6 +106,41 @@ def _real_config(emu: Any) -> Any:
     return emu.backend_config(frozen_scan_steps=None, stale_scan_s=3.0, stall_timeout_s=3.0)
 
 
+def _error_row(name: str, e: Exception) -> bool:
+    msg = " ".join(str(e).split())
+    print(f"| {name:30s} | ERROR {type(e).__name__}: {msg[:150]} |")
+    return False
+
+
+@contextmanager
+def _on_emulators(name: str, units: Callable[[], float], per: str) -> Iterator[Any]:
+    """The emulators for one real-backend row: yields the started :class:`EmulatorProcess` (``None`` if it
+    could not start: the error row is printed), then prints the child's RSS growth over the row (the test
+    rig, not the product: information only) per ``units()`` and stops it."""
+    try:
+        emu = _emulators()
+    except Exception as e:
+        _error_row(name, e)
+        yield None
+        return
+    try:
+        mb0 = _status_kb("VmRSS", emu.pid) / 1024.0
+        yield emu
+        mb1 = _status_kb("VmRSS", emu.pid) / 1024.0
+        label = "  emulators (test rig)"
+        print(
+            f"| {label:30s} | child pid {emu.pid}: RSS {mb0:.1f} -> {mb1:.1f} MB, "
+            f"{(mb1 - mb0) / units():+.4f} MB {per} | info |"
+        )
+    finally:
+        emu.stop()
+
+
+def _verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+# ---------------------------------------------------------------------------------------------- table 1
 def _real_cycle(emu: Any) -> Callable[[], None]:
     """TurtleBot3Real-v0 connecting to the emulators in ``emu``'s child process; close() disconnects (the
     emulated robot keeps running, as a real one stays powered between sessions)."""
@@ -148,54 +162,7 @@ def _cycles(cycle: Callable[[], None], warmup: int, n: int) -> tuple[Probe, Prob
     for _ in range(n):
         cycle()
     spent = time.perf_counter() - t0
-    return before, _settle(before), spent / n
-
-
-def _error_row(name: str, e: Exception) -> bool:
-    msg = " ".join(str(e).split())
-    print(f"| {name:30s} | ERROR {type(e).__name__}: {msg[:150]} |")
-    return False
-
-
-def _verdict(ok: bool) -> str:
-    return "PASS" if ok else "FAIL"
-
-
-def _child_row(label: str, pid: int, mb0: float, units: float, per: str) -> None:
-    """The emulator child's RSS over the same run (the test rig, not the product: information only)."""
-    mb1 = _status_kb("VmRSS", pid) / 1024.0
-    print(
-        f"| {label:30s} | child pid {pid}: RSS {mb0:.1f} -> {mb1:.1f} MB, {(mb1 - mb0) / units:+.4f} MB {per} | info |"
-    )
-
-
-def _cycle_table() -> list[bool]:
-    cases: list[tuple[str, Callable[[], None], int, int]] = [
-        ("TurtleBot3Nav-v0 (pybullet)", _sim_cycle("TurtleBot3Nav-v0"), 20, 60),
-        ("EKFNav-v0 (pybullet)", _sim_cycle("EKFNav-v0"), 10, 30),
-        ("TurtleBot3Nav-v0 (kinematic)", _sim_cycle("TurtleBot3Nav-v0", backend="kinematic"), 20, 100),
-        ("EKFNavFast-v0 (kinematic)", _sim_cycle("EKFNavFast-v0"), 10, 30),
-    ]
-    print("Table 1: make/reset/step/close cycles after a warm-up")
-    print(
-        f"| {'env (backend)':30s} | warm-up | N   | RSS before/after [MB] | MB/cycle | fds b/a | threads b/a "
-        "| s/cycle | verdict |"
-    )
-    print("|" + "|".join(["-" * 32, "-" * 9, "-" * 5, "-" * 23, "-" * 10, "-" * 9, "-" * 13, "-" * 9, "-" * 9]) + "|")
-    results = [_cycle_row(name, cycle, warmup, n) for name, cycle, warmup, n in cases]
-    name = "TurtleBot3Real-v0 (emulators)"
-    try:
-        emu = _emulators()
-    except Exception as e:
-        return [*results, _error_row(name, e)]
-    try:
-        warmup, n = 5, 20
-        child0 = _status_kb("VmRSS", emu.pid) / 1024.0
-        results.append(_cycle_row(name, _real_cycle(emu), warmup, n))
-        _child_row("  emulators (test rig)", emu.pid, child0, warmup + n, "per cycle")
-    finally:
-        emu.stop()
-    return results
+    return before, settle(before), spent / n
 
 
 def _cycle_row(name: str, cycle: Callable[[], None], warmup: int, n: int) -> bool:
@@ -212,29 +179,70 @@ def _cycle_row(name: str, cycle: Callable[[], None], warmup: int, n: int) -> boo
     return ok
 
 
-def _stepping_run(env: gym.Env, warmup: int, n: int) -> tuple[Probe, Probe, int, int]:
-    """Random actions; a reset whenever an episode ends. Probes are taken right after a reset (the first
-    one after ``warmup`` steps, the first one after ``warmup + n``), so an episode's own state (the EKF's
-    landmarks, the path drawn so far) is not counted as growth. Returns (before, after, steps, episodes)."""
+def _cycle_table() -> list[bool]:
+    cases: list[tuple[str, Callable[[], None], int, int]] = [
+        ("TurtleBot3Nav-v0 (pybullet)", _sim_cycle("TurtleBot3Nav-v0"), 20, 60),
+        ("EKFNav-v0 (pybullet)", _sim_cycle("EKFNav-v0"), 10, 30),
+        ("TurtleBot3Nav-v0 (kinematic)", _sim_cycle("TurtleBot3Nav-v0", backend="kinematic"), 20, 100),
+        ("EKFNavFast-v0 (kinematic)", _sim_cycle("EKFNavFast-v0"), 10, 30),
+    ]
+    print("Table 1: make/reset/step/close cycles after a warm-up")
+    print(
+        f"| {'env (backend)':30s} | warm-up | N   | RSS before/after [MB] | MB/cycle | fds b/a | threads b/a "
+        "| s/cycle | verdict |"
+    )
+    print("|" + "|".join(["-" * 32, "-" * 9, "-" * 5, "-" * 23, "-" * 10, "-" * 9, "-" * 13, "-" * 9, "-" * 9]) + "|")
+    results = [_cycle_row(name, cycle, warmup, n) for name, cycle, warmup, n in cases]
+    name, warmup, n = "TurtleBot3Real-v0 (emulators)", 5, 20
+    with _on_emulators(name, lambda: warmup + n, "per cycle") as emu:
+        results.append(False if emu is None else _cycle_row(name, _real_cycle(emu), warmup, n))
+    return results
+
+
+# ---------------------------------------------------------------------------------------------- table 2
+@dataclass(frozen=True)
+class Run:
+    readings: Readings
+    episodes: int
+    grown_type: tuple[str, int]  # the type whose live count grew most over the second half, and by how many
+
+
+def _stepping_run(env: gym.Env, warmup: int, n: int) -> Run:
+    """Random actions; a reset whenever an episode ends. The first reading is at the first reset after
+    ``warmup`` steps; the next ones at the first reset at least ``n / SAMPLES_PER_HALF`` steps after the one
+    before, and at the first reset after ``n`` and after ``2 n`` more steps (the run's middle and end)."""
     rng = np.random.default_rng(0)
     lo, hi = env.action_space.low, env.action_space.high
+    every = max(1, n // SAMPLES_PER_HALF)
+    readings = Readings(2 * SAMPLES_PER_HALF + 4)
     env.reset(seed=0)
-    before: Probe | None = None
-    k = k0 = episodes = 0
+    k = k0 = last = episodes = 0
+    types_mid = None
     while True:
         _, _, term, trunc, _ = env.step((lo + rng.random(2) * (hi - lo)).astype(np.float32))
         k += 1
-        if term or trunc:
-            env.reset()
-            if before is None and k >= warmup:
-                before, k0 = Probe.now(), k
-            elif before is not None:
-                episodes += 1
-                if k - k0 >= n:
-                    return before, Probe.now(), k - k0, episodes
+        if not (term or trunc):
+            continue
+        env.reset()
+        if k < warmup:
+            continue
+        episodes += readings.n > 0
+        done = readings.n > 0 and k - k0 >= 2 * n
+        at_mid = types_mid is None and readings.n > 0 and k - k0 >= n
+        if readings.n > 0 and k - last < every and not (done or at_mid):
+            continue
+        if at_mid:  # counted before the reading, so the Counter it keeps is in every second-half reading
+            types_mid = live_types()
+        p = Probe.now()
+        readings.add(k, p.rss_mb, p.blocks)
+        k0, last = (k, k) if readings.n == 1 else (k0, k)
+        if at_mid:
+            readings.mark_mid()
+        if done and types_mid is not None:
+            return Run(readings, episodes, most_grown(types_mid, live_types(), ignore=_OWN_TYPES))
 
 
-def _real_env(emu: Any) -> Callable[[], tuple[gym.Env, Callable[[], None]]]:
+def _real_env(emu: Any) -> Make:
     """TurtleBot3Real-v0 on the emulators in ``emu``'s child process."""
 
     def make() -> tuple[gym.Env, Callable[[], None]]:
@@ -250,7 +258,7 @@ def _real_env(emu: Any) -> Callable[[], tuple[gym.Env, Callable[[], None]]]:
     return make
 
 
-def _sim_env(env_id: str, **kw: object) -> Callable[[], tuple[gym.Env, Callable[[], None]]]:
+def _sim_env(env_id: str, **kw: object) -> Make:
     def make() -> tuple[gym.Env, Callable[[], None]]:
         env = gym.make(env_id, **kw)
         return env, env.close
@@ -258,109 +266,138 @@ def _sim_env(env_id: str, **kw: object) -> Callable[[], tuple[gym.Env, Callable[
     return make
 
 
-def _stepping_table() -> list[bool]:
-    cases: list[tuple[str, Callable[[], tuple[gym.Env, Callable[[], None]]], int, int]] = [
-        ("TurtleBot3Nav-v0 (pybullet)", _sim_env("TurtleBot3Nav-v0"), 1000, 10_000),
-        ("EKFNav-v0 (pybullet)", _sim_env("EKFNav-v0"), 600, 3_000),
-        ("TurtleBot3Nav-v0 (kinematic)", _sim_env("TurtleBot3Nav-v0", backend="kinematic"), 1000, 10_000),
-        ("EKFNavFast-v0 (kinematic)", _sim_env("EKFNavFast-v0"), 600, 3_000),
-    ]
-    print("\nTable 2: one env, random actions, reset when an episode ends; probes right after a reset")
-    print(
-        f"| {'env (backend)':30s} | warm-up | steps  | episodes | RSS before/after [MB] | MB per 10k steps | verdict |"
+def _growth_cells(h1: Trend, h2: Trend, fmt: str) -> str:
+    return (
+        f"{h1.per10k:{fmt}} | {h2.per10k:{fmt}} +- {h2.se_per10k:{fmt.lstrip('+')}} (sd {h2.spread:{fmt.lstrip('+')}})"
     )
-    print("|" + "|".join(["-" * 32, "-" * 9, "-" * 8, "-" * 10, "-" * 23, "-" * 18, "-" * 9]) + "|")
-    results = [_stepping_row(name, make, warmup, n) for name, make, warmup, n in cases]
-    name = "TurtleBot3Real-v0 (emulators)"
-    try:
-        emu = _emulators()
-    except Exception as e:
-        return [*results, _error_row(name, e)]
-    try:
-        child0 = _status_kb("VmRSS", emu.pid) / 1024.0
-        n = int(os.environ.get("SOAK_REAL_STEPS", "2000"))
-        results.append(_stepping_row(name, _real_env(emu), 500, n))
-        _child_row("  emulators (test rig)", emu.pid, child0, (500 + n) / 10_000, "per 10k steps (warm-up included)")
-    finally:
-        emu.stop()
-    return results
 
 
-def _stepping_row(name: str, make: Callable[[], tuple[gym.Env, Callable[[], None]]], warmup: int, n: int) -> bool:
+def _stepping_row(name: str, make: Make, warmup: int, n: int) -> bool:
     try:
         env, close = make()
         try:
-            b, a, n, episodes = _stepping_run(env, warmup, n)
+            run = _stepping_run(env, warmup, n)
         finally:
             close()
-    except Exception as e:
+        r = run.readings
+        rss = [r.trend(h, RSS) for h in (0, 1)]
+        blocks = [r.trend(h, BLOCKS) for h in (0, 1)]
+    except Exception as e:  # a backend that cannot run here is a failed row, not a lost table
         return _error_row(name, e)
-    per10k = (a.rss_mb - b.rss_mb) * 10_000 / n
-    ok = per10k <= STEP_TARGET_MB_PER_10K
+    span = r.span(1)
+    type_name, type_n = run.grown_type
+    ok = rss[1].flat(PAGE_MB * 1e4 / span) and blocks[1].flat(1e4 / span) and type_n <= MAX_TYPE_GROWTH
     print(
-        f"| {name:30s} | {warmup:7d} | {n:6d} | {episodes:8d} | {b.rss_mb:9.1f} / {a.rss_mb:9.1f} | "
-        f"{per10k:+16.3f} | {_verdict(ok):7s} |"
+        f"| {name:30s} | {warmup:7d} | 2 x {n:6d} | {run.episodes:8d} | "
+        f"{r.value(0, RSS):7.2f} / {r.value(-1, RSS):7.2f} | "
+        f"{_growth_cells(*rss, '+.3f')} | {_growth_cells(*blocks, '+.0f')} | {type_name} {type_n:+d} | "
+        f"{_verdict(ok):7s} |"
     )
     return ok
 
 
-def _children() -> set[int]:
-    path = f"/proc/{os.getpid()}/task/{os.getpid()}/children"
-    with open(path, encoding="ascii") as f:
-        return {int(p) for p in f.read().split()}
+def _stepping_table() -> list[bool]:
+    cases: list[tuple[str, Make, int, int]] = [
+        ("TurtleBot3Nav-v0 (pybullet)", _sim_env("TurtleBot3Nav-v0"), 2000, 10_000),
+        ("EKFNav-v0 (pybullet)", _sim_env("EKFNav-v0"), 2000, 10_000),
+        ("TurtleBot3Nav-v0 (kinematic)", _sim_env("TurtleBot3Nav-v0", backend="kinematic"), 2000, 10_000),
+        ("EKFNavFast-v0 (kinematic)", _sim_env("EKFNavFast-v0"), 2000, 10_000),
+    ]
+    print(
+        "\nTable 2: one env, random actions, reset when an episode ends; warm-up, then 2 halves; readings right "
+        f"after a reset, ~{SAMPLES_PER_HALF} per half.\nGrowth per 10k steps = fitted slope; 2nd half: +- its "
+        "standard error (sd: the readings' spread about the line). PASS: 2nd-half RSS and blocks slopes <= "
+        f"max(2 SE, one page / one block per half) and no type's live count up by more than {MAX_TYPE_GROWTH}."
+    )
+    print(
+        f"| {'env (backend)':30s} | warm-up | steps      | episodes | RSS 1st/last [MB] | RSS MB/10k: 1st half "
+        "| 2nd half | blocks/10k: 1st half | 2nd half | most grown type (2nd half) | verdict |"
+    )
+    print("|" + "|".join(["-" * 32, "-" * 9, "-" * 12, "-" * 10, "-" * 19, "-" * 22, "-" * 30, "-" * 22, "-" * 26,
+                          "-" * 28, "-" * 9]) + "|")  # fmt: skip
+    results = [_stepping_row(name, make, warmup, n) for name, make, warmup, n in cases]
+    name = "TurtleBot3Real-v0 (emulators)"
+    with _on_emulators(name, lambda: (REAL_WARMUP + 2 * REAL_STEPS) / 10_000, "per 10k steps (warm-up in)") as emu:
+        results.append(False if emu is None else _stepping_row(name, _real_env(emu), REAL_WARMUP, REAL_STEPS))
+    return results
+
+
+# ---------------------------------------------------------------------------------------------- table 3
+def _vector_run(venv: Any, num_envs: int, warmup: int, n: int) -> list[Readings]:
+    """Fixed actions (autoreset ends the episodes); each worker read every ``n / SAMPLES_PER_HALF`` steps
+    after ``warmup`` steps, through :class:`WorkerProbe`."""
+    actions = np.tile(np.array([0.15, 0.5], dtype=np.float32), (num_envs, 1))
+    every = max(1, n // SAMPLES_PER_HALF)
+    runs = [Readings(2 * SAMPLES_PER_HALF + 4) for _ in range(num_envs)]
+    venv.reset(seed=0)
+    for _ in range(warmup):
+        venv.step(actions)
+    for k in range(2 * n + 1):
+        if k % every == 0 or k in (n, 2 * n):
+            for readings, (rss_mb, blocks) in zip(runs, venv.call("soak_probe"), strict=True):
+                readings.add(warmup + k, rss_mb, blocks)
+                if k == n:
+                    readings.mark_mid()
+        if k < 2 * n:
+            venv.step(actions)
+    return runs
 
 
 def _vector_table() -> list[bool]:
     cases = [
-        ("TurtleBot3Nav-v0 (pybullet)", {}, 2, 2000),
-        ("TurtleBot3Nav-v0 (kinematic)", {"backend": "kinematic"}, 2, 6000),
+        ("TurtleBot3Nav-v0 (pybullet)", {}, 2, 2000, 10_000),
+        ("TurtleBot3Nav-v0 (kinematic)", {"backend": "kinematic"}, 2, 2000, 10_000),
     ]
     episode_steps = 25
-    print(f"\nTable 3: make_vec(vectorization_mode='async'), {episode_steps}-step episodes, autoreset")
     print(
-        f"| {'env (backend)':30s} | workers | steps | episodes | worker RSS after warm-up / end [MB] "
-        "| MB per 10k steps | parent fds b/a | threads b/a | children b/a | verdict |"
+        f"\nTable 3: make_vec(vectorization_mode='async'), {episode_steps}-step episodes, autoreset; each worker "
+        f"read inside its process every n/{SAMPLES_PER_HALF} steps; growth as in table 2, worst worker shown."
     )
     print(
-        "|"
-        + "|".join(["-" * 32, "-" * 9, "-" * 7, "-" * 10, "-" * 37, "-" * 18, "-" * 16, "-" * 13, "-" * 14, "-" * 9])
-        + "|"
+        f"| {'env (backend)':30s} | workers | warm-up | steps      | episodes | RSS MB/10k: 1st half | 2nd half "
+        "| blocks/10k: 1st half | 2nd half | parent fds b/a | threads b/a | children b/a | verdict |"
     )
+    print("|" + "|".join(["-" * 32, "-" * 9, "-" * 9, "-" * 12, "-" * 10, "-" * 22, "-" * 30, "-" * 22, "-" * 26,
+                          "-" * 16, "-" * 13, "-" * 14, "-" * 9]) + "|")  # fmt: skip
     results = []
-    for name, kw, num_envs, n in cases:
+    for name, kw, num_envs, warmup, n in cases:
         # multiprocessing keeps one shared-memory heap arena per process (2 fds, reused by every later
         # make_vec): make it exist before the baseline
         gym.make_vec("TurtleBot3Nav-v0", num_envs=1, vectorization_mode="async", **kw).close()
-        before, kids0 = Probe.now(), _children()
-        venv = gym.make_vec(
-            "TurtleBot3Nav-v0", num_envs=num_envs, vectorization_mode="async", max_episode_steps=episode_steps, **kw
-        )
+        before, kids0 = Probe.now(), children()
         try:
-            pids = [p.pid for p in venv.unwrapped.processes]  # type: ignore[attr-defined]
-            venv.reset(seed=0)
-            actions = np.tile(np.array([0.15, 0.5], dtype=np.float32), (num_envs, 1))
-            warmup = n // 5
-            for _ in range(warmup):
-                venv.step(actions)
-            rss0 = [_status_kb("VmRSS", p) / 1024.0 for p in pids]
-            for _ in range(n):
-                venv.step(actions)
-            rss1 = [_status_kb("VmRSS", p) / 1024.0 for p in pids]
-        finally:
-            venv.close()
+            venv = gym.make_vec(
+                "TurtleBot3Nav-v0",
+                num_envs=num_envs,
+                vectorization_mode="async",
+                max_episode_steps=episode_steps,
+                wrappers=[WorkerProbe],
+                **kw,
+            )
+            try:
+                runs = _vector_run(venv, num_envs, warmup, n)
+            finally:
+                venv.close()
+        except Exception as e:
+            results.append(_error_row(name, e))
+            continue
         del venv  # gymnasium 1.4's closed AsyncVectorEnv holds 6 pipe fds until it is collected
-        after, kids1 = _settle(before), _children()
-        per10k = max(b - a for a, b in zip(rss0, rss1, strict=True)) * 10_000 / n
-        ok = per10k <= STEP_TARGET_MB_PER_10K and after.fds <= before.fds and after.threads <= before.threads
-        ok = ok and kids1 <= kids0
-        results.append(ok)
-        episodes = num_envs * (warmup + n) // episode_steps
-        rss = " ".join(f"{a:.1f}/{b:.1f}" for a, b in zip(rss0, rss1, strict=True))
+        after, kids1 = settle(before), children()
+        span = runs[0].span(1)
+        ok = after.fds <= before.fds and after.threads <= before.threads and kids1 <= kids0
+        worst: dict[int, list[Trend]] = {}
+        for column, unit in ((RSS, PAGE_MB), (BLOCKS, 1.0)):
+            trends = [[r.trend(h, column) for h in (0, 1)] for r in runs]
+            ok = ok and all(t[1].flat(unit * 1e4 / span) for t in trends)
+            worst[column] = max(trends, key=lambda t: t[1].per10k - 2.0 * t[1].se_per10k)
+        episodes = num_envs * (warmup + 2 * n) // episode_steps
         print(
-            f"| {name:30s} | {num_envs:7d} | {n:5d} | {episodes:8d} | {rss:35s} | {per10k:+16.3f} | "
+            f"| {name:30s} | {num_envs:7d} | {warmup:7d} | 2 x {n:6d} | {episodes:8d} | "
+            f"{_growth_cells(*worst[RSS], '+.3f')} | {_growth_cells(*worst[BLOCKS], '+.0f')} | "
             f"{before.fds:6d}/{after.fds:<7d} | {before.threads:4d}/{after.threads:<6d} | "
             f"{len(kids0):5d}/{len(kids1):<6d} | {_verdict(ok):7s} |"
         )
+        results.append(ok)
     return results
 
 

@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import ctypes
 import gc
+import logging
 import os
+import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
@@ -21,6 +24,13 @@ CYCLES = 30
 WARMUP = 3
 WORLD = turtlebot3_world()  # its pillars make the large mesh (3564 vertices) that leaked; built once
 MAX_GROWTH_MB_PER_CYCLE = 0.05
+# Stepping: interpreter blocks (sys.getallocatedblocks) read right after a reset. After the first episode the
+# kinematic env held them flat to +-2 blocks over 6000 steps (120 episodes, measured); a record kept per step
+# adds >= 1 block a step, one kept per episode >= 1 an episode (STEPS / EPISODE_STEPS >= 24 of them here)
+STEP_WARMUP = 300
+STEPS = 1200
+EPISODE_STEPS = 50
+MAX_BLOCKS_GROWTH = 8
 
 try:
     _LIBC: ctypes.CDLL | None = ctypes.CDLL("libc.so.6")
@@ -75,3 +85,66 @@ def test_obj_writer_round_trips_the_mesh_exactly(tmp_path: Path) -> None:
         (v if tag == "v" else f).append([float(x) for x in rest] if tag == "v" else [int(x) - 1 for x in rest])
     np.testing.assert_array_equal(np.array(v), verts)
     np.testing.assert_array_equal(np.array(f).reshape(-1), idx)
+
+
+def _blocks_growth(env: gym.Env) -> int:
+    """Interpreter blocks gained from the first reset after STEP_WARMUP steps to the first after STEPS more
+    (random actions, a reset whenever an episode ends)."""
+    rng = np.random.default_rng(0)
+    lo, hi = env.action_space.low, env.action_space.high
+    env.reset(seed=0)
+    k, k0, blocks0 = 0, -1, 0
+    # pytest keeps every LogRecord it captures, and the first record with a float argument fills ABC caches
+    logging.disable(logging.CRITICAL)
+    try:
+        while True:
+            _, _, term, trunc, _ = env.step((lo + rng.random(2) * (hi - lo)).astype(np.float32))
+            k += 1
+            if not (term or trunc):
+                continue
+            env.reset()
+            if k < STEP_WARMUP:
+                continue
+            gc.collect()
+            if k0 < 0:
+                k0, blocks0 = k, sys.getallocatedblocks()
+            elif k - k0 >= STEPS:
+                return sys.getallocatedblocks() - blocks0
+    finally:
+        logging.disable(logging.NOTSET)
+
+
+class _EpisodeLog(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
+    """A record kept per episode (one float): the leak the stepping bound must see."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.kept: list[float] = []
+
+    def reset(self, **kwargs: object) -> tuple[np.ndarray, dict[str, object]]:
+        self.kept.append(float(len(self.kept)) + 0.5)
+        return self.env.reset(**kwargs)  # type: ignore[arg-type]
+
+
+def _kinematic(wrap: Callable[[gym.Env], gym.Env] = lambda e: e) -> gym.Env:
+    return wrap(gym.make("TurtleBot3Nav-v0", backend="kinematic", world=WORLD, max_episode_steps=EPISODE_STEPS))
+
+
+def test_stepping_with_resets_does_not_grow_the_interpreter_heap() -> None:
+    """NavEnv + the kinematic backend over STEPS steps with resets: no Python record kept per step or per
+    episode (benchmarks/bench_soak.py measures every backend the same way over 2 x 10k steps)."""
+    env = _kinematic()
+    try:
+        growth = _blocks_growth(env)
+    finally:
+        env.close()
+    assert growth <= MAX_BLOCKS_GROWTH, f"{growth} interpreter blocks over {STEPS} steps"
+
+
+def test_the_stepping_bound_sees_one_record_per_episode() -> None:
+    env = _kinematic(_EpisodeLog)
+    try:
+        growth = _blocks_growth(env)
+    finally:
+        env.close()
+    assert growth > MAX_BLOCKS_GROWTH, f"a per-episode record added only {growth} blocks"
