@@ -37,10 +37,9 @@ from navgym.robot.backend import SensorFrame
 from navgym.robot.description import LidarGeometry
 from navgym.robot.sensing import SensingProfile
 from navgym.robot.sensor_models import LidarConfig, OdometryNoiseConfig
-from navgym.slam.clustering import is_closed
-from navgym.slam.deskew import beam_times, bin_points, deskew_points, points_polar
 from navgym.slam.ekf import EKFSLAM, EKFConfig, UpdateStats
 from navgym.slam.grid import OccupancyGrid
+from navgym.slam.hit_means import HitMeans
 from navgym.slam.landmark_book import LandmarkBook, LostMonitor, relocalise
 from navgym.slam.landmarks import extract_landmarks
 from navgym.slam.motion import (
@@ -51,28 +50,16 @@ from navgym.slam.motion import (
     ticks_to_wheel_increments,
     wheel_process_noise,
 )
-from navgym.slam.scan_match import HitMeans, MatchMap, match_scan, scan_points
+from navgym.slam.scan_match import MatchMap, match_scan, scan_points
+from navgym.slam.scan_prep import PreparedScan, prepare_scan
 from navgym.slam.settings import SlamSettings
 from navgym.slam.types import Detection
-from navgym.slam.wheel_ramp import intra_step_poses
 
 __all__ = ["SlamEstimate", "SlamPipeline", "dead_reckoning_step"]
 
 log = logging.getLogger(__name__)
 
 Bounds = tuple[float, float, float, float]  # xmin, ymin, xmax, ymax [m]
-
-
-@dataclass(frozen=True, slots=True)
-class _Scan:
-    """A frame's scan as the pipeline uses it: every beam at its own angle (de-skewed, un-binned), and
-    binned to the scanner's angles (``last_scan``, what a LaserScan holds)."""
-
-    ranges_m: FloatArray
-    valid: NDArray[np.bool_]
-    angles_rad: FloatArray
-    binned_m: FloatArray
-    binned_valid: NDArray[np.bool_]
 
 
 @dataclass(frozen=True, slots=True)
@@ -184,7 +171,7 @@ class SlamPipeline:
         self._stamp = float(frame.stamp_s)
         self._wheel_rates = np.zeros(2)  # an episode starts at rest
         scan, valid = np.asarray(frame.scan, dtype=np.float64), np.asarray(frame.valid, dtype=bool)
-        return self._perceive(frame, _Scan(scan, valid, self.angles_rad, scan, valid), predicted=False)
+        return self._perceive(frame, PreparedScan.raw(scan, valid, self.angles_rad), predicted=False)
 
     def step(self, frame: SensorFrame) -> SlamEstimate:
         """Predict with the tick increments since the previous frame, de-skew its scan with that motion,
@@ -211,39 +198,22 @@ class SlamPipeline:
             return None
         return float(rate) * dt, dt
 
-    def _deskewed(self, frame: SensorFrame, pose_before: FloatArray, dphi: FloatArray, dt_s: float) -> _Scan:
-        """The frame's scan moved into the frame pose (:mod:`navgym.slam.deskew`): beam i was measured at
-        its own time over the revolution ending at the scan stamp, from the pose of the motion of this
-        step (the previous pose at its start, the predicted pose at its end, the wheels ramping between,
-        :mod:`navgym.slam.wheel_ramp`). The exact moved points are used; the binned scan is kept as
-        ``last_scan``."""
-        scan = np.asarray(frame.scan, dtype=np.float64)
-        valid = np.asarray(frame.valid, dtype=bool)
-        s = self.settings
-        if s.deskew == "off" or (s.deskew == "auto" and bool(frame.extras.get("scan_deskewed", False))):
-            return _Scan(scan, valid, self.angles_rad, scan, valid)
-        period = s.scan_period_s
-        stamp = float(frame.extras.get("scan_stamp_s", frame.stamp_s))
-        step = dt_s if dt_s > 0.0 else period
-        c = self.ekf_config
-        ts, poses, self._wheel_rates = intra_step_poses(
-            pose_before, self.ekf.pose, dphi, self._wheel_rates, step, s.deskew_wheel_accel_radps2,
-            c.wheel_radius_m, c.half_track_m,
-        )  # fmt: skip
-        off = np.asarray(self.landmark_config.sensor_offset_xy, dtype=np.float64)
-        t_beam = beam_times(stamp, scan.size, period)
-        pts, ok = deskew_points(
-            scan, valid, t_beam, stamp - step + ts, poses, stamp, angles_rad=self.angles_rad, sensor_offset_xy=off
+    def _deskewed(self, frame: SensorFrame, pose_before: FloatArray, dphi: FloatArray, dt_s: float) -> PreparedScan:
+        """The frame's scan de-skewed over this step's motion (:func:`navgym.slam.scan_prep.prepare_scan`)."""
+        used, self._wheel_rates = prepare_scan(
+            frame,
+            pose_before,
+            self.ekf.pose,
+            dphi,
+            dt_s,
+            self._wheel_rates,
+            self.settings,
+            self.ekf_config,
+            self.angles_rad,
+            self.geometry,
+            self.landmark_config.sensor_offset_xy,
         )
-        if not np.any(poses != poses[-1]):  # no motion over the period: the scan as it came
-            return _Scan(scan, valid, self.angles_rad, scan, valid)
-        full = self.geometry.full_circle if self.geometry is not None else is_closed(self.angles_rad)
-        r, v, a = points_polar(pts, ok, off, self.angles_rad, full)
-        inc = 2.0 * np.pi / scan.size if self.geometry is None else self.geometry.angle_increment_rad
-        a0 = 0.0 if self.geometry is None else self.geometry.angle_min_rad
-        lo, hi = (0.0, np.inf) if self.geometry is None else (self.geometry.range_min_m, self.geometry.range_max_m)
-        binned = bin_points(pts, ok, off, scan.size, inc, a0, max(lo, 1e-9), hi)
-        return _Scan(r, v, a, binned.ranges_m, binned.valid)
+        return used
 
     def detect(
         self, scan: FloatArray, valid: NDArray[np.bool_], angles_rad: FloatArray | None = None
@@ -356,7 +326,7 @@ class SlamPipeline:
         else:
             self._hits = HitMeans(self.grid)
 
-    def _perceive(self, frame: SensorFrame, used: _Scan, *, predicted: bool, gyro: bool = False) -> SlamEstimate:
+    def _perceive(self, frame: SensorFrame, used: PreparedScan, *, predicted: bool, gyro: bool = False) -> SlamEstimate:
         scan, valid, angles = used.ranges_m, used.valid, used.angles_rad
         self.last_scan = (used.binned_m, used.binned_valid)
         self._true = None if frame.pose_true is None else np.asarray(frame.pose_true, dtype=np.float64).copy()

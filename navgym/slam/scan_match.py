@@ -45,6 +45,7 @@ from scipy import ndimage
 from navgym.constants import LIDAR_MAX_RANGE_M, LIDAR_MIN_RANGE_M, SCAN_OFFSET_X_M
 from navgym.geometry import FloatArray, wrap_angle
 from navgym.slam.grid import OccupancyGrid
+from navgym.slam.hit_means import HitMeans
 from navgym.slam.scan_kernels import coarse_scores_nb, fine_eval_nb, refine_nb
 
 _TOL_M = 1e-5  # refinement stops when a step is below these
@@ -106,50 +107,6 @@ class ScanMatchConfig:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
         if not math.isfinite(self.occupied_min_logodds):
             raise ValueError(f"occupied_min_logodds must be finite, got {self.occupied_min_logodds}")
-
-
-class HitMeans:
-    """Where in each cell of a grid the scan end points fell: their running sum and count per cell.
-
-    A grid holds a wall as whole occupied cells, so a distance measured to occupied cell centres puts each
-    wall up to half a cell (2.5 cm on a 5 cm grid) from where the scans saw it, the same offset for every
-    point on that wall: a bias, not noise. Measured on turtlebot3_world without its pillars (ideal lidar,
-    grid mapped from the true poses, 20 scans matched from perturbed priors): mean pose error (-1.8, 0.1)
-    cm against cell centres, (-0.9, -0.5) cm against the cells' mean end points, (0.2, -0.3) cm against the
-    true walls. :class:`MatchMap` measures to the mean end point of the nearest occupied cell."""
-
-    def __init__(self, grid: OccupancyGrid) -> None:
-        self.shape = grid.log_odds.shape
-        self.origin_xy = (float(grid.origin_xy[0]), float(grid.origin_xy[1]))
-        self.resolution_m = float(grid.resolution_m)
-        self.sum_xy: FloatArray = np.zeros((*self.shape, 2))
-        self.count: FloatArray = np.zeros(self.shape)
-
-    def fits(self, grid: OccupancyGrid) -> bool:
-        """Whether this accumulator covers ``grid``'s cells (same shape, origin and resolution)."""
-        return (
-            grid.log_odds.shape == self.shape
-            and (float(grid.origin_xy[0]), float(grid.origin_xy[1])) == self.origin_xy
-            and float(grid.resolution_m) == self.resolution_m
-        )
-
-    def clear(self) -> None:
-        self.sum_xy[:] = 0.0
-        self.count[:] = 0.0
-
-    def add(self, points_world: FloatArray) -> None:
-        """Count map-frame end points (N, 2) in their cells (points outside the grid are left out)."""
-        p = np.asarray(points_world, dtype=np.float64).reshape(-1, 2)
-        p = p[np.all(np.isfinite(p), axis=1)]
-        col = np.floor((p[:, 0] - self.origin_xy[0]) / self.resolution_m).astype(np.int64)
-        row = np.floor((p[:, 1] - self.origin_xy[1]) / self.resolution_m).astype(np.int64)
-        h, w = self.shape
-        k = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-        flat = row[k] * w + col[k]
-        self.count.reshape(-1)[:] += np.bincount(flat, minlength=h * w)
-        sums = self.sum_xy.reshape(-1, 2)
-        sums[:, 0] += np.bincount(flat, weights=p[k, 0], minlength=h * w)
-        sums[:, 1] += np.bincount(flat, weights=p[k, 1], minlength=h * w)
 
 
 class MatchMap:
