@@ -1,8 +1,10 @@
 """Scan SLAM with loop closure on a real log (Mines exp2, 63 s, 641 scans; skipped where the data is absent).
 
 The leave-one-out residual needs scans more than 30 s apart, so the whole log is replayed. Measured with
-loop closure: ratio 0.61 (SLAM 0.58 m, odometry 0.96 m); before it (filter only) 0.97. The issue's target
-(<= 0.5) is not met on this log; the bound below guards what loop closure gained."""
+loop closure (the counting-map residual of navgym.eval.consistency): ratio 0.49 (SLAM 0.33 m, odometry
+0.67 m); the filter alone 0.89 (0.59 m). The bound below guards what loop closure gained (the filter alone
+fails it); the SLAM's ratio moves by +-0.1 with small changes to its input (e.g. de-skewing the sweep), so
+the issue's 0.5 is not asserted here."""
 
 from __future__ import annotations
 
