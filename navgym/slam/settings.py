@@ -45,8 +45,10 @@ SCAN_MATCH_MODES = ("auto", "on", "off")
 
 # Nominal tolerances of the estimator's odometry model, stated here (the TurtleBot3 publishes none):
 # each wheel's effective radius within +-1 % of nominal (tyre, wear, load), read as a uniform bound
-# (1-sigma = 1 % / sqrt(3)); per-step slip 2 % 1-sigma. (Issue 11's datasheet-level profile.)
+# (1-sigma = 1 % / sqrt(3)); the effective track within +-1 % (where the tyres touch); per-step slip 2 %
+# 1-sigma. (Issue 11's datasheet-level profile.)
 NOMINAL_WHEEL_RADIUS_TOL = 0.01
+NOMINAL_TRACK_TOL = 0.01
 NOMINAL_SLIP_STD = 0.02
 NOMINAL_RANGE_SCALE_TOL = 0.01  # LDS-01 range scale within +-1 % (issue 11's datasheet-level bound)
 NOMINAL_RANGE_OFFSET_TOL_M = 0.010  # and offset within +-10 mm (datasheet accuracy +-15 mm below 0.5 m)
@@ -79,15 +81,17 @@ def nominal_ekf_config() -> EKFConfig:
     range scale (+-1 %) and offset (+-10 mm), read as uniform bounds, as consider parameters (constant over
     a run, so they are not averaged away as white noise would be), acting about the nominal pillar radius.
     The gyro: its white noise density, and a bias within one LSB as the sixth consider parameter (see
-    ``NOMINAL_GYRO_NOISE_DENSITY``). The wheel radii and track can be consider parameters too
-    (``EKFConfig.wheel_bias_std``), but on the 5-minute turtlebot3_world tour under datasheet sensing that
-    doubled the ATE (0.017-0.024 m against 0.005-0.012 m, 5 seeds, kinematic) with no better NEES, so the
-    random-walk Q stays the default."""
+    ``NOMINAL_GYRO_NOISE_DENSITY``). Each wheel's radius and the track, within their tolerances, are
+    consider parameters as well (the random-walk Q stays beside them): measured on the 5-minute
+    turtlebot3_world tour (kinematic, datasheet, seeds 1-3, gyro fused) they took the NEES/3 from 1.80 /
+    5.51 / 1.35 to 1.34 / 2.18 / 0.97 at an ATE of 4.5 / 10.4 / 4.6 mm (from 3.5 / 7.6 / 3.2 mm); without
+    the gyro they had doubled the ATE (the heading the encoders give is what the track bias spoils)."""
     k = math.sqrt(3.0)
     return EKFConfig(
         motion_noise=nominal_motion_noise(),
         range_bias_std=(NOMINAL_RANGE_SCALE_TOL / k, NOMINAL_RANGE_OFFSET_TOL_M / k),
         range_bias_lever_m=LandmarkConfig().expected_radius_m,
+        wheel_bias_std=(NOMINAL_WHEEL_RADIUS_TOL / k, NOMINAL_TRACK_TOL / k),
         gyro_noise_density=NOMINAL_GYRO_NOISE_DENSITY,
         gyro_bias_std=NOMINAL_GYRO_BIAS_TOL_RADPS / k,
     )
