@@ -96,3 +96,26 @@ def test_a_tiny_run_puts_ppo_map_on_the_planners_episodes(tmp_path: Path) -> Non
     paths = write_suite_outputs(recs, tmp_path, [fr])
     assert "| ppo-map | 2 |" in paths["md"].read_text()
     assert paths["png_tb3"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_report_says_which_agent_was_skipped_and_where_the_map_was_given(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from navgym.eval.suite_report import run_suite_compare
+    from tests.eval.test_suite_compare import _agents
+
+    monkeypatch.setattr(suite_agents, "rl_missing", lambda: "stable_baselines3 and torch")
+    ran: list[list[str]] = []
+
+    def fake_run(specs: object, agents: list[str], **kw: object) -> tuple[list[object], list[object]]:
+        ran.append(list(agents))
+        return [r for r in _agents(3, {"gt-astar": 1}, "office") if r.agent in agents], []
+
+    monkeypatch.setattr("navgym.eval.suite_report.run_suite_episodes", fake_run)
+    md = run_suite_compare(tmp_path, ["astar", "gt-astar", "ppo-map"], families=["office"], per_family=3)
+    assert ran == [["astar", "gt-astar"]]
+    assert "ppo-map skipped: stable_baselines3 and torch not installed (pip install 'navgym[rl]')." in md
+    assert "Map given in advance (planner agents plan on the world's static map from the first step): office;" in md
+    doc = json.loads((tmp_path / "suite.json").read_text())
+    assert doc["agents"] == ["astar", "gt-astar"] and doc["map_given"] == {"office": True}
+    assert doc["skipped"] and doc["models"] == {}
