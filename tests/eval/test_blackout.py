@@ -45,9 +45,10 @@ def test_the_judge() -> None:
 
 
 def test_a_long_blackout_on_the_pillar_grid_ends_lost_without_a_second_map() -> None:
-    """Three minutes of datasheet odometry: the drift exceeds the grid's spacing, so re-localisation is
-    ambiguous; the pipeline must raise the lost flag and add no landmark."""
-    r = run_blackout(1, backend="kinematic", before_s=30.0, blackout_s=180.0, after_s=30.0, sensing="datasheet")
+    """Five minutes of datasheet odometry (encoders and gyro: 0.24 m of drift after three minutes, 0.40 m
+    after five): past a third of the grid's spacing re-localisation is ambiguous; the pipeline must raise
+    the lost flag and add no landmark."""
+    r = run_blackout(1, backend="kinematic", before_s=30.0, blackout_s=300.0, after_s=30.0, sensing="datasheet")
     assert r.error_end_blackout_m > 0.3  # the blackout really blinded it
     assert r.lost_raised and r.duplicates == 0 and r.spurious == 0 and r.landmarks == 9
     assert r.passed()
