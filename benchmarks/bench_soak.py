@@ -24,17 +24,22 @@ process (:class:`navgym.real.emulators.child.EmulatorProcess`), so this process'
 Targets: <= 0.05 MB per make/close cycle; none per 10k steps; no fd, thread or child process left after
 ``close()``.
 
-Run: ``.venv/bin/python -m benchmarks soak`` (~30 min on a quiet 2-core machine; ``SOAK_REAL_STEPS=10000``
-for 10k-step halves on the real backend: ~45 min more).
+Measured (2026-12-18, load 5-7 on 2 cores): every stepping row's second half is flat in RSS within its noise
+(PyBullet +0.010 +- 0.012 MB/10k, EKFNav +0.004 +- 0.015, kinematic 0, real -0.009 +- 0.012); the first halves
+(PyBullet +0.016, EKFNav +0.17, real +0.11) are the warm-up the old single-window figures included. The two EKF
+rows still gain 12-16 interpreter blocks per 10k steps in the second half (a few kB): in part
+``navgym.slam.ekf_update._block_index_cached`` (an lru_cache, maxsize 64, one entry per landmark count first
+seen: 29 -> 35 entries over 20k steps), bounded but slow to fill.
+
+Run: ``.venv/bin/python -m benchmarks soak`` (~40 min on a loaded 2-core machine; ``SOAK_REAL_STEPS=10000``
+for 10k-step halves on the real backend: ~40 min more).
 """
 
 from __future__ import annotations
 
-import functools
 import os
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -55,20 +60,15 @@ from benchmarks._soak import (
     most_grown,
     settle,
 )
-from benchmarks._soak import status_kb as _status_kb
+from benchmarks._soak_real import Make, error_row, on_emulators, real_cycle, real_env
 
 CYCLE_TARGET_MB = 0.05
 MAX_TYPE_GROWTH = 8  # live objects of one type over a stepping row's second half
-# emulated seconds per wall second on the emulators, as in tests/real (at 4x the LDS-01 stream misses
-# the backend's 0.6 s stale-scan limit on a loaded machine)
-REAL_CLOCK_SCALE = 2.0
 REAL_WARMUP = 1000
 REAL_STEPS = int(os.environ.get("SOAK_REAL_STEPS", "2000"))
 SAMPLES_PER_HALF = 20
 # the bench's own objects a reading makes (the readings kept, the type counts)
 _OWN_TYPES = frozenset({"Counter", "Probe"})
-
-Make = Callable[[], tuple[gym.Env, Callable[[], None]]]
 
 
 def _action(env: gym.Env) -> np.ndarray:
@@ -85,75 +85,11 @@ def _sim_cycle(env_id: str, **kw: object) -> Callable[[], None]:
     return cycle
 
 
-def _emulators() -> Any:
-    """A started :class:`EmulatorProcess`: an emulated TurtleBot3 on the fixed-scan plant, in a child process.
-
-    Not in a world: driven at random through turtlebot3_world the robot ends against a wall, where the
-    plant's wheels stop and the backend rightly raises WheelStallError; the fixed scan (1.5 m all round) has
-    no walls, so the run measures memory, not how long random driving survives."""
-    from navgym.real.emulators.child import EmulatorProcess
-    from navgym.real.emulators.rig import EmulatedTurtleBot3
-
-    return EmulatorProcess(functools.partial(EmulatedTurtleBot3), rate=REAL_CLOCK_SCALE).start()
-
-
-def _real_config(emu: Any) -> Any:
-    """The backend's config on ``emu``'s ptys, with two fault detectors relaxed: the soak measures memory, and a
-    loaded machine (load average 15-18 on 2 cores while this was measured) made the rig, not the product, fail.
-    The fixed scan repeats while the robot moves, which the frozen-scan detector reports: off. A revolution came
-    0.72-1.15 s late and a heartbeat late enough for the firmware's 500 ms watchdog to stop the wheels, which the
-    stall detector (1 s) reported: the stale-scan and stall limits are 3 s. No allocation depends on them."""
-    return emu.backend_config(frozen_scan_steps=None, stale_scan_s=3.0, stall_timeout_s=3.0)
-
-
-def _error_row(name: str, e: Exception) -> bool:
-    msg = " ".join(str(e).split())
-    print(f"| {name:30s} | ERROR {type(e).__name__}: {msg[:150]} |")
-    return False
-
-
-@contextmanager
-def _on_emulators(name: str, units: Callable[[], float], per: str) -> Iterator[Any]:
-    """The emulators for one real-backend row: yields the started :class:`EmulatorProcess` (``None`` if it
-    could not start: the error row is printed), then prints the child's RSS growth over the row (the test
-    rig, not the product: information only) per ``units()`` and stops it."""
-    try:
-        emu = _emulators()
-    except Exception as e:
-        _error_row(name, e)
-        yield None
-        return
-    try:
-        mb0 = _status_kb("VmRSS", emu.pid) / 1024.0
-        yield emu
-        mb1 = _status_kb("VmRSS", emu.pid) / 1024.0
-        label = "  emulators (test rig)"
-        print(
-            f"| {label:30s} | child pid {emu.pid}: RSS {mb0:.1f} -> {mb1:.1f} MB, "
-            f"{(mb1 - mb0) / units():+.4f} MB {per} | info |"
-        )
-    finally:
-        emu.stop()
-
-
 def _verdict(ok: bool) -> str:
     return "PASS" if ok else "FAIL"
 
 
 # ---------------------------------------------------------------------------------------------- table 1
-def _real_cycle(emu: Any) -> Callable[[], None]:
-    """TurtleBot3Real-v0 connecting to the emulators in ``emu``'s child process; close() disconnects (the
-    emulated robot keeps running, as a real one stays powered between sessions)."""
-
-    def cycle() -> None:
-        env = gym.make("TurtleBot3Real-v0", backend_config=_real_config(emu), clock=emu.clock, goal=(1.0, 0.0))
-        env.reset(seed=0)
-        env.step(np.array([0.1, 0.0], dtype=np.float32))
-        env.close()
-
-    return cycle
-
-
 def _cycles(cycle: Callable[[], None], warmup: int, n: int) -> tuple[Probe, Probe, float]:
     for _ in range(warmup):
         cycle()
@@ -169,7 +105,7 @@ def _cycle_row(name: str, cycle: Callable[[], None], warmup: int, n: int) -> boo
     try:
         b, a, s = _cycles(cycle, warmup, n)
     except Exception as e:  # a backend that cannot run here is a failed row, not a lost table
-        return _error_row(name, e)
+        return error_row(name, e)
     growth = (a.rss_mb - b.rss_mb) / n
     ok = growth <= CYCLE_TARGET_MB and a.fds <= b.fds and a.threads <= b.threads and a.py_threads <= b.py_threads
     print(
@@ -194,8 +130,8 @@ def _cycle_table() -> list[bool]:
     print("|" + "|".join(["-" * 32, "-" * 9, "-" * 5, "-" * 23, "-" * 10, "-" * 9, "-" * 13, "-" * 9, "-" * 9]) + "|")
     results = [_cycle_row(name, cycle, warmup, n) for name, cycle, warmup, n in cases]
     name, warmup, n = "TurtleBot3Real-v0 (emulators)", 5, 20
-    with _on_emulators(name, lambda: warmup + n, "per cycle") as emu:
-        results.append(False if emu is None else _cycle_row(name, _real_cycle(emu), warmup, n))
+    with on_emulators(name, lambda: warmup + n, "per cycle") as emu:
+        results.append(False if emu is None else _cycle_row(name, real_cycle(emu), warmup, n))
     return results
 
 
@@ -242,22 +178,6 @@ def _stepping_run(env: gym.Env, warmup: int, n: int) -> Run:
             return Run(readings, episodes, most_grown(types_mid, live_types(), ignore=_OWN_TYPES))
 
 
-def _real_env(emu: Any) -> Make:
-    """TurtleBot3Real-v0 on the emulators in ``emu``'s child process."""
-
-    def make() -> tuple[gym.Env, Callable[[], None]]:
-        env: gym.Env = gym.make(
-            "TurtleBot3Real-v0",
-            backend_config=_real_config(emu),
-            clock=emu.clock,
-            goal=(1.0, 0.0),
-            max_episode_steps=100,
-        )
-        return env, env.close
-
-    return make
-
-
 def _sim_env(env_id: str, **kw: object) -> Make:
     def make() -> tuple[gym.Env, Callable[[], None]]:
         env = gym.make(env_id, **kw)
@@ -283,14 +203,15 @@ def _stepping_row(name: str, make: Make, warmup: int, n: int) -> bool:
         rss = [r.trend(h, RSS) for h in (0, 1)]
         blocks = [r.trend(h, BLOCKS) for h in (0, 1)]
     except Exception as e:  # a backend that cannot run here is a failed row, not a lost table
-        return _error_row(name, e)
+        return error_row(name, e)
     span = r.span(1)
     type_name, type_n = run.grown_type
     ok = rss[1].flat(PAGE_MB * 1e4 / span) and blocks[1].flat(1e4 / span) and type_n <= MAX_TYPE_GROWTH
     print(
         f"| {name:30s} | {warmup:7d} | 2 x {n:6d} | {run.episodes:8d} | "
         f"{r.value(0, RSS):7.2f} / {r.value(-1, RSS):7.2f} | "
-        f"{_growth_cells(*rss, '+.3f')} | {_growth_cells(*blocks, '+.0f')} | {type_name} {type_n:+d} | "
+        f"{_growth_cells(rss[0], rss[1], '+.3f')} | {_growth_cells(blocks[0], blocks[1], '+.0f')} | "
+        f"{type_name} {type_n:+d} | "
         f"{_verdict(ok):7s} |"
     )
     return ok
@@ -317,8 +238,8 @@ def _stepping_table() -> list[bool]:
                           "-" * 28, "-" * 9]) + "|")  # fmt: skip
     results = [_stepping_row(name, make, warmup, n) for name, make, warmup, n in cases]
     name = "TurtleBot3Real-v0 (emulators)"
-    with _on_emulators(name, lambda: (REAL_WARMUP + 2 * REAL_STEPS) / 10_000, "per 10k steps (warm-up in)") as emu:
-        results.append(False if emu is None else _stepping_row(name, _real_env(emu), REAL_WARMUP, REAL_STEPS))
+    with on_emulators(name, lambda: (REAL_WARMUP + 2 * REAL_STEPS) / 10_000, "per 10k steps (warm-up in)") as emu:
+        results.append(False if emu is None else _stepping_row(name, real_env(emu), REAL_WARMUP, REAL_STEPS))
     return results
 
 
@@ -379,7 +300,7 @@ def _vector_table() -> list[bool]:
             finally:
                 venv.close()
         except Exception as e:
-            results.append(_error_row(name, e))
+            results.append(error_row(name, e))
             continue
         del venv  # gymnasium 1.4's closed AsyncVectorEnv holds 6 pipe fds until it is collected
         after, kids1 = settle(before), children()
@@ -393,7 +314,8 @@ def _vector_table() -> list[bool]:
         episodes = num_envs * (warmup + 2 * n) // episode_steps
         print(
             f"| {name:30s} | {num_envs:7d} | {warmup:7d} | 2 x {n:6d} | {episodes:8d} | "
-            f"{_growth_cells(*worst[RSS], '+.3f')} | {_growth_cells(*worst[BLOCKS], '+.0f')} | "
+            f"{_growth_cells(worst[RSS][0], worst[RSS][1], '+.3f')} | "
+            f"{_growth_cells(worst[BLOCKS][0], worst[BLOCKS][1], '+.0f')} | "
             f"{before.fds:6d}/{after.fds:<7d} | {before.threads:4d}/{after.threads:<6d} | "
             f"{len(kids0):5d}/{len(kids1):<6d} | {_verdict(ok):7s} |"
         )
