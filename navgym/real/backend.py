@@ -58,6 +58,7 @@ from navgym.real.opencr import OpenCR, OpenCRState
 from navgym.real.scan_geometry import deskew_scan, scan_collision
 from navgym.robot.backend import SensorFrame, Twist
 from navgym.slam.motion import dead_reckon
+from navgym.slam.pose_update import yaw_from_quaternion_wxyz
 
 log = logging.getLogger(__name__)
 
@@ -81,6 +82,7 @@ class TurtleBot3Backend:
         self._connected = False
         self._closed = False
         self._t_reset = 0.0
+        self._imu_prev: tuple[float, float] | None = None  # (stamp, IMU yaw) of the previous frame
         c = self.config
         self._tick_guard = TickGuard(c.plausible_wheel_radps)
         self._stall = StallMonitor(c.stall_timeout_s)
@@ -124,6 +126,7 @@ class TurtleBot3Backend:
             self._check_battery(driving=True)  # an episode is about to drive
             scan = self._deskewed(scan, state)
             self._t_reset = state.stamp_s
+            self._imu_prev = None  # the first frame of an episode has no gyro interval
             self._ticks = np.zeros(2, dtype=np.int64)  # odometry re-zeroed at the current pose
             self._stall.clear()
             if self._frozen is not None:
@@ -315,10 +318,25 @@ class TurtleBot3Backend:
             log.warning("obstacle inside %.3f m in the scan: robot stopped", ROBOT_RADIUS_M + c.collision_margin_m)
         return self._frame(state, scan, collision=collision)
 
+    def _yaw_rate(self, state: OpenCRState, reboot: bool) -> float | None:
+        """Mean yaw rate since the previous frame from the OpenCR's fused IMU orientation (it integrates the
+        gyro at its own rate; the instantaneous ``gyro_radps`` is one sample): the wrapped yaw difference
+        over the time between the reads. None for the first frame, after a reboot, or for an unreadable
+        quaternion (never a made-up rate)."""
+        try:
+            yaw: float | None = yaw_from_quaternion_wxyz(state.orientation_wxyz)
+        except ValueError:
+            yaw = None
+        prev, self._imu_prev = self._imu_prev, None if yaw is None else (float(state.stamp_s), yaw)
+        if yaw is None or prev is None or reboot or not state.stamp_s > prev[0]:
+            return None
+        return math.remainder(yaw - prev[1], 2.0 * math.pi) / (float(state.stamp_s) - prev[0])
+
     def _frame(self, state: OpenCRState, scan: LidarScan, *, collision: bool) -> SensorFrame:
         self.last_scan = scan
         reboot, self._reboot_in_frame = self._reboot_in_frame, False
         return SensorFrame(
+            imu_yaw_rate_radps=self._yaw_rate(state, reboot),
             ticks=self._ticks.copy(),
             scan=scan.ranges_m.copy(),
             valid=scan.valid.copy(),

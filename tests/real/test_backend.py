@@ -46,10 +46,17 @@ def test_frames_follow_the_contract_and_odometry_matches_the_emulated_motion(
     assert true0 is not None
     wheels0 = rig.plant.ticks.copy()  # the plant's true wheel angles as encoder counts
     pose, prev = true0.copy(), f0
+    assert f0.imu_yaw_rate_radps is None  # no interval yet
     for cmd in [Twist(0.15, 0.4)] * 6 + [Twist(0.1, -1.2)] * 4 + [Twist(0.0, 0.0)] * 2:  # stop, then compare
         f = backend.step(cmd, 0.2)
         assert f.stamp_s > prev.stamp_s and not f.collision and f.pose_true is None
+        before = pose[2]
         pose = _arc(pose, f.ticks - prev.ticks)
+        # the gyro's mean rate (the OpenCR's integrated orientation) over the frame interval: the same turn
+        # the encoders saw, to the read-timing jitter of the emulated link
+        assert f.imu_yaw_rate_radps is not None
+        turned = math.remainder(pose[2] - before, 2 * math.pi)
+        assert abs(f.imu_yaw_rate_radps * (f.stamp_s - prev.stamp_s) - turned) < 0.01 + 0.1 * abs(turned)
         prev = f
     true = rig.opencr.pose()
     assert true is not None and np.hypot(*(true[:2] - true0[:2])) > 0.2
