@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
-from navgym.geometry import FloatArray, as_pose
+from navgym.geometry import FloatArray, as_pose, transform_points
 from navgym.robot.backend import SensorFrame
 from navgym.robot.description import LidarGeometry
 from navgym.robot.sensing import SensingProfile
@@ -373,10 +373,7 @@ class SlamPipeline:
             self.grid.update(pose, scan, valid, angles_rad=angles, sensor_offset_xy=off)  # eq. 4.6-4.7
             if st_.scan_match != "off" and st_.scan_match_hit_means:  # where in its cells each wall was seen
                 pts = scan_points(scan, valid, angles, sensor_offset_xy=off, max_range_m=self.grid.config.max_range_m)
-                c, s_ = np.cos(pose[2]), np.sin(pose[2])
-                self._hits.add(
-                    np.stack([pose[0] + c * pts[:, 0] - s_ * pts[:, 1], pose[1] + s_ * pts[:, 0] + c * pts[:, 1]], 1)
-                )
+                self._hits.add(transform_points(pose, pts))
         sources = (
             (("odometry",) if predicted else ())
             + (("gyro",) if gyro else ())
