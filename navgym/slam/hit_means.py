@@ -49,7 +49,7 @@ class HitMeans:
         h, w = self.shape
         k = (row >= 0) & (row < h) & (col >= 0) & (col < w)
         flat = row[k] * w + col[k]
-        self.count.reshape(-1)[:] += np.bincount(flat, minlength=h * w)
+        np.add.at(self.count.reshape(-1), flat, 1.0)  # O(points), not O(cells)
         sums = self.sum_xy.reshape(-1, 2)
-        sums[:, 0] += np.bincount(flat, weights=p[k, 0], minlength=h * w)
-        sums[:, 1] += np.bincount(flat, weights=p[k, 1], minlength=h * w)
+        np.add.at(sums[:, 0], flat, p[k, 0])
+        np.add.at(sums[:, 1], flat, p[k, 1])

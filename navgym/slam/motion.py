@@ -38,6 +38,7 @@ __all__ = [
     "motion_jacobian_control",
     "motion_jacobian_wheels",
     "motion_model",
+    "motion_model_many",
     "ticks_to_wheel_increments",
     "twist_jacobian",
     "wheel_process_noise",
@@ -182,6 +183,25 @@ def motion_model(pose: object, u: object) -> FloatArray:
     ct, st = math.cos(p[2]), math.sin(p[2])
     # eq. 3.21: (dx/w)(sin(th + w) - sin th) = dx (cos th s(w) - sin th c(w)); likewise for y.
     return np.array([p[0] + dx * (ct * s - st * c), p[1] + dx * (st * s + ct * c), wrap_scalar(p[2] + w)])
+
+
+def motion_model_many(pose: object, u: FloatArray) -> FloatArray:
+    """g(pose, u_k) for K body motions u (K, 2) from one pose: (K, 3), the arithmetic of :func:`motion_model`
+    vectorised (the same series below ``_SERIES_BELOW_RAD``)."""
+    p = _as_pose3(pose)
+    uu = np.asarray(u, dtype=np.float64).reshape(-1, 2)
+    if not np.all(np.isfinite(uu)):
+        raise ValueError("u must be finite")
+    w, dx = uu[:, 0], uu[:, 1]
+    small = np.abs(w) < _SERIES_BELOW_RAD
+    w2 = w * w
+    safe = np.where(small, 1.0, w)
+    s = np.where(small, 1.0 - w2 / 6.0 + w2 * w2 / 120.0, np.sin(w) / safe)
+    c = np.where(small, w * (0.5 - w2 / 24.0 + w2 * w2 / 720.0), (1.0 - np.cos(w)) / safe)
+    ct, st = math.cos(p[2]), math.sin(p[2])
+    th = np.remainder(p[2] + w + math.pi, TWO_PI) - math.pi
+    th = np.where(th <= -math.pi, th + TWO_PI, th)
+    return np.stack([p[0] + dx * (ct * s - st * c), p[1] + dx * (st * s + ct * c), th], axis=1)
 
 
 def motion_jacobian(pose: object, u: object) -> FloatArray:

@@ -147,7 +147,7 @@ class SlamPipeline:
         self._wheel_rates = np.zeros(2)  # each wheel's rate at the end of the last period (the ramp model)
         self._true: FloatArray | None = None
         self._last: SlamEstimate | None = None
-        self.last_scan: tuple[FloatArray, NDArray[np.bool_]] | None = None  # the scan as used (de-skewed)
+        self._used: PreparedScan | None = None  # the last frame's scan as used
 
     # ------------------------------------------------------------------ frames in
     def reset(self, frame: SensorFrame, start_pose: object, bounds: Bounds | None = None) -> SlamEstimate:
@@ -234,6 +234,11 @@ class SlamPipeline:
         return [d for d in dets if d.z[0] <= self.settings.landmark_max_range_m]
 
     # ------------------------------------------------------------------ state out
+    @property
+    def last_scan(self) -> tuple[FloatArray, NDArray[np.bool_]] | None:
+        """The last frame's scan as used (de-skewed), binned to the scanner's beam angles; None before any."""
+        return None if self._used is None else self._used.binned()
+
     @property
     def last(self) -> SlamEstimate:
         if self._last is None:
@@ -328,7 +333,7 @@ class SlamPipeline:
 
     def _perceive(self, frame: SensorFrame, used: PreparedScan, *, predicted: bool, gyro: bool = False) -> SlamEstimate:
         scan, valid, angles = used.ranges_m, used.valid, used.angles_rad
-        self.last_scan = (used.binned_m, used.binned_valid)
+        self._used = used
         self._true = None if frame.pose_true is None else np.asarray(frame.pose_true, dtype=np.float64).copy()
         dets = self.detect(scan, valid, angles)
         mon, st_ = self.monitor, self.settings

@@ -157,19 +157,22 @@ class MatchMap:
 
     def _d2_to_hits(self, occupied: NDArray[np.bool_], hits: HitMeans, r0: int, c0: int) -> FloatArray:
         """Squared distance from each cell centre of the window (offset r0, c0) to the mean end point of
-        its nearest occupied cell (that cell's centre where no end point was counted)."""
+        its nearest occupied cell (that cell's centre where no end point was counted); cells farther than
+        the cap plus one cell from every occupied centre get the distance to the centre (the caller caps)."""
         res = self.resolution_m
-        _, (ir, ic) = ndimage.distance_transform_edt(~occupied, return_indices=True)
-        rr, cc = ir + r0, ic + c0
+        d, (ir, ic) = ndimage.distance_transform_edt(~occupied, return_indices=True)
+        out = (d * res) ** 2
+        near = np.nonzero(d * res <= self.config.max_distance_m + res)  # only these can fall below the cap
+        rr, cc = ir[near] + r0, ic[near] + c0
         n = hits.count[rr, cc]
         has = n > 0
         safe = np.where(has, n, 1.0)
         mx = np.where(has, hits.sum_xy[rr, cc, 0] / safe, self.origin_xy[0] + (cc + 0.5) * res)
         my = np.where(has, hits.sum_xy[rr, cc, 1] / safe, self.origin_xy[1] + (rr + 0.5) * res)
-        h, w = occupied.shape
-        cy = self.origin_xy[1] + (np.arange(r0, r0 + h) + 0.5)[:, None] * res
-        cx = self.origin_xy[0] + (np.arange(c0, c0 + w) + 0.5)[None, :] * res
-        return (cx - mx) ** 2 + (cy - my) ** 2
+        cy = self.origin_xy[1] + (near[0] + r0 + 0.5) * res
+        cx = self.origin_xy[0] + (near[1] + c0 + 0.5) * res
+        out[near] = (cx - mx) ** 2 + (cy - my) ** 2
+        return out
 
     def point_scores(self, points_world: FloatArray) -> FloatArray:
         """Per-point log-likelihood s_i (N,) of map-frame points (the score ``match_scan`` maximises)."""

@@ -23,19 +23,27 @@ __all__ = ["PreparedScan", "prepare_scan"]
 
 @dataclass(frozen=True, slots=True)
 class PreparedScan:
-    """A frame's scan as the pipeline uses it: every beam at its own angle (de-skewed, un-binned), and
-    binned to the scanner's angles (``last_scan``, what a LaserScan holds)."""
+    """A frame's scan as the pipeline uses it: every beam at its own angle (de-skewed, un-binned); and, on
+    demand (:meth:`binned`, the pipeline's ``last_scan``: what a LaserScan holds), binned to the scanner's
+    angles. ``moved``: the moved end points and the binning's parameters (None: the scan as it came)."""
 
     ranges_m: FloatArray
     valid: NDArray[np.bool_]
     angles_rad: FloatArray
-    binned_m: FloatArray
-    binned_valid: NDArray[np.bool_]
+    moved: tuple[FloatArray, NDArray[np.bool_], FloatArray, float, float, float, float] | None = None
 
     @classmethod
     def raw(cls, scan: FloatArray, valid: NDArray[np.bool_], angles_rad: FloatArray) -> PreparedScan:
         """The scan as it came (nothing to de-skew)."""
-        return cls(scan, valid, angles_rad, scan, valid)
+        return cls(scan, valid, angles_rad)
+
+    def binned(self) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """(ranges, valid) at the scanner's beam angles (:func:`bin_points` of the moved points)."""
+        if self.moved is None:
+            return self.ranges_m, self.valid
+        pts, ok, off, inc, a0, lo, hi = self.moved
+        out = bin_points(pts, ok, off, self.ranges_m.size, inc, a0, lo, hi)
+        return out.ranges_m, out.valid
 
 
 def prepare_scan(
@@ -57,7 +65,7 @@ def prepare_scan(
     from the pose of this step's motion: ``pose_before`` at its start, ``pose_after`` (the prediction) at
     its end, the wheels ramping from ``wheel_rates`` at ``settings.deskew_wheel_accel_radps2`` between
     (:func:`intra_step_poses`, from the encoder increments ``dphi`` over ``dt_s``). The moved points keep
-    their exact angles (:func:`points_polar`); the binned scan is :func:`bin_points` of the same points.
+    their exact angles (:func:`points_polar`); ``PreparedScan.binned`` bins the same points when asked.
     ``settings.deskew`` "off", or "auto" with ``extras["scan_deskewed"]``: the scan as it came.
     """
     scan = np.asarray(frame.scan, dtype=np.float64)
@@ -85,5 +93,4 @@ def prepare_scan(
     inc = 2.0 * np.pi / scan.size if g is None else g.angle_increment_rad
     a0 = 0.0 if g is None else g.angle_min_rad
     lo, hi = (0.0, np.inf) if g is None else (g.range_min_m, g.range_max_m)
-    binned = bin_points(pts, ok, off, scan.size, inc, a0, max(lo, 1e-9), hi)
-    return PreparedScan(r, v, a, binned.ranges_m, binned.valid), rates
+    return PreparedScan(r, v, a, (pts, ok, off, inc, a0, max(lo, 1e-9), hi)), rates

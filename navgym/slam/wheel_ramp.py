@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from navgym.geometry import FloatArray, wrap_angle
-from navgym.slam.motion import body_twist, motion_model
+from navgym.slam.motion import motion_model_many, twist_jacobian
 
 __all__ = ["intra_step_poses", "ramp_wheel_angles"]
 
@@ -81,7 +81,7 @@ def intra_step_poses(
     ts = np.linspace(0.0, period_s, n_samples + 1)
     phis, w1 = ramp_wheel_angles(w0_radps, dphi_rad, period_s, accel_radps2, ts)
     start = np.asarray(pose_start, dtype=np.float64)
-    poses = np.array([motion_model(start, body_twist(p, wheel_radius_m, half_track_m)) for p in phis])
+    poses = motion_model_many(start, phis @ twist_jacobian(wheel_radius_m, half_track_m).T)  # eq. 3.19-3.21
     corr = np.asarray(pose_end, dtype=np.float64) - poses[-1]
     corr[2] = float(wrap_angle(corr[2]))
     poses += (ts / period_s)[:, None] * corr[None, :]

@@ -154,3 +154,17 @@ def test_the_scalar_arc_equals_the_filter_motion_model(dphi: tuple[float, float]
     np.testing.assert_allclose(
         dead_reckon(pose, ticks), motion_model(pose, body_twist(ticks * 2 * np.pi / 4096)), atol=1e-12
     )
+
+
+def test_motion_model_many_equals_the_scalar_model_through_zero_rotation() -> None:
+    from navgym.slam.motion import motion_model_many
+
+    rng = np.random.default_rng(4)
+    pose = np.array([0.3, -0.2, 3.1])
+    u = np.c_[rng.normal(0.0, 0.6, 60), rng.normal(0.0, 0.2, 60)]
+    u[:10, 0] = rng.normal(0.0, 3e-4, 10)  # the series branch
+    u[10, 0] = 0.0
+    want = np.array([motion_model(pose, ui) for ui in u])
+    np.testing.assert_allclose(motion_model_many(pose, u), want, rtol=0, atol=1e-14)
+    with pytest.raises(ValueError, match="finite"):
+        motion_model_many(pose, np.array([[np.nan, 0.1]]))
