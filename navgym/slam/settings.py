@@ -120,16 +120,13 @@ def oracle_motion_noise(odometry: OdometryNoiseConfig, sensing: SensingProfile |
     return _wheel_space_noise(odometry.wheel_scale_std, odometry.slip_std)
 
 
-def oracle_gyro(sensing: SensingProfile | None) -> dict[str, float]:
-    """Ablation: the gyro figures of the simulator's profile (its per-sample noise at 200 Hz as a density, its
-    uniform bias bound / sqrt(3)); the ideal profile's gyro is exact, so nothing is fused (density 0)."""
+def oracle_gyro(sensing: SensingProfile | None) -> tuple[float, float]:
+    """Ablation: (noise density, bias std) of the simulator's gyro (its per-sample noise at 200 Hz as a
+    density, its uniform bias bound / sqrt(3)); the ideal profile's gyro is exact, so nothing is fused (0, 0)."""
     if sensing is None or sensing.odometry is None:
-        return {}
+        return 0.0, 0.0
     o = sensing.odometry
-    return {
-        "gyro_noise_density": o.imu_noise_std_radps / math.sqrt(IMU_RATE_HZ),
-        "gyro_bias_std": o.imu_bias_bound_radps / math.sqrt(3.0),
-    }
+    return o.imu_noise_std_radps / math.sqrt(IMU_RATE_HZ), o.imu_bias_bound_radps / math.sqrt(3.0)
 
 
 def oracle_landmark_config(
@@ -360,5 +357,8 @@ class SlamSettings:
         if odometry is None or lidar is None:
             raise ValueError("noise_model='oracle' needs the simulator's odometry and lidar error models")
         prof = None if sensing is None else resolve_sensing(sensing)
-        ekf = ekf or EKFConfig(motion_noise=oracle_motion_noise(odometry, prof), **oracle_gyro(prof))
+        density, bias = oracle_gyro(prof)
+        ekf = ekf or EKFConfig(
+            motion_noise=oracle_motion_noise(odometry, prof), gyro_noise_density=density, gyro_bias_std=bias
+        )
         return ekf, lm or oracle_landmark_config(lidar, prof)

@@ -240,6 +240,12 @@ def test_nominal_never_reads_the_simulator_and_oracle_matches_it() -> None:
     ekf, lm = SlamSettings(noise_model="oracle").resolve(odo, LidarConfig(), harsh)
     assert lm.range_band_sigmas == harsh.lidar.precision_band_sigmas  # type: ignore[union-attr]
     assert np.isclose(lm.radius_prior_std_m, harsh.pillar_radius_bound_m / math.sqrt(3))
+    o = harsh.odometry
+    assert o is not None and np.isclose(ekf.gyro_noise_density, o.imu_noise_std_radps / math.sqrt(200.0))
+    assert np.isclose(ekf.gyro_bias_std, o.imu_bias_bound_radps / math.sqrt(3))
+    assert nominal[0].gyro_bias_std != ekf.gyro_bias_std  # nominal: one LSB, not the harsh profile's three
+    ekf, _ = SlamSettings(noise_model="oracle").resolve(odo, LidarConfig(), "ideal")
+    assert ekf.gyro_noise_density == 0.0  # an exact gyro is not fused
     with pytest.raises(ValueError, match="oracle"):
         SlamSettings(noise_model="oracle").resolve()
 
