@@ -19,6 +19,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
+from navgym.checks import field_names, from_mapping
 from navgym.constants import LIDAR_SCAN_PERIOD_S, MAX_WHEEL_ACCEL_RADPS2, WHEEL_RADIUS_M
 from navgym.robot.sensing import SensingProfile, resolve_sensing
 from navgym.robot.sensing_models import IMU_RATE_HZ
@@ -314,24 +315,12 @@ class SlamSettings:
     # ---------------------------------------------------------------- construction from plain data
     @classmethod
     def field_names(cls) -> frozenset[str]:
-        return frozenset(f.name for f in dataclasses.fields(cls))
+        return field_names(cls)
 
     @classmethod
     def from_mapping(cls, base: SlamSettings | Mapping[str, Any] | None = None, **overrides: Any) -> SlamSettings:
         """``base`` (settings, or a mapping of fields with nested configs as mappings) with ``overrides``."""
-        if base is None:
-            kw: dict[str, Any] = {}
-        elif isinstance(base, cls):
-            kw = {name: getattr(base, name) for name in cls.field_names()}
-        elif isinstance(base, Mapping):
-            kw = dict(base)
-        else:
-            raise ValueError(f"settings must be a SlamSettings, a mapping of its fields or None, got {base!r}")
-        kw.update(overrides)
-        bad = sorted(set(kw) - cls.field_names())
-        if bad:
-            raise ValueError(f"unknown SLAM setting(s) {bad}; allowed: {sorted(cls.field_names())}")
-        return cls(**kw)
+        return from_mapping(cls, base, overrides, arg="settings", label="SLAM")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON data (nested configs as dicts, tuples as lists) that ``from_mapping`` rebuilds."""
