@@ -52,7 +52,9 @@ def test_readings_keep_nothing_a_later_reading_counts() -> None:
     with pytest.raises(RuntimeError, match="full"):
         r.add(64, 0.0, 0)
     blocks = np.array([r.value(i, BLOCKS) for i in range(8, 64)])  # the first few: one-time caches
-    assert blocks.max() - blocks.min() <= 2, blocks
+    # a block kept per reading would raise the floor by one per reading (56 here); transient blocks of
+    # other threads (pytest-xdist's I/O thread: +6 for one reading, then gone) do not raise the floor
+    assert blocks[-16:].min() - blocks[:16].min() <= 2, blocks
     assert r.value(63, RSS) > 0
 
 
