@@ -29,7 +29,14 @@ Measured (2026-12-18, load 5-7 on 2 cores): every stepping row's second half is 
 (PyBullet +0.016, EKFNav +0.17, real +0.11) are the warm-up the old single-window figures included. The two EKF
 rows still gain 12-16 interpreter blocks per 10k steps in the second half (a few kB): in part
 ``navgym.slam.ekf_update._block_index_cached`` (an lru_cache, maxsize 64, one entry per landmark count first
-seen: 29 -> 35 entries over 20k steps), bounded but slow to fill.
+seen: 29 -> 35 entries over 20k steps), bounded but slow to fill. The async-worker rows' block slope is not
+the env's: the same TurtleBot3Nav-v0 (kinematic) with the same 25-step episodes and fixed action, read every 500
+steps over 2 x 10k, holds +2 +- 5 blocks/10k stepped in-process or in a SyncVectorEnv, but +53 +- 6 (first half
++119) inside a one-worker AsyncVectorEnv read through WorkerProbe, and it grows too when the worker is read only
+twice, 8000 steps apart (+280 to +370 blocks from step 4000), so the probe's call is not the cause. tracemalloc
+in the worker puts most new traces under multiprocessing's pickling of each step's send and recv (indicative
+only: it also traces numpy's raw-malloc caches, which the block count leaves out). Unresolved; the slope
+decelerates (not a per-step or per-episode record).
 
 Run: ``.venv/bin/python -m benchmarks soak`` (~40 min on a loaded 2-core machine; ``SOAK_REAL_STEPS=10000``
 for 10k-step halves on the real backend: ~40 min more).
