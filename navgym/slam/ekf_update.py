@@ -22,7 +22,6 @@ beta is not estimated; the filter carries C = cov(e, beta) (e = xi - xi_hat) bes
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
@@ -152,8 +151,7 @@ def mahalanobis_all(
     return d2[0] if single else d2
 
 
-@functools.lru_cache(maxsize=64)
-def _block_index_cached(n_landmarks: int) -> NDArray[np.intp]:
+def _new_block_index(n_landmarks: int) -> NDArray[np.intp]:
     k = 3 + 2 * np.arange(n_landmarks)
     idx = np.empty((n_landmarks, 5), dtype=np.intp)
     idx[:, 0:3] = (0, 1, 2)
@@ -163,9 +161,17 @@ def _block_index_cached(n_landmarks: int) -> NDArray[np.intp]:
     return idx
 
 
+# One table made at import, sliced per call: the lru_cache it replaces kept one array per landmark count first
+# seen (29 -> 35 entries over 20k soak steps), a slow slope in the interpreter's live blocks (issue 16)
+_BLOCK_INDEX_ROWS = 256
+_BLOCK_INDEX = _new_block_index(_BLOCK_INDEX_ROWS)
+
+
 def _block_index(n_landmarks: int) -> NDArray[np.intp]:
-    """Rows [x, y, theta, m_jx, m_jy] for every landmark j, (N, 5)."""
-    return _block_index_cached(n_landmarks)
+    """Rows [x, y, theta, m_jx, m_jy] for every landmark j, (N, 5), read-only; keeps nothing per call."""
+    if n_landmarks <= _BLOCK_INDEX_ROWS:
+        return _BLOCK_INDEX[:n_landmarks]
+    return _new_block_index(n_landmarks)
 
 
 def joseph_update_inplace(

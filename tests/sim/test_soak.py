@@ -148,3 +148,23 @@ def test_the_stepping_bound_sees_one_record_per_episode() -> None:
     finally:
         env.close()
     assert growth > MAX_BLOCKS_GROWTH, f"a per-episode record added only {growth} blocks"
+
+
+def test_the_ekf_block_index_keeps_nothing_per_landmark_count() -> None:
+    """EKFNav soak (issue 16): an index cached per landmark count first seen grew the interpreter's live blocks
+    through every long run; the index must be the same rows without keeping anything per count."""
+    from navgym.slam.ekf_update import _block_index
+
+    counts = range(1, 201)
+    _block_index(1)  # the call path's own one-time objects
+    gc.collect()
+    blocks0 = sys.getallocatedblocks()
+    for n in counts:
+        idx = _block_index(n)
+        expected = np.column_stack([np.zeros(n), np.ones(n), np.full(n, 2), 3 + 2 * np.arange(n), 4 + 2 * np.arange(n)])
+        np.testing.assert_array_equal(idx, expected)
+        assert not idx.flags.writeable
+    del idx, expected
+    gc.collect()
+    grown = sys.getallocatedblocks() - blocks0
+    assert grown <= MAX_BLOCKS_GROWTH, f"{grown} interpreter blocks kept over {len(counts)} landmark counts"
