@@ -27,9 +27,11 @@ Targets: <= 0.05 MB per make/close cycle; none per 10k steps; no fd, thread or c
 Measured (2026-12-18, load 5-7 on 2 cores): every stepping row's second half is flat in RSS within its noise
 (PyBullet +0.010 +- 0.012 MB/10k, EKFNav +0.004 +- 0.015, kinematic 0, real -0.009 +- 0.012); the first halves
 (PyBullet +0.016, EKFNav +0.17, real +0.11) are the warm-up the old single-window figures included. The two EKF
-rows still gain 12-16 interpreter blocks per 10k steps in the second half (a few kB): in part
-``navgym.slam.ekf_update._block_index_cached`` (an lru_cache, maxsize 64, one entry per landmark count first
-seen: 29 -> 35 entries over 20k steps), bounded but slow to fill. The async-worker rows' block slope is not
+rows still gained 12-16 interpreter blocks per 10k steps in the second half (a few kB), in part from
+ekf_update's landmark block index (an lru_cache, one array per landmark count first seen: 29 -> 35 entries over
+20k steps, ~3 blocks each); it is now one table sliced per call. EKFNavFast-v0 alone in a fresh process (readings
+as in table 2, one run each): second half +289 +- 31 -> +94 +- 8 blocks/10k; what is left comes in rare
+steps (first-time code paths), not re-measured in this bench yet. The async-worker rows' block slope is not
 the env's: the same TurtleBot3Nav-v0 (kinematic) with the same 25-step episodes and fixed action, read every 500
 steps over 2 x 10k, holds +2 +- 5 blocks/10k stepped in-process or in a SyncVectorEnv, but +53 +- 6 (first half
 +119) inside a one-worker AsyncVectorEnv read through WorkerProbe, and it grows too when the worker is read only
