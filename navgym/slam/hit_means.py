@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from navgym.geometry import FloatArray
+from navgym.geometry import FloatArray, RasterFrame
 from navgym.slam.grid import OccupancyGrid
 
 __all__ = ["HitMeans"]
 
 
-class HitMeans:
+class HitMeans(RasterFrame):
     """Where in each cell of a grid the scan end points fell: their running sum and count per cell.
 
     A grid holds a wall as whole occupied cells, so a distance measured to occupied cell centres puts each
@@ -22,11 +22,15 @@ class HitMeans:
     true walls. :class:`MatchMap` measures to the mean end point of the nearest occupied cell."""
 
     def __init__(self, grid: OccupancyGrid) -> None:
-        self.shape = grid.log_odds.shape
         self.origin_xy = (float(grid.origin_xy[0]), float(grid.origin_xy[1]))
         self.resolution_m = float(grid.resolution_m)
-        self.sum_xy: FloatArray = np.zeros((*self.shape, 2))
-        self.count: FloatArray = np.zeros(self.shape)
+        self.count: FloatArray = np.zeros(grid.log_odds.shape)
+        self.sum_xy: FloatArray = np.zeros((*self.count.shape, 2))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        h, w = self.count.shape
+        return h, w
 
     def fits(self, grid: OccupancyGrid) -> bool:
         """Whether this accumulator covers ``grid``'s cells (same shape, origin and resolution)."""
@@ -44,11 +48,9 @@ class HitMeans:
         """Count map-frame end points (N, 2) in their cells (points outside the grid are left out)."""
         p = np.asarray(points_world, dtype=np.float64).reshape(-1, 2)
         p = p[np.all(np.isfinite(p), axis=1)]
-        col = np.floor((p[:, 0] - self.origin_xy[0]) / self.resolution_m).astype(np.int64)
-        row = np.floor((p[:, 1] - self.origin_xy[1]) / self.resolution_m).astype(np.int64)
-        h, w = self.shape
-        k = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-        flat = row[k] * w + col[k]
+        rc = self.world_to_cell(p)
+        k = self.in_bounds(rc)
+        flat = rc[k, 0] * self.shape[1] + rc[k, 1]
         np.add.at(self.count.reshape(-1), flat, 1.0)  # O(points), not O(cells)
         sums = self.sum_xy.reshape(-1, 2)
         np.add.at(sums[:, 0], flat, p[k, 0])

@@ -179,17 +179,16 @@ class SlamPipeline:
         ticks = np.asarray(frame.ticks, dtype=np.int64)
         dticks, self._ticks = ticks - self._ticks, ticks.copy()
         before = self.ekf.pose
-        dt = float(frame.stamp_s) - self._stamp
-        gyro = self._gyro_increment(frame)
+        dt, self._stamp = float(frame.stamp_s) - self._stamp, float(frame.stamp_s)
+        gyro = self._gyro_increment(frame, dt)
         self.ekf.predict(dticks, gyro)  # Algorithm 1 lines 3-5 (with the gyro's heading change fused)
         self._odom, self._odom_cov = dead_reckoning_step(self._odom, self._odom_cov, dticks, self.ekf_config)
         used = self._deskewed(frame, before, ticks_to_wheel_increments(dticks), dt)
         return self._perceive(frame, used, predicted=True, gyro=gyro is not None)
 
-    def _gyro_increment(self, frame: SensorFrame) -> tuple[float, float] | None:
-        """(heading change [rad], duration [s]) from the frame's mean yaw rate over the time since the last
+    def _gyro_increment(self, frame: SensorFrame, dt: float) -> tuple[float, float] | None:
+        """(heading change [rad], duration [s]) from the frame's mean yaw rate over the ``dt`` since the last
         frame, or None (no gyro in the frame, ``gyro="off"``, or a filter without gyro noise figures)."""
-        dt, self._stamp = float(frame.stamp_s) - self._stamp, float(frame.stamp_s)
         rate = frame.imu_yaw_rate_radps
         if self.settings.gyro == "off" or rate is None or self.ekf_config.gyro_noise_density <= 0.0:
             return None
